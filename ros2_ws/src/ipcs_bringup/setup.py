@@ -1,0 +1,25 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "ipcs_bringup"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["config/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob(f"{PACKAGE}/config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="ipcs developers",
+    maintainer_email="developers@ipcs-lab.org",
+    description="Launcher, recorder, topic echo and the paper's experiments for the ipcs suite.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": ["launch = ipcs_bringup.launcher:main", "record = ipcs_bringup.recorder:main", "echo = ipcs_bringup.echo:main", "experiments = ipcs_bringup.experiments:main", "demo = ipcs_bringup.demo:main"]},
+)

@@ -1,0 +1,42 @@
+"""Eq. (13): the per-axis linearisation about upright, state [pos, vel, angle, rate]."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import RigParams
+
+
+@dataclass(frozen=True)
+class LinearAxisModel:
+    """x' = A x + B (F - f) + E tau, y = C x with outputs [position m, angle rad]."""
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+
+
+def linear_axis_model(params: RigParams, axis: str) -> LinearAxisModel:
+    k0, k1, k2, g = params.k0(axis), params.k1, params.k2, params.gravity_m_s2
+    det = k0 * k2 - k1 ** 2
+    A = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [0.0, 0.0, -k1 ** 2 * g / det, 0.0],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [0.0, 0.0, k0 * k1 * g / det, 0.0]])
+    B = np.array([[0.0], [k2 / det], [0.0], [-k1 / det]])
+    E = np.array([[0.0], [k1 / det], [0.0], [-k0 / det]])
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    return LinearAxisModel(A, B, E, C)
+
+
+def open_loop_poles(params: RigParams, axis: str) -> np.ndarray:
+    return np.sort_complex(np.linalg.eigvals(linear_axis_model(params, axis).A))
+
+
+def position_zeros(params: RigParams) -> np.ndarray:
+    """Zeros of force -> cart position: s^2 = g k1 / k2 (Table V's +-4.9)."""
+    w = np.sqrt(params.gravity_m_s2 * params.k1 / params.k2)
+    return np.array([-w, w])
