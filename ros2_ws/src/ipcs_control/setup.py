@@ -19,7 +19,9 @@ setup(
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
-    description="Hybrid controller node: Tustin friction compensation, DOB, feedback linearization, H-infinity LSDP, swing-up.",
+    description=(
+        "Hybrid controller node: Tustin friction compensation, DOB, feedback linearization, H-infinity LSDP, swing-up."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["controller = ipcs_control.controller_node:main"]},
 )

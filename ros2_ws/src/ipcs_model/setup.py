@@ -19,7 +19,9 @@ setup(
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
-    description="Pure-Python model of the bi-axial inverted pendulum rig: parameters, dynamics, friction, I/O (no ROS).",
+    description=(
+        "Pure-Python model of the bi-axial inverted pendulum rig: parameters, dynamics, friction, I/O (no ROS)."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

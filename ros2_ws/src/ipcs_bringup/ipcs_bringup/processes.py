@@ -1,0 +1,142 @@
+"""Child processes of a suite run: start, watch, and stop them all cleanly.
+
+Used by the launcher, the experiments, the benchmarks and the integration
+tests, so that every run keeps DDS on loopback in a ROS domain of its own.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DOMAIN_LOCK_DIR = Path("/tmp/ipcs-ros-domains")
+DOMAIN_RANGE = range(10, 101)   # 0..101 are valid for Fast DDS's default ports
+
+
+class DomainLease:
+    """An exclusive ROS_DOMAIN_ID for this process, held until release()."""
+
+    def __init__(self) -> None:
+        DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        start = os.getpid() % len(DOMAIN_RANGE)
+        ids = list(DOMAIN_RANGE)
+        for domain in ids[start:] + ids[:start]:
+            handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain_id = domain
+            self._handle = handle
+            return
+        raise RuntimeError("no free ROS domain id (all of 10..100 are leased)")
+
+    def release(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+
+def ros_environment(domain_id: int, base: dict | None = None) -> dict:
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def wait_for_port(port: int, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            if sock.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout:g} s")
+
+
+def can_hub_command(port: int, channel: str = "ipcs") -> list[str]:
+    """python-can-remote's hub on loopback over a virtual bus: the 'wire' between card and PC."""
+    return [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", "127.0.0.1", "-p", str(port)]
+
+
+def remote_can_channel(port: int) -> str:
+    return f"ws://127.0.0.1:{port}/"
+
+
+@dataclass
+class Child:
+    name: str
+    process: subprocess.Popen
+    log_path: Path | None
+
+
+@dataclass
+class ProcessGroup:
+    """Children started together and stopped together (SIGINT, then SIGTERM, then SIGKILL)."""
+
+    env: dict
+    log_dir: Path | None = None
+    children: list[Child] = field(default_factory=list)
+
+    def start(self, name: str, command: list[str], quiet: bool = True) -> Child:
+        log_path = None
+        stdout = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            log_path = self.log_dir / f"{name}.log"
+            stdout = open(log_path, "w")
+        elif quiet:
+            stdout = subprocess.DEVNULL
+        process = subprocess.Popen(command, env=self.env, stdout=stdout, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, start_new_session=True)
+        child = Child(name, process, log_path)
+        self.children.append(child)
+        return child
+
+    def failed(self) -> list[Child]:
+        return [c for c in self.children if c.process.poll() not in (None, 0)]
+
+    def exited(self) -> list[Child]:
+        return [c for c in self.children if c.process.poll() is not None]
+
+    def log_tail(self, child: Child, lines: int = 20) -> str:
+        if child.log_path is None or not child.log_path.exists():
+            return ""
+        return "\n".join(child.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+    def stop(self, child: Child, timeout: float = 5.0) -> int | None:
+        process = child.process
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            if process.poll() is not None:
+                break
+            try:
+                process.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                process.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        return process.poll()
+
+    def stop_all(self, timeout: float = 5.0) -> None:
+        # Reverse start order: consumers first, the bus hub last.
+        for child in reversed(self.children):
+            self.stop(child, timeout)

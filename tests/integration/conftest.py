@@ -1,0 +1,61 @@
+"""Integration tests: real processes from the installed workspace, real DDS, real CAN.
+
+Each test gets its own ROS domain (an exclusive lease) and its own CAN hub port,
+so no test can talk to another test's nodes. DDS stays on loopback.
+"""
+
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+INSTALL = ROOT / "ros2_ws" / "install"
+
+if not (INSTALL / "setup.bash").exists() or "ipcs_msgs" not in os.environ.get("AMENT_PREFIX_PATH", ""):
+    pytest.exit("integration tests need the built workspace in the environment: run them through `make test`",
+                returncode=3)
+
+from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment  # noqa: E402
+
+
+def executable(package: str, name: str) -> str:
+    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
+        path = Path(prefix) / "lib" / package / name
+        if path.exists():
+            return str(path)
+    raise FileNotFoundError(f"{package}/{name} is not installed")
+
+
+@pytest.fixture
+def domain():
+    lease = DomainLease()
+    yield lease.domain_id
+    lease.release()
+
+
+@pytest.fixture
+def ros_env(domain, monkeypatch):
+    env = ros_environment(domain)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+        monkeypatch.setenv(key, env[key])
+    return env
+
+
+@pytest.fixture
+def processes(ros_env, tmp_path):
+    group = ProcessGroup(env=ros_env, log_dir=tmp_path / "logs")
+    yield group
+    group.stop_all()
+
+
+@pytest.fixture
+def python():
+    return sys.executable
+
+
+def require_tool(name):
+    if shutil.which(name) is None:
+        pytest.fail(f"{name} is required on PATH")
