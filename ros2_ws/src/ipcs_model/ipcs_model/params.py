@@ -7,10 +7,11 @@ Every consumer (controller design, simulator, model tools, nodes) gets a
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -132,7 +133,7 @@ class RigParams:
         f = self.cart[axis].friction
         return 0.5 * (f.positive.viscous_n_s_per_m + f.negative.viscous_n_s_per_m)
 
-    def with_changes(self, **changes: Any) -> "RigParams":
+    def with_changes(self, **changes: Any) -> RigParams:
         return replace(self, **changes)
 
 
