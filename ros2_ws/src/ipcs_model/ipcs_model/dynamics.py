@@ -1,0 +1,294 @@
+"""Eq. (1) re-derived: the rigid-body dynamics of the X-Y cart with a universal-joint pendulum.
+
+Generalised coordinates q = [x, y, theta, phi]; the rod direction is
+u = (sin(theta) cos(phi), sin(phi), cos(theta) cos(phi)).  Euler-Lagrange with
+
+    T = 1/2 k0x xd^2 + 1/2 k0y yd^2 + k1 (xd ud_x + yd ud_y) + 1/2 k2 (cos^2(phi) thetad^2 + phid^2)
+    V = -k0x gx x - k0y gy y - k1 (g . u)          (g = (0, 0, -g) on a level table)
+
+gives M(q) qdd = P(q, qd) with the generalised forces Q = [Fx - fx, Fy - fy, -tau_theta, -tau_phi]
+inside P (docs/model.md has the derivation and the comparison with the printed eq. (1)).
+
+The hot path (`free_accelerations`) takes plain floats: for one state, closed-form elimination
+down to a symmetric 2x2 is about 10x faster than numpy.linalg.solve on the 4x4 (bench/sim_speed.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import RigParams
+
+
+@dataclass(frozen=True)
+class LumpedMasses:
+    """The four inertia constants of eq. (1), in kg and kg m and kg m^2."""
+
+    k0x: float
+    k0y: float
+    k1: float
+    k2: float
+
+    @classmethod
+    def of(cls, params: RigParams) -> LumpedMasses:
+        return cls(params.k0("x"), params.k0("y"), params.k1, params.k2)
+
+
+def level_gravity(params: RigParams) -> tuple[float, float, float]:
+    return (0.0, 0.0, -params.gravity_m_s2)
+
+
+def inclined_gravity(g: float, incline_x_rad: float = 0.0, incline_y_rad: float = 0.0) -> tuple[float, float, float]:
+    """Gravity in table coordinates when the table is tilted.
+
+    incline_x_rad > 0 raises the +x end of the X rail (gravity then pulls toward -x), and likewise
+    for y.  The direction is parametrised like the rod, so it is a unit vector for any pair of
+    angles; incline_x_rad = pi turns the table upside down (a hanging pendulum, used in tests).
+    """
+    for name, value in (("incline_x_rad", incline_x_rad), ("incline_y_rad", incline_y_rad)):
+        if not math.isfinite(value):
+            raise ValueError(f"inclination: {name} must be finite, got {value}")
+    cy = math.cos(incline_y_rad)
+    return (-g * math.sin(incline_x_rad) * cy, -g * math.sin(incline_y_rad), -g * math.cos(incline_x_rad) * cy)
+
+
+def _state(state8: Sequence[float]) -> list[float]:
+    s = [float(v) for v in np.asarray(state8, dtype=float).reshape(-1)]
+    if len(s) != 8:
+        raise ValueError(f"dynamics: expected a state of 8 values [x, y, theta, phi, rates], got {len(s)}")
+    if not all(math.isfinite(v) for v in s):
+        raise ValueError(f"dynamics: state must be finite, got {s}")
+    return s
+
+
+def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
+    v = np.asarray(value, dtype=float).reshape(-1)
+    if v.shape != (2,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"dynamics: {name} must be 2 finite numbers, got {value!r}")
+    return float(v[0]), float(v[1])
+
+
+def mass_matrix(params: RigParams, q: Sequence[float]) -> np.ndarray:
+    """M(q), symmetric positive definite for |phi| < 90 deg."""
+    m = LumpedMasses.of(params)
+    return mass_matrix_of(m, float(q[2]), float(q[3]))
+
+
+def mass_matrix_of(m: LumpedMasses, theta: float, phi: float) -> np.ndarray:
+    st, ct, sp, cp = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
+    k1, k2 = m.k1, m.k2
+    return np.array([[m.k0x, 0.0, k1 * ct * cp, -k1 * st * sp],
+                     [0.0, m.k0y, 0.0, k1 * cp],
+                     [k1 * ct * cp, 0.0, k2 * cp * cp, 0.0],
+                     [-k1 * st * sp, k1 * cp, 0.0, k2]])
+
+
+def bias_terms(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> np.ndarray:
+    """h(q, qd): Coriolis, centrifugal and gravity terms, so that M qdd + h = Q."""
+    s = _state(state8)
+    g = level_gravity(params) if gravity_xyz is None else tuple(float(v) for v in gravity_xyz)
+    p = rhs_terms(LumpedMasses.of(params), s, 0.0, 0.0, 0.0, 0.0, g)
+    return -np.array(p)
+
+
+def rhs_terms(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
+              gravity_xyz: Sequence[float]) -> tuple[float, float, float, float]:
+    """P = Q - h: the right-hand side of M qdd = P for generalised forces (qx, qy, qtheta, qphi)."""
+    gx, gy, gz = gravity_xyz
+    st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
+    td, pd = s[6], s[7]
+    k1, k2 = m.k1, m.k2
+    px = qx + m.k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd)
+    py = qy + m.k0y * gy + k1 * sp * pd * pd
+    pt = qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st)
+    pp = qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp)
+    return px, py, pt, pp
+
+
+def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
+                       gravity_xyz: Sequence[float]) -> tuple[float, float, float, float]:
+    """qdd for plain-float inputs: the theta and phi rows are eliminated, leaving a symmetric 2x2 in (xdd, ydd)."""
+    gx, gy, gz = gravity_xyz
+    st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
+    td, pd = s[6], s[7]
+    k0x, k0y, k1, k2 = m.k0x, m.k0y, m.k1, m.k2
+    px = qx + k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd)
+    py = qy + k0y * gy + k1 * sp * pd * pd
+    pt = qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st)
+    pp = qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp)
+    k1s = k1 * k1
+    stsp = st * sp
+    a = k0x * k2 - k1s * (ct * ct + stsp * stsp)
+    b = k1s * stsp * cp
+    d = k0y * k2 - k1s * cp * cp
+    r1 = k2 * px - k1 * ct * pt / cp + k1 * stsp * pp
+    r2 = k2 * py - k1 * cp * pp
+    det = a * d - b * b
+    xdd = (d * r1 - b * r2) / det
+    ydd = (a * r2 - b * r1) / det
+    tdd = (pt - k1 * ct * cp * xdd) / (k2 * cp * cp)
+    pdd = (pp + k1 * stsp * xdd - k1 * cp * ydd) / k2
+    return xdd, ydd, tdd, pdd
+
+
+def accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence[float],
+                  friction_xy: Sequence[float] = (0.0, 0.0), joint_torque_theta_phi: Sequence[float] = (0.0, 0.0),
+                  gravity_xyz: Sequence[float] | None = None) -> np.ndarray:
+    """qdd = [xdd, ydd, thetadd, phidd] for drive forces F, cart friction f (F - f acts on the carts) and
+    joint friction torques tau (acting as -tau on the angles, opposing their rates as eq. (13) has it)."""
+    s = _state(state8)
+    fx, fy = _pair("force_xy", force_xy)
+    rx, ry = _pair("friction_xy", friction_xy)
+    tt, tp = _pair("joint_torque_theta_phi", joint_torque_theta_phi)
+    if abs(math.cos(s[3])) < 1e-9:
+        raise ValueError(f"dynamics: phi = {s[3]} rad is the universal joint's singular pose (|phi| = 90 deg)")
+    g = level_gravity(params) if gravity_xyz is None else tuple(float(v) for v in gravity_xyz)
+    return np.array(free_accelerations(LumpedMasses.of(params), s, fx - rx, fy - ry, -tt, -tp, g))
+
+
+def energy(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> float:
+    """T + V in J (V = 0 with the carts at the origin and the rod horizontal)."""
+    s = _state(state8)
+    m = LumpedMasses.of(params)
+    gx, gy, gz = level_gravity(params) if gravity_xyz is None else tuple(float(v) for v in gravity_xyz)
+    x, y, th, ph, xd, yd, td, pd = s
+    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
+    ud_x = ct * cp * td - st * sp * pd
+    ud_y = cp * pd
+    kinetic = (0.5 * m.k0x * xd * xd + 0.5 * m.k0y * yd * yd + m.k1 * (xd * ud_x + yd * ud_y)
+               + 0.5 * m.k2 * (cp * cp * td * td + pd * pd))
+    potential = -m.k0x * gx * x - m.k0y * gy * y - m.k1 * (gx * st * cp + gy * sp + gz * ct * cp)
+    return kinetic + potential
+
+
+def head_jacobian(params: RigParams, q: Sequence[float]) -> np.ndarray:
+    """d(head position)/dq, 3x4: maps a force at the head to generalised forces (J^T F)."""
+    l1 = params.pendulum.head_length_m
+    st, ct, sp, cp = math.sin(q[2]), math.cos(q[2]), math.sin(q[3]), math.cos(q[3])
+    return np.array([[1.0, 0.0, l1 * ct * cp, -l1 * st * sp],
+                     [0.0, 1.0, 0.0, l1 * cp],
+                     [0.0, 0.0, -l1 * st * cp, -l1 * ct * sp]])
+
+
+def paper_printed_accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence[float],
+                                friction_xy: Sequence[float] = (0.0, 0.0),
+                                joint_torque_theta_phi: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """Eq. (1) exactly as printed (c0..c6 and the barred constants), kept for comparison only."""
+    s = _state(state8)
+    fx, fy = _pair("force_xy", force_xy)
+    rx, ry = _pair("friction_xy", friction_xy)
+    tau_t, tau_p = _pair("joint_torque_theta_phi", joint_torque_theta_phi)
+    ux, uy = fx - rx, fy - ry
+    k0x, k0y, k1, k2, g = params.k0("x"), params.k0("y"), params.k1, params.k2, params.gravity_m_s2
+    _, _, th, ph, _, _, td, pd = s
+    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
+    dx = k0x * k2 - k1 ** 2 * ct ** 2
+    dy = k0y * k2 - k1 ** 2 * cp ** 2
+
+    c0 = k2 * dy * cp
+    c1 = k1 ** 2 * k2 * cp ** 2 * sp * sp * st          # printed "sin(phi) sin(phi) sin(theta)"
+    c2 = (k1 * dy * ct * tau_t - k0y * k1 * k2 * cp * sp * st * tau_p
+          + k1 * k2 * dy * cp * (cp * st * (td ** 2 + pd ** 2) + 2 * td * pd * sp * ct)
+          + k0y * k1 * k2 * cp * sp ** 2 * st * (k1 * g * ct - k2 * td ** 2 * cp)
+          - k1 ** 3 * k2 * cp ** 2 * sp ** 2 * st * pd ** 2
+          - k1 * dy * cp * ct * (k1 * g * st + 2 * k2 * pd * td * sp))
+    c3 = 1.0 / (dx * dy * cp - k0y * k1 ** 2 * k2 * cp * sp ** 2 * st ** 2)
+    c4 = 1.0 / (k2 * cp)
+    c5 = k1 * g * st + 2 * k2 * pd * td * sp
+    c6 = k1 * ct
+
+    b0 = k2 * dx * ct
+    b1 = k1 ** 2 * k2 * ct ** 2 * st * sp
+    b2 = (k1 * dx * cp * tau_p - k0x * k1 * k2 * ct * st * sp * tau_t
+          + k1 * k2 * dx * ct * (ct * sp * (pd ** 2 + td ** 2) + 2 * pd * td * st * cp)
+          + k0x * k1 * k2 * ct * st ** 2 * sp * (k1 * g * cp - k2 * pd ** 2 * ct)
+          - k1 ** 3 * k2 * ct ** 2 * st ** 2 * sp * td ** 2
+          - k1 * dx * ct * cp * (k1 * g * sp + 2 * k2 * td * pd * st))
+    b3 = 1.0 / (dy * dx * ct - k0x * k1 ** 2 * k2 * ct * st ** 2 * sp ** 2)
+    b4 = 1.0 / (k2 * ct)
+    b5 = k1 * g * sp + 2 * k2 * td * pd * st
+    b6 = k1 * cp
+
+    xdd = c3 * c0 * ux - c3 * c1 * uy + c3 * c2
+    ydd = -b3 * b1 * ux + b3 * b0 * uy + b3 * b2
+    tdd = -c4 * c6 * c3 * c0 * ux + c4 * c6 * c3 * c1 * uy - c4 * c6 * c3 * c2 + c4 * c5 - c4 * tau_t
+    pdd = b4 * b6 * b3 * b1 * ux - b4 * b6 * b3 * b0 * uy - b4 * b6 * b3 * b2 + b4 * b5 - b4 * tau_p
+    return np.array([xdd, ydd, tdd, pdd])
+
+
+def held_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
+                       gravity_xyz: Sequence[float], held: Sequence[bool]) -> tuple[list[float], list[float]]:
+    """qdd with the coordinates flagged in `held` kept still (zero acceleration), and the generalised
+    forces lam that holding them takes: M qdd = P + lam, lam zero on the free coordinates.
+
+    Used for stiction, a joint stuck by its Coulomb friction and a rod resting on its stop.
+    """
+    gx, gy, gz = gravity_xyz
+    st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
+    td, pd = s[6], s[7]
+    k1, k2 = m.k1, m.k2
+    p = (qx + m.k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd),
+         qy + m.k0y * gy + k1 * sp * pd * pd,
+         qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st),
+         qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp))
+    mxt, mxp, myp = k1 * ct * cp, -k1 * st * sp, k1 * cp
+    mm = ((m.k0x, 0.0, mxt, mxp), (0.0, m.k0y, 0.0, myp), (mxt, 0.0, k2 * cp * cp, 0.0), (mxp, myp, 0.0, k2))
+    hx, hy, ht, hp = held
+    if ht and hp:  # rod locked to the carts (resting on a stop): the carts' block of M is diagonal
+        qdd = [0.0 if hx else p[0] / m.k0x, 0.0 if hy else p[1] / m.k0y, 0.0, 0.0]
+    else:
+        free = _FREE[(bool(hx), bool(hy), bool(ht), bool(hp))]
+        z = _solve_spd([[mm[i][j] for j in free] for i in free], [p[i] for i in free])
+        qdd = [0.0, 0.0, 0.0, 0.0]
+        for idx, i in enumerate(free):
+            qdd[i] = z[idx]
+    lam = [0.0, 0.0, 0.0, 0.0]
+    for i in range(4):
+        if held[i]:
+            row = mm[i]
+            lam[i] = row[0] * qdd[0] + row[1] * qdd[1] + row[2] * qdd[2] + row[3] * qdd[3] - p[i]
+    return qdd, lam
+
+
+_FREE = {(a, b, c, d): tuple(i for i, h in enumerate((a, b, c, d)) if not h)
+         for a in (False, True) for b in (False, True) for c in (False, True) for d in (False, True)}
+
+
+def _solve_spd(a: list[list[float]], b: list[float]) -> list[float]:
+    """Solve a small symmetric positive definite system (n <= 4) in closed form or by elimination."""
+    n = len(b)
+    if n == 0:
+        return []
+    if n == 1:
+        return [b[0] / a[0][0]]
+    if n == 2:
+        (a00, a01), (_, a11) = a
+        det = a00 * a11 - a01 * a01
+        return [(a11 * b[0] - a01 * b[1]) / det, (a00 * b[1] - a01 * b[0]) / det]
+    if n == 3:
+        (a00, a01, a02), (_, a11, a12), (_, _, a22) = a
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        b0, b1, b2 = b
+        return [(c00 * b0 + c01 * b1 + c02 * b2) / det, (c01 * b0 + c11 * b1 + c12 * b2) / det,
+                (c02 * b0 + c12 * b1 + c22 * b2) / det]
+    # Gaussian elimination without pivoting is safe for a symmetric positive definite matrix.
+    a = [row[:] + [b[i]] for i, row in enumerate(a)]
+    for k in range(n):
+        for r in range(k + 1, n):
+            factor = a[r][k] / a[k][k]
+            for c in range(k, n + 1):
+                a[r][c] -= factor * a[k][c]
+    z = [0.0] * n
+    for k in range(n - 1, -1, -1):
+        z[k] = (a[k][n] - sum(a[k][c] * z[c] for c in range(k + 1, n))) / a[k][k]
+    return z

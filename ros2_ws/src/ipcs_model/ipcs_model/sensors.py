@@ -1,0 +1,85 @@
+"""Encoder counts <-> SI: cart 1.25 um/count (pitch / counts per rev), angles 2 pi / 7200 rad/count.
+
+Counts are int32-style signed integers: the SI -> counts direction rounds to the nearest count
+(half away from zero) and wraps like a 32-bit hardware counter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .params import RigParams
+
+_INT32 = 1 << 32
+
+
+def wrap_int32(n: int) -> int:
+    """Two's-complement wrap of an integer into [-2^31, 2^31 - 1]."""
+    return ((int(n) + (1 << 31)) % _INT32) - (1 << 31)
+
+
+def cart_metres_per_count(params: RigParams) -> float:
+    hw = params.hardware
+    return hw.ball_screw_pitch_m / hw.cart_counts_per_rev
+
+
+def angle_rad_per_count(params: RigParams) -> float:
+    return 2.0 * math.pi / params.hardware.angle_counts_per_rev
+
+
+def resolutions(params: RigParams) -> tuple[float, float, float, float]:
+    """Metres or radians per count for (x, y, theta, phi)."""
+    c, a = cart_metres_per_count(params), angle_rad_per_count(params)
+    return c, c, a, a
+
+
+def quantise(value: float, per_count: float) -> int:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"sensors: cannot convert a non-finite value {value} to counts")
+    scaled = value / per_count
+    return wrap_int32(int(math.floor(abs(scaled) + 0.5)) * (1 if scaled >= 0 else -1))
+
+
+def _count(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ValueError(f"sensors: encoder counts must be integers, got {type(n).__name__} {n!r}")
+    n = int(n)
+    if not -(1 << 31) <= n < (1 << 31):
+        raise ValueError(f"sensors: encoder count {n} is outside the int32 range")
+    return n
+
+
+def cart_counts(params: RigParams, metres: float) -> int:
+    return quantise(metres, cart_metres_per_count(params))
+
+
+def cart_metres(params: RigParams, counts: int) -> float:
+    return _count(counts) * cart_metres_per_count(params)
+
+
+def angle_counts(params: RigParams, radians: float) -> int:
+    return quantise(radians, angle_rad_per_count(params))
+
+
+def angle_radians(params: RigParams, counts: int) -> float:
+    return _count(counts) * angle_rad_per_count(params)
+
+
+def counts_to_si(params: RigParams, counts4: Sequence[int]) -> np.ndarray:
+    """(x, y, theta, phi) counts -> [m, m, rad, rad]."""
+    counts = list(counts4)
+    if len(counts) != 4:
+        raise ValueError(f"sensors: expected 4 encoder counts (x, y, theta, phi), got {len(counts)}")
+    return np.array([_count(n) * r for n, r in zip(counts, resolutions(params))])
+
+
+def si_to_counts(params: RigParams, q4: Sequence[float]) -> tuple[int, int, int, int]:
+    """[m, m, rad, rad] -> the nearest (x, y, theta, phi) counts."""
+    q = list(np.asarray(q4, dtype=float).reshape(-1))
+    if len(q) != 4:
+        raise ValueError(f"sensors: expected 4 positions (x, y, theta, phi), got {len(q)}")
+    return tuple(quantise(v, r) for v, r in zip(q, resolutions(params)))

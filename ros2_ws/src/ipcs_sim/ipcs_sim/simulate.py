@@ -1,0 +1,113 @@
+"""Closed-loop runs without ROS: plant -> counts -> alpha-beta estimate -> controller -> volts -> DAC codes -> plant.
+
+The controller is any object with `step(t, estimated_state8, setpoint_xy) -> forces_xy (2,)`.  If after a
+step it has an attribute `last_info` (a mapping of names to numbers or small arrays), those are recorded
+per sample in `SimResult.info`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ipcs_model.actuator import code_to_volts, volts_to_code
+from ipcs_model.estimation import StateEstimator
+
+from .scenario import Scenario
+
+
+class Controller(Protocol):
+    def step(self, t: float, estimated_state8: np.ndarray, setpoint_xy: tuple[float, float]) -> Any: ...
+
+
+@dataclass
+class SimResult:
+    """One run, sample k at t[k]: the true state and the counts read at t[k], the estimate made from
+    them, the controller's forces (N), the DAC output (V, after rounding and saturation) and codes held
+    from t[k] to t[k+1]."""
+
+    scenario: Scenario
+    t: np.ndarray
+    true_state: np.ndarray
+    counts: np.ndarray
+    estimated_state: np.ndarray
+    forces: np.ndarray
+    volts: np.ndarray
+    codes: np.ndarray
+    info: dict[str, np.ndarray] = field(default_factory=dict)
+    final_state: np.ndarray | None = None
+
+
+def _forces(raw: Any, t: float) -> tuple[float, float]:
+    try:
+        f = np.asarray(raw, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"simulate: controller returned {raw!r} at t = {t:.3f} s, expected 2 forces") from None
+    if f.shape != (2,) or not np.all(np.isfinite(f)):
+        raise ValueError(f"simulate: controller returned {raw!r} at t = {t:.3f} s, expected 2 finite forces (N)")
+    return float(f[0]), float(f[1])
+
+
+def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: int = 0) -> SimResult:
+    """Run `controller` on the simulated rig of `scenario` for `seconds`; `seed` drives any sensor noise."""
+    if not (math.isfinite(seconds) and seconds > 0.0):
+        raise ValueError(f"simulate: seconds must be finite and > 0, got {seconds}")
+    if not callable(getattr(controller, "step", None)):
+        raise ValueError(f"simulate: controller {type(controller).__name__} has no step(t, state, setpoint) method")
+    params = scenario.params
+    dt = params.sample_time_s
+    n = int(round(seconds / dt))
+    plant = scenario.make_plant(seed)
+    counts = plant.reset(scenario.initial_state)
+    estimator = StateEstimator(params)
+    estimator.reset(counts)
+    gains = (params.cart["x"].servo_gain_n_per_v, params.cart["y"].servo_gain_n_per_v)
+
+    true_state, counts_out, estimate, forces, volts, codes = [], [], [], [], [], []
+    info: dict[str, list] = {}
+    events = list(scenario.events)
+    next_event = 0
+    volts_per_code = code_to_volts(params, 1)
+
+    for k in range(n):
+        t = k * dt
+        while next_event < len(events) and events[next_event].time_s <= t + 1e-9:
+            events[next_event].apply(plant)
+            next_event += 1
+        true_state.append(plant.state)
+        counts_out.append(counts)
+        state_hat = estimator.update(counts)
+        estimate.append(state_hat)
+        fx, fy = _forces(controller.step(t, state_hat, scenario.setpoint_at(t)), t)
+        code = (volts_to_code(params, fx / gains[0]), volts_to_code(params, fy / gains[1]))
+        forces.append((fx, fy))
+        volts.append((code[0] * volts_per_code, code[1] * volts_per_code))
+        codes.append(code)
+        extra = getattr(controller, "last_info", None)
+        if extra:
+            for key, value in extra.items():
+                info.setdefault(key, [None] * k).append(value)
+        for values in info.values():
+            if len(values) < k + 1:
+                values.append(None)
+        counts = plant.step(code)
+
+    return SimResult(scenario=scenario, t=np.arange(n) * dt, true_state=np.array(true_state).reshape(n, 8),
+                     counts=np.array(counts_out, dtype=np.int64).reshape(n, 4),
+                     estimated_state=np.array(estimate).reshape(n, 8), forces=np.array(forces).reshape(n, 2),
+                     volts=np.array(volts).reshape(n, 2), codes=np.array(codes, dtype=np.int64).reshape(n, 2),
+                     info={key: _as_array(values) for key, values in info.items()}, final_state=plant.state)
+
+
+def _as_array(values: list) -> np.ndarray:
+    """Per-sample values -> an array, NaN where the controller did not report the key."""
+    sample = next((v for v in values if v is not None), 0.0)
+    shape = np.shape(sample)
+    filler = np.full(shape, np.nan)
+    try:
+        return np.array([filler if v is None else v for v in values], dtype=float)
+    except (TypeError, ValueError):
+        return np.array(values, dtype=object)
