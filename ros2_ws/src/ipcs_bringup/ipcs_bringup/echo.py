@@ -101,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     args, ros_args = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
     if not args.list and not args.topic:
         return fail("echo", "a topic is required (or --list)")
+    if args.topic and not args.topic.startswith("/"):
+        args.topic = "/" + args.topic   # as ros2 topic resolves it for a node in the root namespace
     rclpy.init(args=["echo", *ros_args])
     node = rclpy.create_node("ipcs_echo", start_parameter_services=False)
     try:

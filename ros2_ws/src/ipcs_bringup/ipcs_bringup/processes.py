@@ -80,6 +80,17 @@ def remote_can_channel(port: int) -> str:
     return f"ws://127.0.0.1:{port}/"
 
 
+def signal_group(pgid: int, sig: int) -> bool:
+    """Signal a process group; False when no process is left in it."""
+    try:
+        os.killpg(pgid, sig)
+    except ProcessLookupError:
+        return False
+    except PermissionError:   # a reused id that is not ours: nothing of ours is left
+        return False
+    return True
+
+
 @dataclass
 class Child:
     name: str
@@ -95,17 +106,29 @@ class ProcessGroup:
     log_dir: Path | None = None
     children: list[Child] = field(default_factory=list)
 
-    def start(self, name: str, command: list[str], quiet: bool = True) -> Child:
+    def start(self, name: str, command: list[str], quiet: bool = True, pipe: bool = False) -> Child:
+        """Start `command` in a session of its own (a terminal's Ctrl-C reaches only us; we stop it).
+
+        Output (stdout and stderr together) goes to log_dir/NAME.log, or with pipe=True to
+        child.process.stdout (bytes) for the caller to read, else nowhere if quiet.
+        """
         log_path = None
         stdout = None
-        if self.log_dir is not None:
+        log_file = None
+        if pipe:
+            stdout = subprocess.PIPE
+        elif self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log_path = self.log_dir / f"{name}.log"
-            stdout = open(log_path, "w")
+            stdout = log_file = open(log_path, "w")
         elif quiet:
             stdout = subprocess.DEVNULL
-        process = subprocess.Popen(command, env=self.env, stdout=stdout, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True)
+        try:
+            process = subprocess.Popen(command, env=self.env, stdout=stdout, stderr=subprocess.STDOUT,
+                                       stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            if log_file is not None:
+                log_file.close()   # the child holds its own copy
         child = Child(name, process, log_path)
         self.children.append(child)
         return child
@@ -122,18 +145,22 @@ class ProcessGroup:
         return "\n".join(child.log_path.read_text(errors="replace").splitlines()[-lines:])
 
     def stop(self, child: Child, timeout: float = 5.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL, each to the child's whole process group."""
         process = child.process
+        was_running = process.poll() is None
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
             if process.poll() is not None:
                 break
-            try:
-                process.send_signal(sig)
-            except ProcessLookupError:
+            if not signal_group(process.pid, sig):
                 break
             try:
                 process.wait(wait)
             except subprocess.TimeoutExpired:
                 continue
+        if was_running:
+            # Anything the child started and left behind in its group goes too. (Only right after
+            # reaping the child: much later its id may belong to an unrelated process.)
+            signal_group(process.pid, signal.SIGKILL)
         return process.poll()
 
     def stop_all(self, timeout: float = 5.0) -> None:

@@ -1,0 +1,329 @@
+"""`record`: write topics to a rosbag2 (mcap or sqlite3) with the `rosbags` library.
+
+ros2bag is not on PyPI; this writes rosbag2 version 9 (metadata.yaml plus one .mcap or .db3 file, the
+message definitions and RIHS01 type hashes embedded), the format `ros2 bag` and rosbags' Reader read.
+Usage:
+  record -o BAG_DIR [--storage mcap|sqlite3] [--duration S] (--all-ipcs | TOPIC...) [--ros-args ...]
+
+Messages are taken serialized (CDR) and written as they are, stamped with the time they arrived.
+Each topic is subscribed once a publisher for it exists, with a QoS its publishers can serve
+(best effort if any of them offers only that); SIGINT or SIGTERM stops the recording, takes what
+has already arrived, and closes the bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+
+from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from ipcs_common import names
+
+PROGRAM = "record"
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+BAG_VERSION = 9
+# After the stop signal, take what is queued: until nothing arrived for DRAIN_QUIET_S, at most DRAIN_MAX_S
+# (a stream that goes on adds at most that much after the signal; at ~5 us per message the backlog
+# of a lagging recorder is taken in a fraction of it).
+DRAIN_QUIET_S = 0.02
+DRAIN_MAX_S = 0.25
+GRAPH_POLL_S = 0.2       # how often topics without a publisher are looked for again
+SUBSCRIPTION_DEPTH = 1000  # 2 s at 500 Hz: a slow disk or a busy CPU does not drop samples
+
+SUITE_TOPICS = {
+    names.STATE: "ipcs_msgs/msg/PendulumState",
+    names.RIG_TRUTH: "ipcs_msgs/msg/PendulumState",
+    names.JOINT_STATES: "sensor_msgs/msg/JointState",
+    names.COMMAND: "ipcs_msgs/msg/ActuatorCommand",
+    names.DAC: "ipcs_msgs/msg/ActuatorCommand",
+    names.CONTROLLER_STATUS: "ipcs_msgs/msg/ControllerStatus",
+    names.SETPOINT: "ipcs_msgs/msg/Setpoint",
+    names.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    names.CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
+SUITE_NAMESPACE = "/ipcs/"
+
+
+class RecordError(RuntimeError):
+    """A recording that cannot be made; the message names the cause."""
+
+
+# --- message types for rosbags -------------------------------------------------------------------
+
+def ament_prefixes() -> list[str]:
+    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+def find_msg_file(msgtype: str, prefixes: Sequence[str]) -> Path | None:
+    package, kind, name = msgtype.split("/")
+    for prefix in prefixes:
+        path = Path(prefix) / "share" / package / kind / f"{name}.msg"
+        if path.is_file():
+            return path
+    return None
+
+
+def _referenced(description) -> list[str]:
+    nodetype, rest = description
+    if nodetype == Nodetype.NAME:
+        return [rest]
+    if nodetype in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return _referenced(rest[0])
+    return []
+
+
+def ensure_type(store: Typestore, msgtype: str, prefixes: Sequence[str] | None = None) -> None:
+    """Register `msgtype` (pkg/msg/Name) and what it uses from installed .msg files, unless known."""
+    prefixes = ament_prefixes() if prefixes is None else prefixes
+    pending = [msgtype]
+    while pending:
+        name = pending.pop()
+        if name in store.fielddefs:
+            continue
+        path = find_msg_file(name, prefixes) if name.count("/") == 2 else None
+        if path is None:
+            raise RecordError(f"message type '{name}': no {name.split('/')[-1]}.msg installed "
+                              "(is the workspace sourced?)")
+        types = get_types_from_msg(path.read_text(), name)
+        store.register(types)
+        for _consts, fields in types.values():
+            pending.extend(dep for _field, description in fields for dep in _referenced(description))
+
+
+def ipcs_typestore(prefixes: Sequence[str] | None = None) -> Typestore:
+    """rosbags' ROS 2 Jazzy types plus the installed ipcs_msgs messages (to read and write suite bags)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for msgtype in sorted(set(SUITE_TOPICS.values())):
+        ensure_type(store, msgtype, prefixes)
+    return store
+
+
+# --- the bag ------------------------------------------------------------------------------------
+
+def bag_time(duration) -> QosTime:
+    """rclpy Duration -> bag QoS time; infinite as rmw writes it."""
+    nanoseconds = duration.nanoseconds
+    if nanoseconds >= 2**63 - 1 or nanoseconds < 0:
+        return QosTime(sec=2147483647, nsec=4294967295)
+    return QosTime(sec=nanoseconds // 1_000_000_000, nsec=nanoseconds % 1_000_000_000)
+
+
+def bag_qos(profile) -> Qos:
+    """An rclpy QoSProfile (e.g. a publisher's, from the graph) as rosbags' Qos."""
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)),
+               deadline=bag_time(profile.deadline), lifespan=bag_time(profile.lifespan),
+               liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=bag_time(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+class BagWriter:
+    """A rosbag2 being written: one connection per topic, CDR bytes in, counts kept."""
+
+    def __init__(self, path: Path, storage: str = "mcap", store: Typestore | None = None) -> None:
+        if storage not in STORAGES:
+            raise RecordError(f"storage '{storage}': must be one of {', '.join(STORAGES)}")
+        self.path = Path(path)
+        self.store = store or ipcs_typestore()
+        self.writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        try:
+            self.writer.open()
+        except WriterError as exc:
+            raise RecordError(str(exc)) from None
+        except OSError as exc:
+            raise RecordError(f"cannot create '{self.path}': {exc.strerror}") from None
+        self.connections = {}
+        self.counts: dict[str, int] = {}
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
+        ensure_type(self.store, msgtype)
+        self.connections[topic] = self.writer.add_connection(topic, msgtype, typestore=self.store,
+                                                             offered_qos_profiles=list(offered_qos))
+        self.counts[topic] = 0
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        self.writer.write(self.connections[topic], timestamp_ns, data)
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+# --- the node -----------------------------------------------------------------------------------
+
+class Recorder:
+    """Subscribes to topics as their publishers appear and writes every message to the bag."""
+
+    def __init__(self, node, bag: BagWriter, topics: Sequence[str], namespace: str | None = None) -> None:
+        self.node = node
+        self.bag = bag
+        self.pending = list(dict.fromkeys(topics))
+        self.namespace = namespace   # also record any other topic that appears under it
+        self.known = set(self.pending)
+        self.subscriptions = []
+        self.received = 0
+
+    def discover(self) -> None:
+        """Subscribe to each pending topic that now has a publisher."""
+        if not self.pending and self.namespace is None:
+            return
+        graph = dict(self.node.get_topic_names_and_types())
+        if self.namespace is not None:
+            new = sorted(t for t in graph if t.startswith(self.namespace) and t not in self.known)
+            self.pending.extend(new)
+            self.known.update(new)
+        for topic in list(self.pending):
+            types = graph.get(topic)
+            publishers = self.node.get_publishers_info_by_topic(topic) if types else []
+            if not publishers:
+                continue
+            self.pending.remove(topic)
+            try:
+                self.subscribe(topic, types[0], [info.qos_profile for info in publishers])
+            except RecordError as exc:
+                print(f"{PROGRAM}: warning: {exc}; not recorded", file=sys.stderr, flush=True)
+
+    def subscribe(self, topic: str, msgtype: str, offered) -> None:
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from .echo import message_class
+        try:
+            cls = message_class(msgtype)
+        except LookupError as exc:
+            raise RecordError(f"topic '{topic}': {exc}") from None
+        reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+        self.bag.add_topic(topic, msgtype, [bag_qos(p) for p in offered])
+
+        def on_message(data: bytes, topic=topic) -> None:
+            self.received += 1
+            self.bag.write(topic, time.time_ns(), data)
+
+        self.subscriptions.append(self.node.create_subscription(cls, topic, on_message, qos, raw=True))
+        print(f"{PROGRAM}: recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'})",
+              file=sys.stderr, flush=True)
+
+
+def default_bag_name() -> str:
+    return datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+
+def absolute(topic: str) -> str:
+    return topic if topic.startswith("/") else "/" + topic
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("topics", nargs="*", metavar="TOPIC")
+    parser.add_argument("-o", "--output", type=Path, help="bag directory to create (default rosbag2_DATE-TIME)")
+    parser.add_argument("-s", "--storage", choices=sorted(STORAGES), default="mcap")
+    parser.add_argument("--all-ipcs", action="store_true", help="record every topic of the suite: "
+                        + ", ".join(SUITE_TOPICS) + f", and any other under {SUITE_NAMESPACE}")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: until Ctrl-C)")
+    args, ros_args = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
+    before_ros_args = ros_args[:ros_args.index("--ros-args")] if "--ros-args" in ros_args else ros_args
+    unknown = [a for a in before_ros_args if a.startswith("-")]
+    if unknown:
+        return fail(f"unknown option '{unknown[0]}'")
+    topics = [absolute(t) for t in args.topics] + (list(SUITE_TOPICS) if args.all_ipcs else [])
+    if not topics:
+        return fail("no topics: name some or give --all-ipcs")
+    if args.duration < 0:
+        return fail(f"--duration {args.duration:g}: must be >= 0")
+    output = args.output or Path(default_bag_name())
+    if output.exists():
+        return fail(f"'{output}' exists already; a bag is never overwritten")
+    return record(output, args.storage, topics, ros_args, args.duration,
+                  SUITE_NAMESPACE if args.all_ipcs else None)
+
+
+def fail(message: str, code: int = 2) -> int:
+    print(f"{PROGRAM}: error: {message}", file=sys.stderr)
+    return code
+
+
+def record(output: Path, storage: str, topics: list[str], ros_args: list[str], duration: float,
+           namespace: str | None = None) -> int:
+    """Record until SIGINT/SIGTERM/SIGHUP or `duration` seconds (0: no limit); the exit code.
+
+    With `namespace`, topics that appear under it are recorded too."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from ipcs_common.runner import make_executor
+
+    stop = {"signal": None}
+
+    def request_stop(signum, _frame):
+        stop["signal"] = signum
+
+    handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, request_stop) for sig in handled}
+    try:
+        rclpy.init(args=[PROGRAM, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # RCLError: bad --ros-args
+        return fail(str(exc).splitlines()[0] if str(exc) else "invalid ROS arguments")
+    try:
+        bag = BagWriter(output, storage)
+    except RecordError as exc:
+        rclpy.try_shutdown()
+        return fail(str(exc))
+    node = rclpy.create_node("ipcs_recorder", start_parameter_services=False)
+    recorder = Recorder(node, bag, topics, namespace)
+    executor = make_executor("events")
+    executor.add_node(node)
+    code = 0
+    try:
+        start = next_discovery = time.monotonic()
+        while stop["signal"] is None:
+            now = time.monotonic()
+            if now >= next_discovery:
+                recorder.discover()
+                next_discovery = now + GRAPH_POLL_S
+            if duration and now - start >= duration:
+                break
+            executor.spin_once(timeout_sec=0.05)
+        # Take what had arrived before the stop, then close: the bag is complete up to the signal.
+        drain_end = time.monotonic() + DRAIN_MAX_S
+        quiet_since = time.monotonic()
+        while time.monotonic() < drain_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+            before = recorder.received
+            executor.spin_once(timeout_sec=0.01)
+            if recorder.received != before:
+                quiet_since = time.monotonic()
+    except (RecordError, WriterError, OSError) as exc:
+        print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        executor.shutdown(timeout_sec=0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        bag.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    total = sum(bag.counts.values())
+    print(f"{PROGRAM}: wrote {total} messages to {bag.path}: "
+          + (", ".join(f"{t} {n}" for t, n in bag.counts.items()) or "no topic had a publisher"),
+          file=sys.stderr, flush=True)
+    for topic in recorder.pending:
+        print(f"{PROGRAM}: warning: {topic}: no publisher appeared; not recorded", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,258 @@
+"""The suite run as plain data: which processes, with which parameter files and overrides.
+
+One description serves both ways of starting the suite: the launcher
+(`ros2 run ipcs_bringup launch`, subprocesses) and the ROS 2 launch file
+(`launch/ipcs_sim.launch.py`, launch_ros Node actions). Nothing here starts a
+process or imports rclpy.
+
+The run: a python-can-remote hub on loopback (the CAN "wire"), the simulated
+rig (the motion card plus plant), the driver and the controller. In lockstep
+mode the rig publishes /clock and the driver and controller use sim time.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+MODES = ("lockstep", "realtime")
+HUB_NAME = "can_hub"
+HUB_HOST = "127.0.0.1"
+HUB_READY_TEXT = "Server listening on"   # what the hub prints (stderr) once it accepts connections
+
+# name -> (package, executable), in start order: each consumer starts after what it talks to.
+NODES = {
+    "rig": ("ipcs_sim", "rig"),
+    "driver": ("ipcs_driver", "driver"),
+    "controller": ("ipcs_control", "controller"),
+}
+CAN_NODES = ("rig", "driver")            # the two ends of the CAN bus
+SIM_TIME_NODES = ("driver", "controller")  # follow the rig's /clock in lockstep
+
+ParamValue = bool | int | float | str
+
+
+class SuiteError(ValueError):
+    """Options that do not describe a runnable suite."""
+
+
+@dataclass(frozen=True)
+class HubSpec:
+    """python-can-remote's hub serving one virtual bus on loopback."""
+
+    channel: str
+    port: int
+    name: str = HUB_NAME
+    host: str = HUB_HOST
+    ready_text: str = HUB_READY_TEXT
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}/"
+
+    def command(self, python: str | None = None) -> list[str]:
+        return [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
+                "-H", self.host, "-p", str(self.port)]
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node: `ros2 run PACKAGE EXECUTABLE --ros-args --params-file F... -p K:=V...`."""
+
+    name: str
+    package: str
+    executable: str
+    params_files: tuple[str, ...] = ()
+    parameters: tuple[tuple[str, ParamValue], ...] = ()   # applied after the files, in this order
+    required: bool = True                                 # its exit ends the run
+
+    def ros_args(self) -> list[str]:
+        args = ["--ros-args"]
+        for path in self.params_files:
+            args += ["--params-file", path]
+        for key, value in self.parameters:
+            args += ["-p", f"{key}:={render_value(value)}"]
+        return args
+
+    def run_command(self) -> list[str]:
+        return ["ros2", "run", self.package, self.executable, *self.ros_args()]
+
+
+@dataclass(frozen=True)
+class Suite:
+    mode: str
+    hub: HubSpec
+    nodes: tuple[NodeSpec, ...]
+
+    def node(self, name: str) -> NodeSpec:
+        for node in self.nodes:
+            if node.name == name:
+                return node
+        raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class SuiteOptions:
+    mode: str = "lockstep"
+    can_port: int = 0                  # 0: any free port, picked when the suite is built
+    can_channel: str = "ipcs"          # the hub's virtual bus name
+    nodes: tuple[str, ...] = tuple(NODES)
+    # node -> parameter files used INSTEAD of the package's config/<executable>.yaml
+    params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    # node -> extra parameter overrides, applied last
+    overrides: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict)
+
+
+def render_value(value: ParamValue) -> str:
+    """A parameter value as `-p key:=VALUE` text that rcl parses back to the same type."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if "e" in text and "." not in text:   # YAML 1.1 reads 1e-05 as a string
+            mantissa, exponent = text.split("e")
+            text = f"{mantissa}.0e{exponent}"
+        return text
+    text = str(value)
+    # Plain unless YAML would read another type; rcl also reads y/n as booleans.
+    if not text.isprintable():
+        return double_quoted(text)
+    if text and text.lower() not in ("y", "n") and safe_load_or_none(text) == text:
+        return text
+    return "'" + text.replace("'", "''") + "'"
+
+
+def double_quoted(text: str) -> str:
+    """A YAML double-quoted scalar, non-printable characters escaped."""
+    escaped = []
+    for char in text:
+        if char in "\"\\":
+            escaped.append("\\" + char)
+        elif char.isprintable():
+            escaped.append(char)
+        else:
+            escaped.append(f"\\u{ord(char):04x}" if ord(char) <= 0xFFFF else f"\\U{ord(char):08x}")
+    return '"' + "".join(escaped) + '"'
+
+
+def safe_load_or_none(text: str):
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return None
+
+
+def parse_value(text: str) -> ParamValue:
+    """`key:=text` as rcl reads it: YAML scalars (true, 3, 0.5), anything else a string."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    return text
+
+
+def package_config(package: str, executable: str, prefixes: Sequence[str] | None = None) -> str | None:
+    """The package's installed default parameter file share/<package>/config/<executable>.yaml, if any."""
+    if prefixes is None:
+        prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for prefix in prefixes:
+        path = Path(prefix) / "share" / package / "config" / f"{executable}.yaml"
+        if path.is_file():
+            return str(path)
+    return None
+
+
+def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | None = None,
+                pick_port=None) -> Suite:
+    """The description of one run. `pick_port()` chooses the hub port when options.can_port is 0."""
+    options = options or SuiteOptions()
+    if options.mode not in MODES:
+        raise SuiteError(f"mode '{options.mode}': must be one of {', '.join(MODES)}")
+    unknown = [name for name in (*options.nodes, *options.params_files, *options.overrides) if name not in NODES]
+    if unknown:
+        raise SuiteError(f"node '{unknown[0]}': unknown (known: {', '.join(NODES)})")
+    if not options.nodes:
+        raise SuiteError("no nodes to run")
+    if not options.can_channel:
+        raise SuiteError("can_channel: must not be empty")
+    port = options.can_port
+    if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
+        raise SuiteError(f"can_port: must be 0 (any free port) or 1..65535, got {port!r}")
+    if port == 0:
+        if pick_port is None:
+            from .processes import free_tcp_port
+            pick_port = free_tcp_port
+        port = pick_port()
+    hub = HubSpec(channel=options.can_channel, port=port)
+    lockstep = options.mode == "lockstep"
+    nodes = []
+    for name in NODES:       # fixed start order, whatever order the options list them in
+        if name not in options.nodes:
+            continue
+        package, executable = NODES[name]
+        if name in options.params_files:
+            files = tuple(str(f) for f in options.params_files[name])
+            missing = [f for f in files if not Path(f).is_file()]
+            if missing:
+                raise SuiteError(f"{name} parameter file '{missing[0]}': no such file")
+        else:
+            default = package_config(package, executable, prefixes)
+            files = (default,) if default else ()
+        parameters: dict[str, ParamValue] = {}
+        if name in CAN_NODES:
+            parameters["can_channel"] = hub.url
+        if name == "rig":
+            parameters["mode"] = options.mode
+        if lockstep and name in SIM_TIME_NODES:
+            parameters["use_sim_time"] = True
+        parameters.update(options.overrides.get(name, {}))
+        nodes.append(NodeSpec(name, package, executable, files, tuple(parameters.items())))
+    return Suite(mode=options.mode, hub=hub, nodes=tuple(nodes))
+
+
+# Launch arguments (name, default, description), shared by the launcher and the launch file.
+LAUNCH_ARGUMENTS = (
+    ("mode", "lockstep", "lockstep (the rig advances one sample per driver cycle, /clock) or realtime (500 Hz)"),
+    ("can_port", "0", "TCP port of the CAN hub on 127.0.0.1; 0 picks a free one"),
+    ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
+    ("nodes", ",".join(NODES), "comma-separated nodes to run, of: " + ", ".join(NODES)),
+    *((f"{name}_params_files", "", f"parameter files for the {name} (comma-separated), instead of the package's "
+       f"config/{NODES[name][1]}.yaml") for name in NODES),
+)
+# Besides these, NODE.PARAM:=VALUE overrides one parameter of one node (e.g. controller.strategy:=hinf).
+
+
+def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) -> SuiteOptions:
+    """SuiteOptions from launch-argument strings (`name:=value` on the command line).
+
+    strict=False ignores names that are neither arguments nor NODE.PARAM (a launch context holds
+    the configurations of every launch file included with this one)."""
+    known = {name for name, _, _ in LAUNCH_ARGUMENTS}
+    values = {name: default for name, default, _ in LAUNCH_ARGUMENTS}
+    overrides: dict[str, dict[str, ParamValue]] = {}
+    for key, text in arguments.items():
+        if key in known:
+            values[key] = text
+        elif "." in key and key.split(".", 1)[0] in NODES and key.split(".", 1)[1]:
+            node, param = key.split(".", 1)
+            overrides.setdefault(node, {})[param] = parse_value(text)
+        elif strict:
+            raise SuiteError(f"argument '{key}': unknown (known: {', '.join(sorted(known))}, or NODE.PARAM)")
+    try:
+        port = int(values["can_port"])
+    except ValueError:
+        raise SuiteError(f"can_port: must be an integer, got '{values['can_port']}'") from None
+    nodes = tuple(n.strip() for n in values["nodes"].split(",") if n.strip())
+    params_files = {name: tuple(f.strip() for f in values[f"{name}_params_files"].split(",") if f.strip())
+                    for name in NODES if values[f"{name}_params_files"].strip()}
+    return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"], nodes=nodes,
+                        params_files=params_files, overrides=overrides)

@@ -1,0 +1,195 @@
+"""`ros2 run ipcs_bringup record` against numbered 500 Hz publishers in another process.
+
+The bags are read back with rosbags' Reader: valid, closed (metadata written), every message there in
+order up to the stop signal, type hashes as rosidl generated them.
+"""
+
+import json
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+from ipcs_bringup.recorder import ipcs_typestore
+
+pytestmark = pytest.mark.integration
+
+INSTALL_SHARE = Path(__file__).resolve().parents[2] / "ros2_ws" / "install" / "ipcs_msgs" / "share" / "ipcs_msgs"
+
+# Publishes COUNT numbered messages per topic at RATE Hz, with the suite's QoS for each topic, once every
+# topic has a subscriber. Prints "sent N" after message MARK and a summary at the end.
+PUBLISHER = """
+import sys, time
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState
+from sensor_msgs.msg import JointState
+count, rate, mark, ntopics = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+rclpy.init()
+node = rclpy.create_node("numbered_publisher")
+reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+control = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+def state(i):
+    return PendulumState(sample_counter=i, x=i * 1e-4, theta=-i * 1e-5)
+
+def joints(i):
+    return JointState(name=["cart_x"], position=[float(i)])
+
+def command(i):
+    return ActuatorCommand(sequence=i, force_x=float(i))
+
+def status(i):
+    return ControllerStatus(compute_time_us=float(i), strategy="hybrid")
+
+topics = [("/ipcs/state", PendulumState, qos_profile_sensor_data, state),
+          ("/ipcs/command", ActuatorCommand, control, command),
+          ("/ipcs/controller/status", ControllerStatus, reliable, status),
+          ("/joint_states", JointState, qos_profile_sensor_data, joints),
+          ("/ipcs/rig/dac", ActuatorCommand, reliable, command)][:ntopics]   # under /ipcs/, not in names.py
+publishers = [(node.create_publisher(cls, topic, qos), make) for topic, cls, qos, make in topics]
+while not all(p.get_subscription_count() > 0 for p, _ in publishers):
+    time.sleep(0.01)
+time.sleep(0.3)   # let the subscriber's matching with every publisher settle
+start = time.monotonic()
+late = 0
+for i in range(count):
+    for publisher, make in publishers:
+        publisher.publish(make(i))
+    if i + 1 == mark:
+        print(f"sent {mark}", flush=True)
+    delay = start + (i + 1) / rate - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+    else:
+        late += 1
+print(f"sent {count} per topic in {time.monotonic() - start:.3f} s ({late} late)", flush=True)
+time.sleep(1.0)   # stay matched until the last samples are delivered
+"""
+
+
+def start_recorder(processes, bag: Path, *arguments):
+    return processes.start("recorder", ["ros2", "run", "ipcs_bringup", "record", "-o", str(bag), *arguments])
+
+
+def start_publisher(processes, count, rate, mark, ntopics):
+    return processes.start("publisher", [sys.executable, "-u", "-c", PUBLISHER, str(count), str(rate), str(mark),
+                                         str(ntopics)], pipe=True)
+
+
+def wait_for_line(process, prefix, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = process.stdout.readline().decode()
+        if line.startswith(prefix):
+            return line.strip()
+        if not line and process.poll() is not None:
+            break
+    raise AssertionError(f"publisher did not print '{prefix}...' within {timeout} s")
+
+
+def stop(process, timeout=10):
+    process.send_signal(signal.SIGINT)
+    return process.wait(timeout)
+
+
+def read_bag(bag: Path):
+    """{topic: [message, ...]} in bag order, and the reader's per-topic counts from the metadata."""
+    store = ipcs_typestore()
+    messages = {}
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        connections = {c.topic: c for c in reader.connections}
+        stamps = []
+        for connection, timestamp, data in reader.messages():
+            messages.setdefault(connection.topic, []).append(store.deserialize_cdr(data, connection.msgtype))
+            stamps.append(timestamp)
+    assert stamps == sorted(stamps)
+    return messages, counts, connections
+
+
+def rosidl_hash(name: str) -> str:
+    description = json.loads((INSTALL_SHARE / "msg" / f"{name}.json").read_text())
+    return next(h["hash_string"] for h in description["type_hashes"] if h["type_name"] == f"ipcs_msgs/msg/{name}")
+
+
+def test_sigint_mid_stream_closes_a_complete_mcap_bag(processes, tmp_path):
+    bag = tmp_path / "bag"
+    recorder = start_recorder(processes, bag, "/ipcs/state", "ipcs/command")
+    publisher = start_publisher(processes, count=1500, rate=500, mark=1000, ntopics=2)
+    wait_for_line(publisher.process, "sent 1000", 15)
+    code = stop(recorder.process)
+    log = processes.log_tail(recorder, 5)
+    assert code == 0, log
+    assert (bag / "metadata.yaml").exists(), "closed: metadata written"
+    messages, counts, connections = read_bag(bag)
+    counters = [m.sample_counter for m in messages["/ipcs/state"]]
+    received = len(counters)
+    print(f"recorded {received} of the 1500 states; SIGINT after the 1000th was sent")
+    assert counters == list(range(received)), "in order, no gaps"
+    assert 1000 <= received < 1500, "everything sent before the signal, nothing after the stop"
+    assert [m.x for m in messages["/ipcs/state"][:3]] == [0.0, 1e-4, 2e-4]
+    sequences = [m.sequence for m in messages["/ipcs/command"]]
+    assert sequences == list(range(len(sequences))) and len(sequences) >= 1000
+    assert counts == {"/ipcs/state": received, "/ipcs/command": len(sequences)}
+    assert connections["/ipcs/state"].digest == rosidl_hash("PendulumState")
+    assert "uint32 sample_counter" in connections["/ipcs/state"].msgdef.data
+    assert f"wrote {received + len(sequences)} messages" in log
+
+
+def test_all_ipcs_to_sqlite3_records_every_message_published(processes, tmp_path):
+    bag = tmp_path / "bag"
+    recorder = start_recorder(processes, bag, "--storage", "sqlite3", "--all-ipcs")
+    publisher = start_publisher(processes, count=600, rate=500, mark=600, ntopics=5)
+    wait_for_line(publisher.process, "sent 600 per topic", 15)
+    time.sleep(0.2)
+    assert stop(recorder.process) == 0, processes.log_tail(recorder)
+    messages, counts, connections = read_bag(bag)
+    assert counts == {"/ipcs/state": 600, "/ipcs/command": 600, "/ipcs/controller/status": 600,
+                      "/joint_states": 600, "/ipcs/rig/dac": 600}
+    assert [m.compute_time_us for m in messages["/ipcs/controller/status"]] == [float(i) for i in range(600)]
+    assert [m.position[0] for m in messages["/joint_states"]] == [float(i) for i in range(600)]
+    assert connections["/ipcs/command"].digest == rosidl_hash("ActuatorCommand")
+    database = sqlite3.connect(next(bag.glob("*.db3")))
+    assert database.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    assert database.execute("SELECT COUNT(*) FROM messages").fetchone() == (3000,)
+    database.close()
+
+
+def test_four_topics_at_500_hz_for_10_s_without_a_drop(processes, tmp_path):
+    bag = tmp_path / "bag"
+    recorder = start_recorder(processes, bag, "/ipcs/state", "/ipcs/command", "/ipcs/controller/status",
+                              "/joint_states")
+    publisher = start_publisher(processes, count=5000, rate=500, mark=5000, ntopics=4)
+    summary = wait_for_line(publisher.process, "sent 5000 per topic", 20)
+    time.sleep(0.2)
+    assert stop(recorder.process) == 0, processes.log_tail(recorder)
+    _, counts, _ = read_bag(bag)
+    print(f"publisher: {summary}; recorded: {counts}")
+    assert counts == {topic: 5000 for topic in ("/ipcs/state", "/ipcs/command", "/ipcs/controller/status",
+                                                "/joint_states")}
+
+
+@pytest.mark.parametrize("arguments, message", [
+    ([], "record: error: no topics: name some or give --all-ipcs"),
+    (["/ipcs/state", "--bogus"], "record: error: unknown option '--bogus'"),
+    (["/ipcs/state", "--duration", "-1"], "record: error: --duration -1: must be >= 0"),
+])
+def test_bad_arguments_give_one_line_and_exit_2(tmp_path, ros_env, arguments, message):
+    result = subprocess.run(["ros2", "run", "ipcs_bringup", "record", "-o", str(tmp_path / "bag"), *arguments],
+                            env=ros_env, capture_output=True, text=True, timeout=20)
+    assert (result.returncode, result.stderr.strip().splitlines()) == (2, [message])
+    assert not (tmp_path / "bag").exists()
+
+
+def test_an_existing_bag_is_never_overwritten(tmp_path, ros_env):
+    (tmp_path / "bag").mkdir()
+    result = subprocess.run(["ros2", "run", "ipcs_bringup", "record", "-o", str(tmp_path / "bag"), "/ipcs/state"],
+                            env=ros_env, capture_output=True, text=True, timeout=20)
+    assert (result.returncode, result.stderr.strip()) == (
+        2, f"record: error: '{tmp_path / 'bag'}' exists already; a bag is never overwritten")
