@@ -1,0 +1,356 @@
+"""The controller node: one ActuatorCommand for every PendulumState, from the hybrid controller.
+
+Event-driven: the state callback runs one step of ipcs_control's HybridController and publishes
+the answer at once (no control timer). The controller's time t is the state's header stamp, so
+a lockstep run (use_sim_time, the rig's /clock) and a real-time run behave alike.
+
+Arming: the laws run only after the controller is armed (service names.CONTROLLER_ARM, or
+`auto_arm` at the first state it may run on) and, with `require_driver_armed`, only on states the
+driver reports as ARMED: when the driver leaves ARMED the controller disarms (zero force, law
+OFF) so that its swing-up clock and integrators do not run on while nothing acts on the rig.
+Non-finite inputs give zero force and law FAULT. See docs/controller_node.md.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from ipcs_common import names, qos
+from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.runner import fail, run_node
+from ipcs_model.actuator import force_to_volts, volts_to_code
+from ipcs_model.params import RigParamsError, load_rig_params
+from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
+from ipcs_msgs.srv import SetStrategy
+
+from .design import DEFAULT_CONFIG
+from .strategies import STRATEGIES
+from .supervisor import HybridController
+
+PROGRAM = "controller"
+NODE_NAME = "controller"
+DIAGNOSTIC_NAME = "controller: hybrid control"
+LAW_NAMES = {ControllerStatus.LAW_OFF: "off", ControllerStatus.LAW_SWING_UP: "swing_up",
+             ControllerStatus.LAW_FEEDBACK_LINEARIZATION: "feedback_linearization",
+             ControllerStatus.LAW_HINF: "hinf", ControllerStatus.LAW_FAULT: "fault"}
+_U32 = 0xFFFFFFFF
+
+
+def config_leaves(tree: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """The controller configuration as (dotted name, value) pairs: its ROS parameter names."""
+    leaves = []
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            leaves += config_leaves(value, name + ".")
+        else:
+            leaves.append((name, value))
+    return leaves
+
+
+def nested(values: Mapping[str, Any]) -> dict:
+    """Dotted names back to the nested mapping that ipcs_control.design validates."""
+    tree: dict = {}
+    for name, value in values.items():
+        *parents, leaf = name.split(".")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+NODE_SPECS = [
+    ParamSpec("rig_params_file", "", "rig parameter YAML ('' = the paper's values)"),
+    ParamSpec("strategy", "hybrid", "compensation strategy at start", one_of(*STRATEGIES),
+              f"must be one of {', '.join(STRATEGIES)}"),
+    ParamSpec("auto_arm", True, "arm at the first state the controller may run on (see require_driver_armed)"),
+    ParamSpec("require_driver_armed", True, "run the laws only on states whose driver_state is ARMED"),
+    ParamSpec("status_decimation", 1, "publish the status every N control steps (and on every law change)",
+              lambda v: isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000,
+              "must be an integer >= 1"),
+    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
+              "must be in [0.05, 60] s"),
+]
+CONFIG_SPECS = [ParamSpec(name, default, "controller configuration (ipcs_control.design)")
+                for name, default in config_leaves(DEFAULT_CONFIG)]
+_TYPE_NAMES = {Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer",
+               Parameter.Type.DOUBLE: "a float", Parameter.Type.STRING: "a string"}
+
+
+def check_override_types(node: Node, specs: list[ParamSpec]) -> None:
+    """A clearer message than rclpy's for a value of another type, e.g. `30` for a float key."""
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    for spec in specs:
+        given = overrides.get(spec.name)
+        if given is None:
+            continue
+        expected = Parameter.Type.from_parameter_value(spec.default)
+        if given.type_ != expected:
+            got = _TYPE_NAMES.get(given.type_, given.type_.name.lower())
+            hint = f" (write {given.value}.0)" if given.type_ == Parameter.Type.INTEGER and \
+                expected == Parameter.Type.DOUBLE else ""
+            raise ParameterError(f"parameter '{spec.name}': expected {_TYPE_NAMES.get(expected, expected.name)}, "
+                                 f"got {got} {given.value!r}{hint}")
+
+
+def quantile(sorted_values: list[float], q: float) -> float:
+    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        specs = NODE_SPECS + CONFIG_SPECS
+        check_override_types(self, specs)
+        values = declare_parameters(self, specs)
+        try:
+            self.rig = load_rig_params(values["rig_params_file"] or None)
+        except RigParamsError as exc:
+            raise ParameterError(f"parameter 'rig_params_file': {exc}") from None
+        config = nested({spec.name: values[spec.name] for spec in CONFIG_SPECS})
+        started = time.perf_counter()
+        try:
+            self.controller = HybridController(self.rig, config, values["strategy"])
+        except ValueError as exc:   # ControllerConfigError, or a design that cannot be solved
+            raise ParameterError(str(exc).replace("controller config key '", "parameter '")) from None
+        self.design_time_s = time.perf_counter() - started
+        self.strategy = values["strategy"]
+        self.auto_arm = values["auto_arm"]
+        self.require_driver_armed = values["require_driver_armed"]
+        self.decimation = values["status_decimation"]
+        self.sample_time_s = self.rig.sample_time_s
+        self.setpoint = (0.0, 0.0)
+        self._setpoint_limit = 0.5 * self.rig.hardware.table_travel_m
+
+        self.running = False
+        self.arm_pending = self.auto_arm
+        self.driver_state = None
+        self.cycles = 0
+        self.sequence = 0
+        self.counts = {"nonfinite_inputs": 0, "sample_gaps": 0, "rejected_setpoints": 0, "arms": 0}
+        self._last_counter: int | None = None
+        self._laws = (ControllerStatus.LAW_OFF, ControllerStatus.LAW_OFF)
+        self._published_laws = None
+        self._compute_times: list[float] = []
+        self._callback_times: list[float] = []
+        self._cycles_at_diag = 0
+        self._diag_wall = time.monotonic()
+        self._nonfinite_logged = False
+
+        self._command = ActuatorCommand()
+        self._status = ControllerStatus()
+        self.command_pub = self.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
+        self.status_pub = self.create_publisher(ControllerStatus, names.CONTROLLER_STATUS, qos.RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
+        self.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
+        self.create_subscription(Setpoint, names.SETPOINT, self._on_setpoint, qos.RELIABLE)
+        self.create_service(SetStrategy, names.SET_STRATEGY, self._srv_set_strategy)
+        self.create_service(Trigger, names.CONTROLLER_ARM, self._srv_arm)
+        # Wall time: diagnostics must not stop when /clock does.
+        self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        gammas = ", ".join(f"{d.axis} {d.gamma:.3f}" for d in getattr(self.controller, "designs", ()))
+        self.get_logger().info(
+            f"ready: strategy {self.strategy}, H-inf design {self.design_time_s * 1e3:.0f} ms"
+            + (f" (gamma {gammas})" if gammas else "") + f", auto_arm {self.auto_arm}, "
+            f"require_driver_armed {self.require_driver_armed}")
+
+    # ------------------------------------------------------------------ the control step
+
+    def _on_state(self, msg: PendulumState) -> None:
+        entered = time.perf_counter()
+        stamp = msg.header.stamp
+        t = stamp.sec + stamp.nanosec * 1e-9
+        state = (msg.x, msg.y, msg.theta, msg.phi, msg.x_dot, msg.y_dot, msg.theta_dot, msg.phi_dot)
+        counter = msg.sample_counter
+        if self._last_counter is not None and counter != (self._last_counter + 1) & _U32:
+            self.counts["sample_gaps"] += 1
+        self._last_counter = counter
+        finite = all(map(math.isfinite, state))
+        if not finite:
+            self._on_nonfinite(counter)
+        elif self._nonfinite_logged:
+            self._nonfinite_logged = False
+
+        compute = 0.0
+        info = None
+        if self._may_run(t, msg.driver_state):
+            before = time.perf_counter()
+            fx, fy = self.controller.step(t, state, self.setpoint)
+            compute = time.perf_counter() - before
+            info = self.controller.last_info
+            laws = (int(info["law_x"]), int(info["law_y"]))
+            if not (math.isfinite(fx) and math.isfinite(fy)):   # never NaN out, whatever happened
+                fx = fy = 0.0
+                laws = (ControllerStatus.LAW_FAULT, ControllerStatus.LAW_FAULT)
+        else:
+            fx = fy = 0.0
+            laws = ((ControllerStatus.LAW_OFF,) if finite else (ControllerStatus.LAW_FAULT,)) * 2
+        self._laws = laws
+
+        cmd = self._command
+        cmd.header.stamp = stamp
+        self.sequence = (self.sequence + 1) & _U32
+        cmd.sequence = self.sequence
+        cmd.state_sample_counter = counter
+        rig = self.rig
+        vx, vy = force_to_volts(rig, "x", fx), force_to_volts(rig, "y", fy)
+        cmd.force_x, cmd.force_y = float(fx), float(fy)
+        cmd.volts_x, cmd.volts_y = vx, vy
+        cmd.dac_code_x, cmd.dac_code_y = volts_to_code(rig, vx), volts_to_code(rig, vy)
+        self.command_pub.publish(cmd)
+
+        self.cycles += 1
+        if self.cycles % self.decimation == 0 or laws != self._published_laws:
+            self._publish_status(stamp, laws, info, compute)
+        self._compute_times.append(compute)
+        self._callback_times.append(time.perf_counter() - entered)
+
+    def _may_run(self, t: float, driver_state: int) -> bool:
+        """Arming bookkeeping for this state; True when the laws run on it."""
+        self.driver_state = driver_state
+        if self.require_driver_armed and driver_state != PendulumState.DRIVER_ARMED:
+            if self.running:
+                self.controller.disarm()
+                self.running = False
+                self.arm_pending = self.arm_pending or self.auto_arm
+                self.get_logger().info(f"driver state {driver_state} (not ARMED): controller disarmed")
+            return False
+        if self.arm_pending:
+            self.controller.arm(t)
+            self.arm_pending = False
+            self.running = True
+            self.counts["arms"] += 1
+            self.get_logger().info(f"armed at t = {t:.3f} s")
+        return self.running
+
+    def _on_nonfinite(self, counter: int) -> None:
+        self.counts["nonfinite_inputs"] += 1
+        if not self._nonfinite_logged:
+            self._nonfinite_logged = True
+            self.get_logger().error(f"non-finite state at sample {counter}: zero force, law FAULT")
+
+    def _publish_status(self, stamp, laws, info, compute: float) -> None:
+        status = self._status
+        status.header.stamp = stamp
+        status.law_x, status.law_y = laws
+        status.strategy = self.strategy
+        if info is None:
+            status.friction_comp_x = status.friction_comp_y = status.dob_x = status.dob_y = 0.0
+            status.disturbance_x = status.disturbance_y = 0.0
+        else:
+            status.friction_comp_x, status.friction_comp_y = info["friction_comp_x"], info["friction_comp_y"]
+            status.dob_x, status.dob_y = info["dob_x"], info["dob_y"]
+            status.disturbance_x, status.disturbance_y = info["disturbance_x"], info["disturbance_y"]
+        status.compute_time_us = compute * 1e6
+        self.status_pub.publish(status)
+        self._published_laws = laws
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        target = (msg.x_d, msg.y_d)
+        limit = self._setpoint_limit
+        if not all(math.isfinite(v) and abs(v) <= limit for v in target):
+            self.counts["rejected_setpoints"] += 1
+            self.get_logger().warning(f"setpoint ({msg.x_d}, {msg.y_d}) m rejected: must be finite and within "
+                                      f"+-{limit:g} m (half the table travel)")
+            return
+        self.setpoint = (float(msg.x_d), float(msg.y_d))
+
+    # ------------------------------------------------------------------ services
+
+    def _srv_set_strategy(self, request, response):
+        try:
+            self.controller.set_strategy(request.strategy)
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        self.strategy = request.strategy
+        response.success = True
+        response.message = f"strategy {request.strategy}: {STRATEGIES[request.strategy].description}"
+        self.get_logger().info(response.message)
+        return response
+
+    def _srv_arm(self, _request, response):
+        self.arm_pending = True
+        waiting = self.require_driver_armed and self.driver_state != PendulumState.DRIVER_ARMED
+        response.success = True
+        response.message = "arms at the next state" + (" the driver reports as ARMED" if waiting else "")
+        return response
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        elapsed = max(now - self._diag_wall, 1e-9)
+        compute, self._compute_times = sorted(self._compute_times), []
+        callback, self._callback_times = sorted(self._callback_times), []
+        values: dict[str, Any] = {
+            "running": self.running, "arm_pending": self.arm_pending, "strategy": self.strategy,
+            "law_x": LAW_NAMES.get(self._laws[0], str(self._laws[0])),
+            "law_y": LAW_NAMES.get(self._laws[1], str(self._laws[1])),
+            "cycles": self.cycles, "rate_hz": round((self.cycles - self._cycles_at_diag) / elapsed, 1),
+            "setpoint_x_m": self.setpoint[0], "setpoint_y_m": self.setpoint[1],
+            "design_time_ms": round(self.design_time_s * 1e3, 1), **self.counts,
+        }
+        self._cycles_at_diag, self._diag_wall = self.cycles, now
+        for label, samples in (("compute_time", compute), ("callback_time", callback)):
+            if samples:
+                for q_label, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0)):
+                    values[f"{label}_{q_label}_us"] = round(quantile(samples, q) * 1e6, 1)
+        status = DiagnosticStatus()
+        status.name = DIAGNOSTIC_NAME
+        status.hardware_id = "ipcs_control"
+        if ControllerStatus.LAW_FAULT in self._laws:
+            status.level, status.message = DiagnosticStatus.ERROR, "FAULT (arm to restart)"
+        elif callback and quantile(callback, 0.99) > self.sample_time_s:
+            status.level, status.message = DiagnosticStatus.WARN, "p99 callback time above the sample time"
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f"running, {values['law_x']} / {values['law_y']}" if self.running else "disarmed"
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+
+
+def params_file_error(argv: list[str]) -> str | None:
+    """One line for a --params-file that cannot be read or is not YAML (rcl would add an [ERROR] log line)."""
+    for flag, path in zip(argv, argv[1:]):
+        if flag != "--params-file":
+            continue
+        try:
+            with open(path, encoding="utf-8") as handle:
+                yaml.safe_load(handle)
+        except OSError as exc:
+            return f"parameter file '{path}': cannot read: {exc.strerror}"
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            return f"parameter file '{path}': not valid YAML: {problem}{where}"
+    return None
+
+
+def main(argv=None) -> int:
+    args = sys.argv if argv is None else argv
+    error = params_file_error(args)
+    if error is not None:
+        return fail(PROGRAM, error)
+    return run_node(PROGRAM, ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
