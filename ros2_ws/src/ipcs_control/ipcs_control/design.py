@@ -1,0 +1,180 @@
+"""Controller configuration (a plain mapping, defaults = the paper) and the per-axis H-infinity design.
+
+`controller_config(mapping)` merges a partial mapping (for example parsed from YAML) over
+DEFAULT_CONFIG and validates it: an unknown key, a wrong type or a non-physical value raises
+ControllerConfigError (a ValueError) naming the key. `design_hinf(params, axis, config)` runs
+the loop-shaping design of Section 4.2 for one axis from the rig parameters.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ipcs_model.linear import linear_axis_model
+from ipcs_model.params import AXES, RigParams
+
+from . import lsdp
+
+DEFAULT_CONFIG: dict[str, Any] = {
+    "friction_compensation": {"zero_band_counts_per_sample": 1.0},
+    # velocity: "position_difference" (backward difference of the position estimate) or
+    # "rate_estimate" (the state's rate); see docs/control.md for why the default is the first.
+    "dob": {"cutoff_hz": 100.0, "velocity": "position_difference"},
+    "feedback_linearization": {"k_angle": {"x": 254.5, "y": 145.6},
+                               "k_rate": {"x": 32.02, "y": 24.3}},
+    "hinf": {"w1_gain": 2.4, "w1_zero_rad_s": 5.0, "w1_pole_rad_s": 12.0,
+             "w2_position": 30.0, "w2_angle": 90.0,
+             # "servo_gain": W1 on each axis is w1_gain * Ka_axis / Ka_x, the paper's one controller
+             # in volts for both axes; "none": the same W1 (in N) on both axes.
+             "w1_scaling": "servo_gain",
+             "gamma_factor": 1.0, "reduced_order": 4,
+             # The position reference moves to a new setpoint (or back from where the cart entered
+             # the H-inf region) at most this fast.
+             "setpoint_rate_m_s": 0.1},
+    "switching": {"hinf_enter_deg": 3.0, "hinf_exit_deg": 3.5, "fl_max_deg": 12.0, "fault_deg": 12.5},
+    "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
+                 "first_push": "away_from_head", "travel_margin_m": 0.01},
+}
+
+
+class ControllerConfigError(ValueError):
+    """A controller configuration that cannot be used."""
+
+
+def _number(key: str, value: Any, low: float = -math.inf, high: float = math.inf,
+            low_open: bool = True, integer: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+        kind = "an integer" if integer else "a number"
+        raise ControllerConfigError(f"controller config key '{key}': expected {kind}, got "
+                                    f"{type(value).__name__} {value!r}")
+    if not math.isfinite(value):
+        raise ControllerConfigError(f"controller config key '{key}': must be finite, got {value}")
+    if (value <= low if low_open else value < low) or value > high:
+        bound = f"> {low}" if low_open else f">= {low}"
+        limit = f" and <= {high}" if high < math.inf else ""
+        raise ControllerConfigError(f"controller config key '{key}': must be {bound}{limit}, got {value}")
+    return int(value) if integer else float(value)
+
+
+def _choice(key: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ControllerConfigError(f"controller config key '{key}': must be one of "
+                                    f"{', '.join(repr(a) for a in allowed)}, got {value!r}")
+    return value
+
+
+def _merge(key: str, defaults: Mapping[str, Any], given: Any) -> dict:
+    if not isinstance(given, Mapping):
+        raise ControllerConfigError(f"controller config key '{key or '<top level>'}': expected a mapping, "
+                                    f"got {type(given).__name__} {given!r}")
+    out = copy.deepcopy(dict(defaults))
+    for name, value in given.items():
+        child = f"{key}.{name}" if key else str(name)
+        if name not in defaults:
+            raise ControllerConfigError(f"controller config key '{child}': unknown key "
+                                        f"(expected one of {', '.join(defaults)})")
+        out[name] = _merge(child, defaults[name], value) if isinstance(defaults[name], Mapping) else value
+    return out
+
+
+def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
+    """The validated configuration: `mapping` (partial, may be None) over the defaults."""
+    c = _merge("", DEFAULT_CONFIG, {} if mapping is None else mapping)
+    _number("friction_compensation.zero_band_counts_per_sample",
+            c["friction_compensation"]["zero_band_counts_per_sample"], 0.0, low_open=False)
+    _number("dob.cutoff_hz", c["dob"]["cutoff_hz"], 0.0)
+    _choice("dob.velocity", c["dob"]["velocity"], ("position_difference", "rate_estimate"))
+    for gains in ("k_angle", "k_rate"):
+        for axis in AXES:
+            _number(f"feedback_linearization.{gains}.{axis}", c["feedback_linearization"][gains][axis], 0.0)
+    h = c["hinf"]
+    for name in ("w1_gain", "w1_zero_rad_s", "w1_pole_rad_s", "w2_position", "w2_angle"):
+        _number(f"hinf.{name}", h[name], 0.0)
+    _choice("hinf.w1_scaling", h["w1_scaling"], ("servo_gain", "none"))
+    _number("hinf.gamma_factor", h["gamma_factor"], 1.0, high=10.0, low_open=False)
+    _number("hinf.setpoint_rate_m_s", h["setpoint_rate_m_s"], 0.0)
+    _number("hinf.reduced_order", h["reduced_order"], 1, high=6, low_open=False, integer=True)
+    s = c["switching"]
+    for name in ("hinf_enter_deg", "hinf_exit_deg", "fl_max_deg", "fault_deg"):
+        _number(f"switching.{name}", s[name], 0.0, high=90.0)
+    if not s["hinf_enter_deg"] <= s["hinf_exit_deg"] < s["fl_max_deg"] <= s["fault_deg"]:
+        raise ControllerConfigError(
+            "controller config key 'switching': need hinf_enter_deg <= hinf_exit_deg < fl_max_deg <= fault_deg, "
+            f"got {s['hinf_enter_deg']}, {s['hinf_exit_deg']}, {s['fl_max_deg']}, {s['fault_deg']}")
+    w = c["swing_up"]
+    _number("swing_up.voltage_v", w["voltage_v"], 0.0)
+    _number("swing_up.reference_angle_deg", w["reference_angle_deg"], 0.0, high=89.0)
+    _number("swing_up.push_duration_s", w["push_duration_s"], 0.0)
+    _number("swing_up.timeout_s", w["timeout_s"], 0.0)
+    _number("swing_up.travel_margin_m", w["travel_margin_m"], 0.0, high=0.5, low_open=False)
+    _choice("swing_up.first_push", w["first_push"], ("away_from_head", "toward_head"))
+    return c
+
+
+def validate_against_rig(config: Mapping[str, Any], params: RigParams) -> None:
+    """Checks that need the rig: the DOB filter below Nyquist."""
+    nyquist = 0.5 * params.hardware.sample_rate_hz
+    if config["dob"]["cutoff_hz"] >= nyquist:
+        raise ControllerConfigError(f"controller config key 'dob.cutoff_hz': must be below the Nyquist "
+                                    f"frequency {nyquist} Hz, got {config['dob']['cutoff_hz']}")
+
+
+# ----------------------------------------------------------------------------
+# H-infinity design for one axis
+
+@dataclass(frozen=True)
+class HinfAxisDesign:
+    """K in ERROR form: F = K(s) [x_e, Theta_e], x_e = x_d - x, Theta_e = Theta_d - Theta, as eq. (19)."""
+
+    axis: str
+    loop: lsdp.LoopShapingDesign     # positive-feedback controller on the outputs, u = K_pos y
+    full: lsdp.StateSpace            # -K_pos, continuous, error form
+    reduced: lsdp.StateSpace         # balanced truncation of `full`
+    discrete: lsdp.StateSpace        # `reduced` by Tustin at the sample time
+    hankel_singular_values: np.ndarray
+    design_time_s: float
+
+    @property
+    def gamma_min(self) -> float:
+        return self.loop.gamma_min
+
+    @property
+    def gamma(self) -> float:
+        return self.loop.gamma
+
+
+def axis_plant(params: RigParams, axis: str) -> lsdp.StateSpace:
+    """Eq. (13): force -> [position m, angle rad]."""
+    m = linear_axis_model(params, axis)
+    return lsdp.StateSpace(m.A, m.B, m.C, np.zeros((2, 1)))
+
+
+def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp.StateSpace, lsdp.StateSpace]:
+    gain = hinf["w1_gain"]
+    if hinf["w1_scaling"] == "servo_gain":
+        gain *= params.cart[axis].servo_gain_n_per_v / params.cart["x"].servo_gain_n_per_v
+    w1 = lsdp.from_transfer_function([gain, gain * hinf["w1_zero_rad_s"]], [1.0, hinf["w1_pole_rad_s"]])
+    w2 = lsdp.static_gain(np.diag([hinf["w2_position"], hinf["w2_angle"]]))
+    return w1, w2
+
+
+def design_hinf(params: RigParams, axis: str, config: Mapping[str, Any] | None = None) -> HinfAxisDesign:
+    started = time.perf_counter()
+    hinf = (config or controller_config())["hinf"]
+    w1, w2 = weights(params, axis, hinf)
+    loop = lsdp.loop_shaping_design(axis_plant(params, axis), w1, w2, hinf["gamma_factor"])
+    full = lsdp.negate(loop.controller)
+    order = hinf["reduced_order"]
+    if order > full.order:
+        raise ControllerConfigError(f"controller config key 'hinf.reduced_order': the controller has only "
+                                    f"{full.order} states, got {order}")
+    reduced, hsv = lsdp.reduce_order(full, order)
+    discrete = lsdp.discretize(reduced, params.sample_time_s, "bilinear")
+    return HinfAxisDesign(axis, loop, full, reduced, discrete, hsv, time.perf_counter() - started)

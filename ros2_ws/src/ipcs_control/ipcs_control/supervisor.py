@@ -1,0 +1,274 @@
+"""The hybrid controller: per-axis law selection, compensation, and the step interface.
+
+Per axis the law follows that axis's angle Theta (theta for X, phi for Y):
+
+    OFF --arm--> SWING_UP       if |Theta| > fl_max  (hybrid strategies; H-inf only: FAULT)
+                 FEEDBACK_LIN.  if hinf_enter <= |Theta| <= fl_max
+                 HINF           if |Theta| < hinf_enter
+    SWING_UP -> FEEDBACK_LIN.   when |Theta| <= fl_max; FAULT after timeout_s
+    FEEDBACK_LIN. -> HINF       when |Theta| < hinf_enter (bumpless: the H-inf state is moved so
+                                that its force continues the FL force)
+    HINF -> FEEDBACK_LIN.       when |Theta| > hinf_exit (hysteresis band hinf_enter..hinf_exit)
+    any -> FAULT                when |Theta| > fault_deg outside the swing-up, or a non-finite
+                                input; a fault on one axis stops both and latches until arm()/reset()
+
+Without hybrid switching ("hinf_only") the H-inf law runs on every |Theta| up to fault_deg.
+Force = law + Tustin compensation (FL and H-inf) + DOB compensation (H-inf), saturated at the
+DAC's range. docs/control.md gives the reasons for each choice.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from ipcs_model.params import AXES, RigParams
+
+from .design import controller_config, design_hinf, validate_against_rig
+from .dob import DisturbanceObserver
+from .feedback_linearization import FeedbackLinearization
+from .friction_compensation import FrictionCompensator
+from .lsdp import DiscreteController
+from .strategies import Strategy, get_strategy
+from .swing_up import SwingUp
+
+
+class Law(IntEnum):
+    """Values as ipcs_msgs/ControllerStatus LAW_*."""
+
+    OFF = 0
+    SWING_UP = 1
+    FEEDBACK_LINEARIZATION = 2
+    HINF = 3
+    FAULT = 4
+
+
+@dataclass
+class StepRecord:
+    """What the last step did, per axis [x, y]; forces in N."""
+
+    law: tuple[Law, Law] = (Law.OFF, Law.OFF)
+    friction_comp: np.ndarray = field(default_factory=lambda: np.zeros(2))   # Tustin term added
+    dob: np.ndarray = field(default_factory=lambda: np.zeros(2))             # DOB term added
+    disturbance_estimate: np.ndarray = field(default_factory=lambda: np.zeros(2))  # DOB's d (always estimated)
+    hinf_force: np.ndarray = field(default_factory=lambda: np.zeros(2))      # H-inf law output (0 if inactive)
+    compute_time_s: float = 0.0
+
+
+class HybridController:
+    """step(t, state8, setpoint_xy) -> forces (2,) in N.
+
+    auto_arm: the first step arms the controller (convenient for simulation). A node that owns
+    arming passes False and calls arm(t); until then every step outputs zero (law OFF).
+    """
+
+    def __init__(self, params: RigParams, config: Mapping[str, Any] | None = None, strategy: str = "hybrid",
+                 auto_arm: bool = True) -> None:
+        self.params = params
+        self.config = cfg = controller_config(config)
+        validate_against_rig(cfg, params)
+        self.auto_arm = auto_arm
+        started = time.perf_counter()
+        self.designs = tuple(design_hinf(params, axis, cfg) for axis in AXES)
+        self.design_time_s = time.perf_counter() - started
+        self.hinf = tuple(DiscreteController(d.discrete) for d in self.designs)
+        fl = cfg["feedback_linearization"]
+        self.feedback_linearization = FeedbackLinearization(
+            params, [fl["k_angle"][a] for a in AXES], [fl["k_rate"][a] for a in AXES])
+        su = cfg["swing_up"]
+        self.swing_up = SwingUp(params, su["voltage_v"], su["reference_angle_deg"], su["push_duration_s"],
+                                su["first_push"], su["travel_margin_m"])
+        self.dobs = tuple(DisturbanceObserver(params.cart[a].servo_gain_n_per_v, params.k0(a),
+                                              params.nominal_viscous(a), cfg["dob"]["cutoff_hz"],
+                                              params.sample_time_s) for a in AXES)
+        self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
+        self._sample_rate = params.hardware.sample_rate_hz
+        self.force_limit = tuple(params.hardware.dac_range_v * params.cart[a].servo_gain_n_per_v for a in AXES)
+        sw = cfg["switching"]
+        self._enter, self._exit = math.radians(sw["hinf_enter_deg"]), math.radians(sw["hinf_exit_deg"])
+        self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
+        self._timeout = su["timeout_s"]
+        self._reference_rate = cfg["hinf"]["setpoint_rate_m_s"]
+        self.set_strategy(strategy)
+        self.reset()
+
+    # ------------------------------------------------------------------ commands
+    def set_strategy(self, name: str) -> None:
+        """Switch the strategy by name; safe between any two steps (the next step applies it)."""
+        chosen: Strategy = get_strategy(name)
+        band = self.config["friction_compensation"]["zero_band_counts_per_sample"]
+        self._tustin = (None if chosen.tustin is None else
+                        tuple(FrictionCompensator(self.params, a, chosen.tustin, band) for a in AXES))
+        self.strategy = chosen
+
+    def reset(self) -> None:
+        """Disarm and forget all controller state."""
+        self.armed = False
+        self.t_arm = 0.0
+        self.laws = [Law.OFF, Law.OFF]
+        self._fresh = True
+        self._entering = [False, False]
+        self._reference = [0.0, 0.0]
+        self._t_last = None
+        self._position_before = [None, None]
+        for k in self.hinf:
+            k.reset()
+        for d in self.dobs:
+            d.reset()
+        self.swing_up.restart()
+        self.last = StepRecord()
+
+    def arm(self, t: float) -> None:
+        """Start, or restart after a fault: laws are chosen afresh and the swing-up clock starts at t."""
+        self.reset()
+        self.armed = True
+        self.t_arm = float(t)
+
+    def disarm(self) -> None:
+        self.armed = False
+        self.laws = [Law.OFF, Law.OFF]
+
+    @property
+    def last_info(self) -> dict[str, float]:
+        """The last step as flat numbers (ipcs_sim.simulate records this per sample)."""
+        r = self.last
+        return {"law_x": float(r.law[0]), "law_y": float(r.law[1]),
+                "friction_comp_x": float(r.friction_comp[0]), "friction_comp_y": float(r.friction_comp[1]),
+                "dob_x": float(r.dob[0]), "dob_y": float(r.dob[1]),
+                "disturbance_x": float(r.disturbance_estimate[0]), "disturbance_y": float(r.disturbance_estimate[1]),
+                "hinf_force_x": float(r.hinf_force[0]), "hinf_force_y": float(r.hinf_force[1]),
+                "compute_time_s": r.compute_time_s}
+
+    # ------------------------------------------------------------------ the step
+    def step(self, t: float, state8: Sequence[float], setpoint_xy: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+        started = time.perf_counter()
+        s = [float(v) for v in state8]
+        if len(s) != 8:
+            raise ValueError(f"controller: expected a state of 8 values [x, y, theta, phi, rates], got {len(s)}")
+        setpoint = [float(v) for v in setpoint_xy]
+        if len(setpoint) != 2:
+            raise ValueError(f"controller: expected a setpoint (x_d, y_d), got {len(setpoint)} values")
+        if not self.armed and self.auto_arm:
+            self.arm(t)
+        if not self.armed:
+            return self._idle(Law.OFF, started)
+        if not all(math.isfinite(v) for v in s + setpoint):
+            self.laws = [Law.FAULT, Law.FAULT]
+        else:
+            self._select_laws(t, s)
+        laws = self.laws
+        if laws[0] == Law.FAULT:
+            return self._idle(Law.FAULT, started)
+        dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+        self._t_last = t
+
+        dob_out = (self.dobs[0].compensation(), self.dobs[1].compensation())
+        use_dob = self.strategy.dob
+        entering = self._entering
+        law_force = [0.0, 0.0]
+        hinf_force = [0.0, 0.0]
+        errors = [None, None]
+        for i in (0, 1):
+            law = laws[i]
+            if law == Law.HINF:
+                errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i])
+                if not entering[i]:
+                    law_force[i] = hinf_force[i] = self.hinf[i].output(errors[i])
+            elif law == Law.SWING_UP:
+                law_force[i] = self.swing_up.force(i, s[2 + i], t - self.t_arm, s[i], s[4 + i])
+        fl = (laws[0] == Law.FEEDBACK_LINEARIZATION or entering[0],
+              laws[1] == Law.FEEDBACK_LINEARIZATION or entering[1])
+        if fl[0] or fl[1]:
+            law_force = list(self.feedback_linearization.forces(s, fl, (law_force[0], law_force[1])))
+            for i in (0, 1):
+                if entering[i]:
+                    # Bumpless: the H-inf output (with the DOB term it brings in) continues this step's FL force.
+                    if use_dob:
+                        law_force[i] -= dob_out[i]
+                    self.hinf[i].match_output(errors[i], law_force[i])
+                    hinf_force[i] = law_force[i]
+        for i in (0, 1):
+            if laws[i] == Law.HINF:
+                self.hinf[i].advance(errors[i])
+
+        forces = [0.0, 0.0]
+        tustin = [0.0, 0.0]
+        dob_applied = [0.0, 0.0]
+        for i in (0, 1):
+            velocity = s[4 + i]
+            if self._tustin is not None and laws[i] != Law.SWING_UP:
+                tustin[i] = self._tustin[i](velocity)
+            if use_dob and laws[i] == Law.HINF:
+                dob_applied[i] = dob_out[i]
+            limit = self.force_limit[i]
+            total = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i]))
+            forces[i] = total
+            if self._dob_from_position:
+                before = self._position_before[i]
+                velocity = 0.0 if before is None else (s[i] - before) * self._sample_rate
+                self._position_before[i] = s[i]
+            # The DOB's nominal plant is driven by everything but the Tustin term (docs/control.md).
+            self.dobs[i].update(total - tustin[i], velocity)
+        self.last = StepRecord((laws[0], laws[1]), np.array(tustin), np.array(dob_applied),
+                               np.array((-dob_out[0], -dob_out[1])), np.array(hinf_force),
+                               time.perf_counter() - started)
+        return np.array(forces)
+
+    def _idle(self, law: Law, started: float) -> np.ndarray:
+        self.laws = [law, law]
+        self.last = StepRecord((law, law), compute_time_s=time.perf_counter() - started)
+        return np.zeros(2)
+
+    def _reference_for(self, i: int, position: float, setpoint: float, dt: float) -> float:
+        """The H-inf position reference: it starts where the cart enters the H-inf region and
+        moves to the setpoint at most at setpoint_rate_m_s, so a position step is not a force step."""
+        r = position if self._entering[i] else self._reference[i]
+        step = self._reference_rate * dt
+        r = min(setpoint, r + step) if setpoint > r else max(setpoint, r - step)
+        self._reference[i] = r
+        return r
+
+    def _select_laws(self, t: float, s: list[float]) -> None:
+        hybrid = self.strategy.hybrid
+        entering = [False, False]
+        for i in (0, 1):
+            angle = abs(s[2 + i])
+            law = self.laws[i]
+            if self._fresh:
+                if not hybrid:
+                    law = Law.FAULT if angle > self._fault else Law.HINF
+                elif angle > self._fl_max:
+                    law = Law.SWING_UP
+                elif angle >= self._enter:
+                    law = Law.FEEDBACK_LINEARIZATION
+                else:
+                    law = Law.HINF   # from rest: the H-inf state starts at zero
+            elif law == Law.SWING_UP:
+                if not hybrid:
+                    law = Law.FEEDBACK_LINEARIZATION   # leaves at once below (H-inf or FAULT)
+                elif angle <= self._fl_max:
+                    law = Law.FEEDBACK_LINEARIZATION
+                elif t - self.t_arm > self._timeout:
+                    law = Law.FAULT
+            if law == Law.FEEDBACK_LINEARIZATION:
+                if angle > self._fault:
+                    law = Law.FAULT
+                elif angle < self._enter or not hybrid:
+                    law = Law.HINF
+                    entering[i] = True
+            elif law == Law.HINF and not entering[i]:
+                if angle > self._fault:
+                    law = Law.FAULT
+                elif hybrid and angle > self._exit:
+                    law = Law.FEEDBACK_LINEARIZATION
+            self.laws[i] = law
+        self._fresh = False
+        self._entering = entering
+        if Law.FAULT in self.laws:
+            self.laws = [Law.FAULT, Law.FAULT]

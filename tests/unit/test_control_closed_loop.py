@@ -1,0 +1,69 @@
+"""Done-when of issue 4: on the simulated rig with the paper's friction, the hybrid controller swings
+the pendulum up from the 18 deg rest and balances it for 60 s; and every Table VI strategy balances.
+
+The swing-up of eq. (21) needs about 0.33 m of table (docs/control.md), so the cart starts at the
+end of the table on the side the rod leans to, as it would on the 320 mm rig.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ipcs_control.strategies import STRATEGIES
+from ipcs_control.supervisor import HybridController, Law
+from ipcs_model.params import load_rig_params
+
+simulate_module = pytest.importorskip("ipcs_sim.simulate")
+from ipcs_sim.scenario import Scenario  # noqa: E402
+
+P = load_rig_params()
+HALF_TABLE = 0.5 * P.hardware.table_travel_m
+START = 0.15   # 1 cm from the table's end
+
+
+def run(initial, seconds, strategy="hybrid"):
+    controller = HybridController(P, strategy=strategy)
+    result = simulate_module.simulate(controller, Scenario(params=P, initial_state=tuple(initial)), seconds)
+    return controller, result
+
+
+def rest_on_the_stop(lean):
+    return [math.copysign(START, lean[0]) if lean[0] else 0.0, math.copysign(START, lean[1]) if lean[1] else 0.0,
+            math.radians(lean[0]), math.radians(lean[1]), 0.0, 0.0, 0.0, 0.0]
+
+
+def test_swing_up_on_x_reaches_hinf_quickly():
+    controller, r = run(rest_on_the_stop((18.0, 0.0)), 4.0)
+    assert r.info["law_x"][0] == Law.SWING_UP
+    assert np.all(r.info["law_x"][r.t >= 2.0] == Law.HINF)
+    assert np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
+    assert abs(math.degrees(r.true_state[-1, 2])) < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lean", [(18.0, 0.0), (0.0, 18.0), (18.0, 18.0), (-18.0, 0.0)],
+                         ids=["x", "y", "both", "x-negative"])
+def test_swing_up_from_rest_and_balance_for_60_s(lean):
+    controller, r = run(rest_on_the_stop(lean), 62.0)
+    laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
+    swung = [i for i in (0, 1) if lean[i]]
+    for i in swung:
+        assert laws[0, i] == Law.SWING_UP
+    assert not np.any(laws == Law.FAULT)
+    assert np.max(np.abs(r.true_state[:, :2])) < HALF_TABLE - 0.004     # never on the table's end stops
+    balanced = r.t >= 2.0
+    assert np.all(laws[balanced] == Law.HINF)                           # 60 s in the H-inf region
+    assert np.max(np.abs(np.degrees(r.true_state[balanced][:, 2:4]))) < 3.0
+    late = r.t >= 12.0
+    assert np.max(np.abs(np.degrees(r.true_state[late][:, 2:4]))) < 0.5
+    assert np.max(np.abs(r.true_state[late][:, :2])) < 0.02              # back at the setpoint (0, 0)
+
+
+@pytest.mark.parametrize("strategy", sorted(STRATEGIES))
+def test_every_strategy_balances_from_two_degrees(strategy):
+    controller, r = run([0.0, 0.0, math.radians(2.0), math.radians(-1.5), 0, 0, 0, 0], 3.0, strategy)
+    assert controller.last.law == (Law.HINF, Law.HINF)
+    late = r.t >= 1.5
+    assert np.max(np.abs(np.degrees(r.true_state[late][:, 2:4]))) < 1.0
+    assert np.max(np.abs(r.true_state[:, :2])) < 0.1
