@@ -9,6 +9,7 @@ SETPOINT = "/ipcs/setpoint"                # ipcs_msgs/Setpoint
 DIAGNOSTICS = "/diagnostics"               # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                           # rosgraph_msgs/Clock, lockstep simulation only
 RIG_TRUTH = "/ipcs/rig/true_state"         # ipcs_msgs/PendulumState, simulated rig only
+RIG_DAC = "/ipcs/rig/dac"                  # ipcs_msgs/ActuatorCommand: the card's DAC output at every change
 
 ARM = "/ipcs/driver/arm"                   # std_srvs/Trigger
 DISARM = "/ipcs/driver/disarm"             # std_srvs/Trigger

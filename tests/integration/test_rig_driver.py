@@ -1,0 +1,569 @@
+"""The driver against the simulated rig: separate processes, real DDS, a real python-can bus (issue 3, section 5).
+
+Each test starts a python-can-remote hub, the rig node and the driver node; the test process is
+the controller (it publishes ActuatorCommand itself) and records what it needs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from ipcs_bringup.processes import (
+    DomainLease,
+    ProcessGroup,
+    can_hub_command,
+    free_tcp_port,
+    remote_can_channel,
+    ros_environment,
+    wait_for_port,
+)
+from ipcs_common import names, qos
+from ipcs_model.actuator import force_to_code
+from ipcs_model.estimation import StateEstimator
+from ipcs_model.params import load_rig_params
+from ipcs_model.sensors import quantise, resolutions
+from ipcs_msgs.msg import ActuatorCommand, PendulumState
+from ipcs_msgs.srv import ApplyDisturbance
+from ipcs_sim.plant import RigPlant
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover
+    EventsExecutor = None
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[2]
+RIG_YAML = ROOT / "ros2_ws" / "src" / "ipcs_sim" / "config" / "rig.yaml"
+DRIVER_YAML = ROOT / "ros2_ws" / "src" / "ipcs_driver" / "config" / "driver.yaml"
+RIG_DAC = "/ipcs/rig/dac"
+RIG_STATUS = "ipcs_rig: simulated card and plant"
+DRIVER_STATUS = "ipcs_driver: card and safety"
+STOP = math.radians(18.0)
+
+
+def _fifo_allowed() -> bool:
+    return shutil.which("chrt") is not None and subprocess.run(["chrt", "-f", "1", "true"],
+                                                               capture_output=True).returncode == 0
+
+
+FIFO_ALLOWED = _fifo_allowed()
+
+
+def installed(package: str, name: str) -> str:
+    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
+        path = Path(prefix) / "lib" / package / name
+        if path.exists():
+            return str(path)
+    raise FileNotFoundError(f"{package}/{name} is not installed")
+
+
+def ros_args(params: dict, params_file: Path | None) -> list[str]:
+    args = ["--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
+    for key, value in params.items():
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
+        else:
+            text = str(value)
+        args += ["-p", f"{key}:={text}"]
+    return args
+
+
+class Bench:
+    """The hub, the rig and the driver in one ProcessGroup."""
+
+    def __init__(self, processes, rig: dict | None = None, driver: dict | None = None, start_driver: bool = True):
+        self.processes = processes
+        self.port = free_tcp_port()
+        self.channel = remote_can_channel(self.port)
+        hub = can_hub_command(self.port, "rigtest")
+        # The hub relays every frame; under load give it the priority the rig and driver threads get.
+        self.hub = processes.start("can_hub", (["chrt", "-f", "10"] if FIFO_ALLOWED else []) + hub)
+        wait_for_port(self.port)
+        self.rig = processes.start("rig", [installed("ipcs_sim", "rig"),
+                                           *ros_args({"can_channel": self.channel, **(rig or {})}, RIG_YAML)])
+        self.driver = None
+        if start_driver:
+            self.start_driver(driver)
+
+    def start_driver(self, driver: dict | None = None):
+        self.driver = self.processes.start("driver", [installed("ipcs_driver", "driver"), *ros_args(
+            {"can_channel": self.channel, **(driver or {})}, DRIVER_YAML)])
+        return self.driver
+
+    def check_alive(self) -> None:
+        for child in self.processes.children:
+            code = child.process.poll()
+            if code is not None:
+                raise AssertionError(f"{child.name} exited with {code}:\n{self.processes.log_tail(child)}")
+
+
+class Probe:
+    """The test's ROS node. `answer(state_msg) -> (fx, fy) | None` makes it a controller."""
+
+    def __init__(self, name: str = "rig_test_probe", answer=None, truth: bool = True, driver_dac: bool = False,
+                 domain_id: int | None = None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.lock = threading.Lock()
+        self.states: list[PendulumState] = []
+        self.state_times: list[float] = []
+        self.truth: list[PendulumState] = []
+        self.rig_dac: list[tuple[float, ActuatorCommand]] = []   # (time.time() at receipt, msg)
+        self.driver_dac: list[ActuatorCommand] = []
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        self.answer = answer
+        self.sequence = 0
+        self.last_command_wall: float | None = None   # time.time() of the latest command published
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
+        deep_sensor = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                                 reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+        self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
+        self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep_sensor)
+        if truth:
+            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_sensor)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(ActuatorCommand, RIG_DAC, self._on_rig_dac, latched)
+        if driver_dac:
+            self.node.create_subscription(ActuatorCommand, names.DAC, self._on_driver_dac, deep_sensor)
+        self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
+        self.executor = EventsExecutor(context=self.context) if EventsExecutor is not None \
+            else SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        if FIFO_ALLOWED:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))   # answers on time under load
+        while self._running and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # shutting down
+                if self._running:
+                    raise
+
+    def _on_state(self, msg: PendulumState) -> None:
+        if self.answer is not None:
+            forces = self.answer(msg)
+            if forces is not None:
+                self.publish_command(*forces, answers=msg.sample_counter)
+        with self.lock:
+            self.states.append(msg)
+            self.state_times.append(time.monotonic())
+
+    def _on_truth(self, msg):
+        with self.lock:
+            self.truth.append(msg)
+
+    def _on_rig_dac(self, msg):
+        with self.lock:
+            self.rig_dac.append((time.time(), msg))
+
+    def _on_driver_dac(self, msg):
+        with self.lock:
+            self.driver_dac.append(msg)
+
+    def _on_diagnostics(self, msg):
+        with self.lock:
+            for status in msg.status:
+                self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def publish_command(self, fx: float, fy: float, answers: int = 0) -> None:
+        msg = ActuatorCommand()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.sequence += 1
+        msg.sequence = self.sequence
+        msg.state_sample_counter = answers
+        msg.force_x, msg.force_y = float(fx), float(fy)
+        self.command_pub.publish(msg)
+        self.last_command_wall = time.time()
+
+    def wait_for(self, predicate, timeout: float, what: str, bench: Bench | None = None):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            if bench is not None:
+                bench.check_alive()
+            time.sleep(0.02)
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+    def diag(self, status: str) -> dict[str, str]:
+        with self.lock:
+            return dict(self.diagnostics.get(status, {}))
+
+    def fresh_diag(self, status: str, timeout: float = 3.0) -> dict[str, str]:
+        """The next diagnostics of `status` published after now."""
+        with self.lock:
+            self.diagnostics.pop(status, None)
+        return self.wait_for(lambda: self.diagnostics.get(status), timeout, f"diagnostics '{status}'")
+
+    def call(self, srv_type, service: str, request=None, timeout: float = 5.0):
+        client = self.node.create_client(srv_type, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"service {service} is not available")
+            future = client.call_async(request if request is not None else srv_type.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if not future.done():
+                raise AssertionError(f"service {service} did not answer within {timeout:g} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def snapshot(self):
+        with self.lock:
+            return list(self.states), list(self.truth), list(self.rig_dac)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(2.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+PARAMS = load_rig_params()
+DT = PARAMS.sample_time_s
+WATCHDOG_S = 0.05          # the driver's default (driver.yaml)
+
+
+@pytest.fixture
+def probe(ros_env):
+    probes = []
+
+    def make(**kwargs):
+        probes.append(Probe(**kwargs))
+        return probes[-1]
+
+    yield make
+    for p in probes:
+        p.close()
+
+
+def wait_states(probe, bench, count, timeout=20.0, what="driver states"):
+    start = len(probe.states)
+    probe.wait_for(lambda: len(probe.states) >= start + count, timeout, what, bench)
+
+
+def by_counter(messages):
+    return {m.sample_counter: m for m in messages}
+
+
+def counts_of(m):
+    return (m.x_counts, m.y_counts, m.theta_counts, m.phi_counts)
+
+
+def fields_of(m):
+    return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_counter, m.x, m.y, m.theta, m.phi, m.x_dot,
+            m.y_dot, m.theta_dot, m.phi_dot, *counts_of(m), m.driver_state)
+
+
+def change_state(probe, transition_id: int) -> bool:
+    request = ChangeState.Request()
+    request.transition.id = transition_id
+    return probe.call(ChangeState, "/ipcs_driver/change_state", request).success
+
+
+def realtime_offset(states, truth):
+    """Rig index - driver index (a multiple of 256): the driver counts from the first sample it saw."""
+    rig = {m.sample_counter & 0xFF: [] for m in truth}
+    for m in truth:
+        rig[m.sample_counter & 0xFF].append(m)
+    for s in states:
+        stamp = s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
+        for t in rig.get(s.sample_counter & 0xFF, []):
+            if abs(t.header.stamp.sec + 1e-9 * t.header.stamp.nanosec - stamp) < 0.1:
+                return t.sample_counter - s.sample_counter
+    raise AssertionError("no driver sample matches a rig sample in counter and time")
+
+
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_driver_reports_the_rig_state_exactly(processes, probe):
+    """A known, moving plant state: the driver's counts equal the rig's true state quantised, its positions
+    are those counts in SI, and its rates are the alpha-beta filter's on them. The driver is started by
+    hand through its lifecycle; the rig holds the pendulum at the initial state until the card is enabled."""
+    initial = [0.0123, -0.0456, math.radians(2.0), math.radians(-1.0), 0.0, 0.0, 0.0, 0.0]
+    p = probe()
+    bench = Bench(processes, rig={"initial_state": initial}, driver={"autostart": False})
+    p.wait_for(lambda: p.node.count_publishers(names.STATE) > 0, 20, "the driver node", bench)
+    assert change_state(p, Transition.TRANSITION_CONFIGURE) and change_state(p, Transition.TRANSITION_ACTIVATE)
+    wait_states(p, bench, 1200)      # the pendulum falls onto its stops within ~1 s
+    assert change_state(p, Transition.TRANSITION_DEACTIVATE)
+    p.wait_for(lambda: p.fresh_diag(RIG_STATUS)["card_state"] == "DISABLED", 5, "the card disabled", bench)
+    states, truth, _ = p.snapshot()
+    offset = realtime_offset(states, truth)
+    rig = by_counter(truth)
+    per_count = resolutions(PARAMS)
+    matched = 0
+    for s in states:
+        t = rig.get(s.sample_counter + offset)
+        if t is None:
+            continue
+        matched += 1
+        true_q = (t.x, t.y, t.theta, t.phi)
+        assert counts_of(s) == tuple(quantise(q, r) for q, r in zip(true_q, per_count, strict=True)), s
+        assert (s.x, s.y, s.theta, s.phi) == tuple(c * r for c, r in zip(counts_of(s), per_count, strict=True))
+    assert matched >= 0.9 * len(states) and matched > 1000
+    first = states[0]
+    assert counts_of(first) == tuple(quantise(q, r) for q, r in zip(initial[:4], per_count, strict=True)), \
+        "the first sample shows the initial state"
+    assert len({counts_of(s)[2] for s in states}) > 50, "the pendulum should have fallen through many counts"
+
+    # Rates: the project's alpha-beta filter run on the same counts, over a stretch without lost samples.
+    run = [states[0]]
+    for s in states[1:]:
+        if s.sample_counter != run[-1].sample_counter + 1:
+            break
+        run.append(s)
+    assert len(run) > 200
+    estimator = StateEstimator(PARAMS)
+    estimator.reset(counts_of(run[0]))
+    for s in run[1:]:
+        expected = estimator.update(counts_of(s))[4:]
+        assert (s.x_dot, s.y_dot, s.theta_dot, s.phi_dot) == pytest.approx(tuple(expected), abs=1e-12)
+    last, last_truth = states[-1], rig.get(states[-1].sample_counter + offset)
+    assert abs(last.theta) == pytest.approx(STOP, abs=per_count[2]) and abs(last.phi) == pytest.approx(
+        STOP, abs=per_count[3]), "both angles end on their stops"
+    if last_truth is not None:
+        assert (last_truth.theta_dot, last_truth.phi_dot) == (0.0, 0.0)
+    assert max(abs(last.theta_dot), abs(last.phi_dot)) < 0.05
+
+
+def test_stiction_holds_the_cart_still_on_the_stop(processes, probe):
+    """Resting on the 18 deg stop, armed, zero command and then a force below the breakaway: nothing moves.
+    A disturbance above the breakaway then does move it."""
+    below_x = 0.8 * min(PARAMS.cart["x"].friction.positive.stiction_n, PARAMS.cart["x"].friction.negative.stiction_n)
+    below_y = 0.8 * min(PARAMS.cart["y"].friction.positive.stiction_n, PARAMS.cart["y"].friction.negative.stiction_n)
+    phase = {"forces": (0.0, 0.0)}
+    p = probe(answer=lambda m: phase["forces"], truth=True)
+    # Timing is not under test here: generous timeouts keep a loaded machine from tripping the driver.
+    bench = Bench(processes, driver={"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
+    p.wait_for(lambda: any(s.driver_state == PendulumState.DRIVER_ARMED for s in p.states), 20, "armed", bench)
+    start = len(p.states)
+    wait_states(p, bench, 750)
+    phase["forces"] = (below_x, below_y)
+    p.wait_for(lambda: p.rig_dac and p.rig_dac[-1][1].dac_code_x != 0, 5, "the force at the card", bench)
+    wait_states(p, bench, 750)
+    states, truth, dac = p.snapshot()
+    window = states[start:]
+    assert len(window) >= 1500
+    assert all(s.driver_state == PendulumState.DRIVER_ARMED for s in window), "the driver stayed armed"
+    stop_counts = quantise(STOP, resolutions(PARAMS)[2])
+    assert {counts_of(s) for s in window} == {(0, 0, stop_counts, 0)}
+    assert all(t.x_dot == t.y_dot == t.theta_dot == t.phi_dot == 0.0 for t in truth[-1000:])
+    expected = (force_to_code(PARAMS, "x", below_x), force_to_code(PARAMS, "y", below_y))
+    assert (dac[-1][1].dac_code_x, dac[-1][1].dac_code_y) == expected, "the card outputs the commanded force"
+
+    # The same stiction gives way to a push above the breakaway (the rig's disturbance service).
+    request = ApplyDisturbance.Request(kind="cart_force", axis="x", magnitude=3.0, duration_s=0.2)
+    assert p.call(ApplyDisturbance, names.APPLY_DISTURBANCE, request).success
+    p.wait_for(lambda: p.states[-1].x_counts > 100, 5, "the pushed cart to move", bench)
+    bad = ApplyDisturbance.Request(kind="cart_force", axis="z", magnitude=3.0, duration_s=0.2)
+    assert not p.call(ApplyDisturbance, names.APPLY_DISTURBANCE, bad).success
+
+
+def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, probe):
+    """Lockstep: F_x = 1.5 N for 0.5 s; the rig's true trajectory equals the ROS-free plant's, step for step."""
+    force, start, length = 1.5, 50, 250
+
+    def answer(m):
+        return (force if start <= m.sample_counter < start + length else 0.0, 0.0)
+
+    p = probe(answer=answer, truth=True)
+    bench = Bench(processes, rig={"mode": "lockstep"}, driver={"auto_arm": True, "use_sim_time": True})
+    p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
+    states, truth, dac = p.snapshot()
+    changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for _, m in dac)
+    code = force_to_code(PARAMS, "x", force)
+    # The answer to sample k acts from tick k + 1 (the card's zero-order hold at the next sample).
+    assert changes[:2] == [(start + 1, (code, 0)), (start + length + 1, (0, 0))]
+
+    plant = RigPlant(PARAMS, seed=0)
+    plant.reset([0.0, 0.0, STOP, 0.0, 0.0, 0.0, 0.0, 0.0])
+    rig = by_counter(truth)
+    held = (0, 0)
+    compared = 0
+    for k in range(max(rig) + 1):
+        for index, codes in changes:
+            if index == k:
+                held = codes
+        if k in rig:
+            t = rig[k]
+            assert (t.x, t.y, t.theta, t.phi, t.x_dot, t.y_dot, t.theta_dot, t.phi_dot) == tuple(plant.state), k
+            assert counts_of(t) == plant.counts
+            compared += 1
+        plant.step(held)
+    assert compared > 0.9 * (max(rig) + 1)
+    # And it moved as a force above the friction must move it (the model, not a tuned number).
+    k0 = PARAMS.k0("x")
+    coulomb = PARAMS.cart["x"].friction.positive.coulomb_n
+    at_end = rig[start + length].x - rig[start].x
+    rigid = 0.5 * (force - coulomb) / k0 * (length * DT) ** 2
+    assert 0.5 * rigid < at_end < 1.5 * rigid
+    both = sorted(set(rig) & {s.sample_counter for s in states})
+    assert both and all(counts_of(rig[k]) == counts_of(s) for s in states for k in both[-1:] if s.sample_counter == k)
+
+
+def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
+    """Commands stop: the card's DAC reads 0 V one watchdog period later (measured from the rig's output)."""
+    forces = (0.4, 2.0)           # below the breakaway on both axes: the DAC is live, nothing moves
+    code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
+    answering = {"on": True}
+    p = probe(answer=lambda m: forces if answering["on"] else None, truth=False)
+    bench = Bench(processes, driver={"auto_arm": True, "safety.sample_timeout_s": 0.5})   # the watchdog is tested
+    for _attempt in range(3):      # a false trip under load spoils an attempt, not the test
+        p.wait_for(lambda: p.rig_dac and (p.rig_dac[-1][1].dac_code_x, p.rig_dac[-1][1].dac_code_y) == code,
+                   20, "the commanded output at the card", bench)
+        time.sleep(1.0)
+        live = (p.rig_dac[-1][1].dac_code_x, p.rig_dac[-1][1].dac_code_y) == code
+        if live:
+            changes_before = len(p.rig_dac)
+            answering["on"] = False
+            break
+        assert p.call(Trigger, "/ipcs/driver/arm").success
+    else:
+        raise AssertionError("the driver tripped on its own three times while commands flowed")
+    p.wait_for(lambda: len(p.rig_dac) > changes_before, 2.0, "the output to change", bench)
+    last_command = p.last_command_wall
+    _, zero = p.rig_dac[changes_before]
+    assert (zero.dac_code_x, zero.dac_code_y) == (0, 0)
+    delay = zero.header.stamp.sec + 1e-9 * zero.header.stamp.nanosec - last_command
+    print(f"last command -> 0 V at the card: {delay * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
+    assert WATCHDOG_S - DT <= delay <= WATCHDOG_S + 2 * DT
+    diag = p.fresh_diag(DRIVER_STATUS)
+    assert diag["state"] == "fault" and "no command" in diag["reason"]
+    assert int(diag["watchdog_trips"]) >= 1
+    p.wait_for(lambda: p.states[-1].driver_state == PendulumState.DRIVER_FAULT, 2, "FAULT in the state", bench)
+    rig = p.fresh_diag(RIG_STATUS)
+    assert (rig["dac_code_x"], rig["dac_code_y"]) == ("0", "0") and rig["card_watchdog_trips"] == "0"
+
+
+def test_malformed_frames_are_rejected_counted_and_survived(processes, probe):
+    """Frames injected by a third client on the bus: every one rejected under its reason, the driver runs on."""
+    p = probe(answer=lambda m: (0.0, 0.0), truth=False)
+    # Timing is not under test here: generous timeouts keep a loaded machine from tripping the driver.
+    bench = Bench(processes, driver={"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
+    p.wait_for(lambda: p.states and p.states[-1].driver_state == PendulumState.DRIVER_ARMED, 20, "armed", bench)
+    before = p.fresh_diag(DRIVER_STATUS)
+    injected = {
+        "unknown_id": [can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False)] * 5,
+        "wrong_dlc": [can.Message(arbitration_id=0x701, data=b"\x05\x00\x00", is_extended_id=False)] * 4,
+        "bad_frame_type": [can.Message(arbitration_id=0x181, is_remote_frame=True, dlc=8, is_extended_id=False)] * 3
+        + [can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=True)] * 2,
+        "bad_value": [can.Message(arbitration_id=0x701, data=b"\x42", is_extended_id=False)] * 2,
+    }
+    intruder = can.Bus(interface="remote", channel=bench.channel)
+    try:
+        for frames in injected.values():
+            for frame in frames:
+                intruder.send(frame)
+                time.sleep(0.003)
+        counter_at_injection = p.states[-1].sample_counter
+        wait_states(p, bench, 600)
+        after = p.fresh_diag(DRIVER_STATUS)
+        for reason, frames in injected.items():
+            key = f"rejected.{reason}"
+            assert int(after.get(key, 0)) - int(before.get(key, 0)) == len(frames), key
+        assert after["state"] == "armed", after["reason"]
+        counters = [s.sample_counter for s in p.states if s.sample_counter > counter_at_injection]
+        assert len(counters) >= 500 and counters == sorted(counters)
+
+        # A CAN error frame is different: the bus itself is in trouble, so the driver faults.
+        intruder.send(can.Message(is_error_frame=True, arbitration_id=0, dlc=0))
+        p.wait_for(lambda: p.states[-1].driver_state == PendulumState.DRIVER_FAULT, 3, "FAULT", bench)
+        error = p.fresh_diag(DRIVER_STATUS)
+        assert "CAN error" in error["reason"] and int(error["can_errors"]) == 1
+        wait_states(p, bench, 100, what="states after the fault")
+    finally:
+        intruder.shutdown()
+
+
+def _lockstep_recording(tmp_path, seed):
+    """One lockstep run in a ROS domain of its own, the test process answering every state."""
+    def answer(m):       # a fixed law of the measured state: the run has motion worth comparing
+        return (25.0 * m.theta - 3.0 * m.x_dot, 25.0 * m.phi - 10.0 * m.y_dot)
+
+    lease = DomainLease()
+    group = ProcessGroup(env=ros_environment(lease.domain_id), log_dir=tmp_path / f"seed{seed}-{lease.domain_id}")
+    p = Probe(answer=answer, truth=True, name=f"rig_test_seed_{seed}", domain_id=lease.domain_id)
+    try:
+        bench = Bench(group, rig={"mode": "lockstep", "seed": seed, "encoder_noise_counts": 0.4,
+                                  "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]},
+                      driver={"auto_arm": True, "use_sim_time": True})
+        p.wait_for(lambda: len(p.states) > 1500, 30, "1500 lockstep samples", bench)
+        states, truth, _ = p.snapshot()
+        misses = int(p.fresh_diag(DRIVER_STATUS)["controller_misses"])
+    finally:
+        p.close()
+        group.stop_all()
+        lease.release()
+    return by_counter(states), by_counter(truth), misses
+
+
+def test_lockstep_runs_are_reproducible_for_a_seed(tmp_path):
+    first, first_truth, misses = _lockstep_recording(tmp_path, seed=7)
+    second, second_truth, misses_again = _lockstep_recording(tmp_path, seed=7)
+    other, _, _ = _lockstep_recording(tmp_path, seed=8)
+    assert misses == misses_again == 0, "every sample answered by the controller"
+    common = sorted(set(first) & set(second))
+    assert len(common) > 1400 and common[0] < 50
+    assert [fields_of(first[k]) for k in common] == [fields_of(second[k]) for k in common]
+    common_truth = sorted(set(first_truth) & set(second_truth))
+    assert len(common_truth) > 1000
+    assert [fields_of(first_truth[k]) for k in common_truth] == [fields_of(second_truth[k]) for k in common_truth]
+    assert len({counts_of(first[k]) for k in common}) > 100, "the run should move"
+    differing = [k for k in sorted(set(first) & set(other)) if counts_of(first[k]) != counts_of(other[k])]
+    assert differing, "another seed (other encoder noise) gives another run"
+
+
+BAD_PARAMETERS = [
+    ("driver", {"safety.watchdog_s": -1.0}, "parameter 'safety.watchdog_s'"),
+    ("driver", {"watchdog": 0.1}, "parameter 'watchdog': unknown"),
+    ("driver", {"can_bitrate": "fast"}, "parameter 'can_bitrate'"),
+    ("driver", {"card_protocol.sync_id": 5000}, "parameter 'card_protocol.sync_id'"),
+    ("driver", {"can_channel": "ws://127.0.0.1:1/"}, "cannot open the CAN bus"),
+    ("rig", {"initial_state": [0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]}, "beyond the 18.0 deg mechanical stop"),
+    ("rig", {"mode": "fast"}, "parameter 'mode'"),
+]
+
+
+@pytest.mark.parametrize(("node", "params", "message"), BAD_PARAMETERS)
+def test_bad_parameters_stop_a_node_with_one_line_and_exit_2(ros_env, node, params, message):
+    package, program = ("ipcs_driver", "ipcs_driver") if node == "driver" else ("ipcs_sim", "ipcs_rig")
+    # No parameter file: rcl lets a file's value win over a -p of another type, and the defaults are the code's.
+    result = subprocess.run([installed(package, node), *ros_args(params, None)], env=ros_env,
+                            capture_output=True, text=True, timeout=30)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2, result.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"{program}: error: ") and message in lines[0], lines
