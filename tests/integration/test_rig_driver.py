@@ -143,7 +143,9 @@ class Probe:
         self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
         self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep_sensor)
         if truth:
-            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_sensor)
+            deep_reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_reliable)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.node.create_subscription(ActuatorCommand, RIG_DAC, self._on_rig_dac, latched)
