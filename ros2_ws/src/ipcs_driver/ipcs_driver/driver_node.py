@@ -14,6 +14,7 @@ the core and bus.send. See docs/driver.md.
 
 from __future__ import annotations
 
+import random
 import threading
 import time
 
@@ -90,6 +91,11 @@ SPECS = [
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
               "must be in [0.05, 60] s"),
     ParamSpec("publish_joint_states", True, "also publish sensor_msgs/JointState"),
+    # Fault injection, for tests only (tests/integration/test_faults.py): off by default.
+    ParamSpec("fault_injection.drop_command_fraction", 0.0, "testing: ignore this fraction of the controller's "
+              "commands, at random, as if DDS had lost them (0: none)", lambda v: 0.0 <= v < 1.0, "must be in [0, 1)"),
+    ParamSpec("fault_injection.seed", 0, "testing: seed of the command drops",
+              lambda v: isinstance(v, int) and v >= 0, "must be an integer >= 0"),
 ]
 
 
@@ -144,6 +150,9 @@ class DriverNode(LifecycleNode):
         self._last_command_wall: float | None = None       # gaps between commands: what a watchdog would see
         self._command_gap_max = 0.0
         self._command_gaps = dict.fromkeys(COMMAND_GAP_LIMITS_S, 0)
+        self._drop_fraction = values["fault_injection.drop_command_fraction"]
+        self._drop_random = random.Random(values["fault_injection.seed"])
+        self._dropped_commands = 0
         self._samples_in_period = 0
         self._diag_last = time.monotonic()
         self._closed = False
@@ -415,6 +424,9 @@ class DriverNode(LifecycleNode):
     # ------------------------------------------------------------------ commands and services
 
     def _on_command(self, msg: ActuatorCommand) -> None:
+        if self._drop_fraction and self._drop_random.random() < self._drop_fraction:
+            self._dropped_commands += 1      # fault injection: as if the message never came
+            return
         wall = time.monotonic()
         with self._lock:
             if self._bus is None or not self._active:
@@ -539,6 +551,8 @@ class DriverNode(LifecycleNode):
                 values[f"rejected.{reason}"] = count
             values.update(sup.counters)
             values["command_gap_max_ms"] = round(self._command_gap_max * 1e3, 2)
+            if self._drop_fraction:
+                values["fault_injection.dropped_commands"] = self._dropped_commands
             for limit, count in self._command_gaps.items():
                 values[f"command_gaps_over_{limit * 1e3:g}ms"] = count
         if latencies:
