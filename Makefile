@@ -16,12 +16,13 @@ setup:
 $(BUILD_STAMP): $(BUILD_INPUTS) requirements.txt constraints.txt
 	@tools/setup.sh
 	@echo "[build] colcon build" >&2
-	@cd ros2_ws && source ../.venv/local_setup.bash && COLCON_PREFIX_PATH=$(VENV) \
+	@start=$$(date +%s); cd ros2_ws && source ../.venv/local_setup.bash && COLCON_PREFIX_PATH=$(VENV) \
 	  colcon --log-level error build --symlink-install --parallel-workers 2 \
 	    --event-handlers console_cohesion- status- summary+ \
 	    --cmake-args -DCMAKE_PROJECT_INCLUDE=$(ROOT)/tools/cmake/drop_missing_include_dirs.cmake \
 	    -DBUILD_TESTING=OFF -Wno-dev > /tmp/ipcs-colcon-$$$$.log 2>&1 \
-	  || { tail -40 /tmp/ipcs-colcon-$$$$.log; exit 1; }
+	  || { tail -40 /tmp/ipcs-colcon-$$$$.log; exit 1; }; \
+	  echo "[build] done in $$(( $$(date +%s) - start )) s" >&2
 	@touch $@
 
 build: $(BUILD_STAMP)
