@@ -1,0 +1,238 @@
+"""The paper's experiments as plain data (ROS-free): what the rig starts from, what happens to it, what
+it is asked to do, and the paper's own numbers to compare with.
+
+One `Experiment` runs on either backend: in process with ipcs_sim.simulate (fast, for searches and
+sweeps) or on the full suite of processes (fullstack.py). Events are ipcs_sim's HeadImpulse and
+CartForce; on the full stack they go through the rig's ApplyDisturbance service.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+
+from ipcs_model.params import RigParams, load_rig_params
+from ipcs_sim.scenario import CartForce, HeadImpulse, Scenario
+
+STOP_RAD = math.radians(18.0)
+# The plant's RK4 substeps per 2 ms sample, as the rig node runs it (config/rig.yaml).
+SUBSTEPS = 4
+
+# The 9 V battery of experiment 2 (Figure 13). A 9 V alkaline battery weighs about 45-50 g; dropped or
+# tossed from a hand it meets the head at 1-2 m/s (1.5 m/s is a fall of 11 cm). If it stops on the head
+# (no bounce) it hands over its whole momentum, J = m v; a full bounce would double that.
+BATTERY_MASS_KG = 0.05
+BATTERY_SPEED_M_S = 1.5
+BATTERY_IMPULSE_NS = BATTERY_MASS_KG * BATTERY_SPEED_M_S     # 0.075 N s
+
+SHIFT_M = 0.075                    # experiment 2's "75 mm rapid shift backward and forward"
+TRACKING_STEP_M = 1e-4             # experiment 3: the slot test moves in 0.1 mm steps
+INCLINE_RAD = math.radians(10.0)   # experiment 3: the X axis inclined at 10 deg
+
+HEAD_50G_FILE = "head_50g_8cm.yaml"
+
+# The paper's results (Section 5, Table VI), to print beside the measured ones.
+PAPER_TABLE_VI = MappingProxyType({
+    # strategy: (|theta_e|max deg, |phi_e|max deg, |x_e|max mm, |y_e|max mm)
+    "hinf_dob_tustin": (0.1, 0.1, 1.4, 1.2),
+    "hinf": (0.45, 0.85, 5.7, 10.0),
+    "hinf_dob": (0.3, 0.75, 5.1, 8.5),
+    "hinf_tustin": (0.1, 0.1, 1.6, 1.3),
+    "hinf_tustin_no_coulomb": (0.3, 0.75, 4.5, 9.0),
+    "hinf_tustin_no_viscous": (0.1, 0.1, 2.1, 1.6),
+    "hinf_tustin_no_stribeck": (0.1, 0.1, 1.8, 1.5),
+})
+TABLE_VI_LABELS = MappingProxyType({
+    "hinf_dob_tustin": "H-inf + DOB + Tustin (this study)",
+    "hinf": "H-inf",
+    "hinf_dob": "H-inf + DOB",
+    "hinf_tustin": "H-inf + Tustin",
+    "hinf_tustin_no_coulomb": "H-inf + (Tustin - Coulomb)",
+    "hinf_tustin_no_viscous": "H-inf + (Tustin - viscous)",
+    "hinf_tustin_no_stribeck": "H-inf + (Tustin - Stribeck)",
+})
+PAPER_MOA_DEG = MappingProxyType({"hybrid": (14.0, 12.0), "hinf_only": (8.0, 7.0)})   # (X, Y)
+
+
+def paper_params_dir() -> Path:
+    from ipcs_model.params import default_params_path
+    return default_params_path().parent
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One run. `plant_params` is the simulated rig (None: the paper's); the controller always gets
+    the paper's parameters ("the same controller"). Times are seconds from the first controlled sample."""
+
+    name: str
+    title: str
+    duration_s: float
+    initial_state: tuple[float, ...] = (0.0,) * 8
+    events: tuple[HeadImpulse | CartForce, ...] = ()
+    setpoints: tuple[tuple[float, tuple[float, float]], ...] = ((0.0, (0.0, 0.0)),)
+    inclination_rad: tuple[float, float] = (0.0, 0.0)
+    strategy: str = "hybrid"
+    plant_params: RigParams | None = None
+    plant_label: str = "paper (Table III)"
+    controller_config: Mapping = field(default_factory=dict)
+    mode: str = "lockstep"
+    seed: int = 0
+    phases: tuple[tuple[float, str], ...] = ((0.0, "run"),)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"experiment {self.name}: duration must be finite and > 0 s, got {self.duration_s}")
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"experiment {self.name}: mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        for event in self.events:
+            if isinstance(event, CartForce) and event.duration_s is None:
+                raise ValueError(f"experiment {self.name}: a cart force needs a duration (the rig's service does)")
+        self.scenario()   # validates initial state, setpoints and events the way simulate() will
+
+    @property
+    def params(self) -> RigParams:
+        return self.plant_params if self.plant_params is not None else load_rig_params()
+
+    def scenario(self) -> Scenario:
+        return Scenario(params=self.params, initial_state=self.initial_state, events=self.events,
+                        setpoints=self.setpoints, incline_x_rad=self.inclination_rad[0],
+                        incline_y_rad=self.inclination_rad[1], substeps=SUBSTEPS, name=self.name)
+
+    def phase_at(self, t: float) -> str:
+        label = self.phases[0][1]
+        for start, name in self.phases:
+            if t >= start:
+                label = name
+        return label
+
+    def with_changes(self, **changes) -> Experiment:
+        return replace(self, **changes)
+
+
+# Where the swing-up starts: eq. (21)'s 0.5 s push needs about 0.33 m of the 0.32 m table (docs/control.md),
+# so the carts start at the end of the table on the side the rod leans to, 1 cm inside the driver's
+# 0.15 m soft limits.
+SWING_START_M = 0.14
+
+
+def at_rest_on_stops(theta_sign: float = 1.0, phi_sign: float = 1.0) -> tuple[float, ...]:
+    """At rest on the 18 deg stops, the carts at the table's end on the side the rod leans to."""
+    return (theta_sign * SWING_START_M, phi_sign * SWING_START_M, theta_sign * STOP_RAD, phi_sign * STOP_RAD,
+            0.0, 0.0, 0.0, 0.0)
+
+
+def battery(time_s: float, axis: str, sign: float = 1.0, impulse_ns: float = BATTERY_IMPULSE_NS) -> HeadImpulse:
+    vector = (sign * impulse_ns, 0.0) if axis == "x" else (0.0, sign * impulse_ns)
+    return HeadImpulse(time_s, vector)
+
+
+# ---------------------------------------------------------------- the experiments
+
+def swing_up(duration_s: float = 8.0) -> Experiment:
+    """Experiment 1 (Figure 10): from rest on the 18 deg stops of both axes, swing up, then balance."""
+    return Experiment("swing_up", "Swing-up from the 18 deg stops (both axes), then balance", duration_s,
+                      initial_state=at_rest_on_stops(), phases=((0.0, "swing-up"), (4.0, "balance")))
+
+
+def steady_state(strategy: str, settle_s: float = 8.0, window_s: float = 10.0) -> Experiment:
+    """Table VI: balance near upright with one strategy; the errors are measured after settle_s.
+    The run starts 1 deg off upright on both axes (inside the H-inf region) so that the friction
+    limit cycle, not the initial condition, is what is left to measure."""
+    tilt = math.radians(1.0)
+    return Experiment(f"table_vi_{strategy}", f"Steady state, {strategy}", settle_s + window_s,
+                      initial_state=(0.0, 0.0, tilt, tilt, 0.0, 0.0, 0.0, 0.0), strategy=strategy,
+                      phases=((0.0, "settle"), (settle_s, "measure")))
+
+
+def operation_angle(axis: str, angle_deg: float, strategy: str, duration_s: float = 5.0) -> Experiment:
+    """Experiment 1 of Section 5 (MOA): the rod was pushed slowly to `angle_deg` on one axis and is let go
+    at rest there, the cart at rest, as the controller takes over."""
+    state = [0.0] * 8
+    state[2 if axis == "x" else 3] = math.radians(angle_deg)
+    return Experiment(f"moa_{strategy}_{axis}_{angle_deg:g}", f"Release at {angle_deg:g} deg on {axis}, {strategy}",
+                      duration_s, initial_state=tuple(state), strategy=strategy)
+
+
+def impacts(first_s: float = 1.0, second_s: float = 9.9, duration_s: float = 14.0,
+            impulse_ns: float = BATTERY_IMPULSE_NS) -> Experiment:
+    """Experiment 2 (Figure 13): the battery hits the head at 1 s (toward +x) and at 9.9 s (toward +y)."""
+    return Experiment("impacts", "9 V battery on the head at 1 s (X) and 9.9 s (Y)", duration_s,
+                      events=(battery(first_s, "x", impulse_ns=impulse_ns),
+                              battery(second_s, "y", impulse_ns=impulse_ns)),
+                      phases=((0.0, "balance"), (first_s, "impact 1 (X)"), (second_s, "impact 2 (Y)")))
+
+
+def shift(first_s: float = 0.4, back_s: float = 10.4, duration_s: float = 15.0, shift_m: float = SHIFT_M) -> Experiment:
+    """Experiment 2 (Figure 14): a 75 mm shift backward on both axes at 0.4 s and forward again."""
+    return Experiment("shift", "75 mm rapid shift backward and forward (both axes)", duration_s,
+                      setpoints=((0.0, (0.0, 0.0)), (first_s, (-shift_m, -shift_m)), (back_s, (0.0, 0.0))),
+                      phases=((0.0, "balance"), (first_s, "shift -75 mm"), (back_s, "shift back")))
+
+
+def head_50g(duration_s: float = 8.0, impact_s: float = 3.0) -> Experiment:
+    """Experiment 4: a 50 g head 8 cm above the joint, the controller designed for the 250 g head at
+    32 cm, and the battery on the head."""
+    params = load_rig_params(paper_params_dir() / HEAD_50G_FILE)
+    tilt = math.radians(1.0)
+    return Experiment("head_50g", f"50 g head at 8 cm, same controller, battery at {impact_s:g} s", duration_s,
+                      initial_state=(0.0, 0.0, tilt, tilt, 0.0, 0.0, 0.0, 0.0),
+                      events=(battery(impact_s, "x"),), plant_params=params, plant_label="50 g head at 8 cm",
+                      phases=((0.0, "balance"), (impact_s, "impact")))
+
+
+def inclined_tracking(steps: int = 5, hold_s: float = 1.5, settle_s: float = 3.0) -> Experiment:
+    """Experiment 3: the X axis inclined 10 deg (the +x end raised), the cart stepped by 0.1 mm.
+
+    The angle encoders are referenced to the vertical (as the paper does for its angle data): the rod
+    balances vertical, which is 10 deg off the table's normal, so the simulated encoder carries that
+    offset. Gravity pulls the X stage downhill with k0x g sin(10 deg), a constant load."""
+    paper = load_rig_params()
+    offsets = dict(paper.imperfections.encoder_offset_rad)
+    offsets["theta"] = -INCLINE_RAD       # the vertical tilts to theta = +10 deg in table coordinates
+    params = paper.with_changes(imperfections=replace(paper.imperfections, encoder_offset_rad=offsets))
+    schedule = [(0.0, (0.0, 0.0))]
+    for k in range(1, steps + 1):
+        schedule.append((settle_s + (k - 1) * hold_s, (k * TRACKING_STEP_M, 0.0)))
+    start = (0.0, 0.0, INCLINE_RAD, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return Experiment("inclined_tracking", "X inclined 10 deg, 0.1 mm position steps", settle_s + steps * hold_s,
+                      initial_state=start, setpoints=tuple(schedule), inclination_rad=(INCLINE_RAD, 0.0),
+                      plant_params=params, plant_label="paper, table tilted 10 deg on X, angle zero at the vertical",
+                      phases=((0.0, "settle"), (settle_s, "0.1 mm steps")))
+
+
+def realtime(duration_s: float = 60.0, tilt_deg: float = 0.0) -> Experiment:
+    """Experiment 8 (the suite's own): the suite in real time. From exactly upright at rest (tilt 0) the rod
+    stays put on the joint's friction and the run measures the loop alone; from a tilt the controller
+    has to balance with the real-time loop's delay."""
+    tilt = math.radians(tilt_deg)
+    name = "realtime" if tilt_deg == 0.0 else "realtime_balance"
+    return Experiment(name, f"{duration_s:g} s in real time", duration_s, mode="realtime",
+                      initial_state=(0.0, 0.0, tilt, tilt, 0.0, 0.0, 0.0, 0.0),
+                      phases=((0.0, "real time"),))
+
+
+def with_input_delay(experiment: Experiment, delay_s: float) -> Experiment:
+    """The same run with the plant's input delay set (docs/model.md, imperfections.input_delay_s)."""
+    params = experiment.params
+    return experiment.with_changes(
+        name=f"{experiment.name}_delay_{delay_s * 1e3:g}ms",
+        plant_params=params.with_changes(imperfections=replace(params.imperfections, input_delay_s=delay_s)),
+        plant_label=f"{experiment.plant_label}, input delay {delay_s * 1e3:g} ms")
+
+
+def headline(swing_s: float = 6.0, impulse_ns: float = BATTERY_IMPULSE_NS) -> Experiment:
+    """`make demo`: swing-up, balance, the two battery impacts (1 s and 9.9 s into the balance, as in
+    Figure 13), then the 75 mm shift backward and forward (Figure 14)."""
+    if not (math.isfinite(impulse_ns) and 0.0 <= impulse_ns <= 1.0):
+        raise ValueError(f"impulse {impulse_ns} N s: must be in [0, 1] N s")
+    first, second = swing_s + 1.0, swing_s + 9.9
+    out, back = second + 4.5, second + 9.5
+    return Experiment("demo", "Swing-up, balance, two battery impacts, 75 mm shift", back + 5.0,
+                      initial_state=at_rest_on_stops(),
+                      events=(battery(first, "x", impulse_ns=impulse_ns), battery(second, "y", impulse_ns=impulse_ns)),
+                      setpoints=((0.0, (0.0, 0.0)), (out, (-SHIFT_M, -SHIFT_M)), (back, (0.0, 0.0))),
+                      phases=((0.0, "swing-up"), (4.0, "balance"), (first, "impact 1 (X)"),
+                              (second, "impact 2 (Y)"), (out, "shift -75 mm"), (back, "shift back")))
