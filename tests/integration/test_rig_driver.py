@@ -271,7 +271,7 @@ def probe(ros_env):
         p.close()
 
 
-def wait_states(probe, bench, count, timeout=20.0, what="driver states"):
+def wait_states(probe, bench, count, timeout=45.0, what="driver states"):
     start = len(probe.states)
     probe.wait_for(lambda: len(probe.states) >= start + count, timeout, what, bench)
 

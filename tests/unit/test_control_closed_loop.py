@@ -42,8 +42,9 @@ def test_swing_up_on_x_reaches_hinf_quickly():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("lean", [(18.0, 0.0), (0.0, 18.0), (18.0, 18.0), (-18.0, 0.0)],
-                         ids=["x", "y", "both", "x-negative"])
+# Both axes at once (the "done when"), and one axis leaning the other way; the single-axis
+# starts add a minute of CI time and nothing the two-axis run does not already check.
+@pytest.mark.parametrize("lean", [(18.0, 18.0), (-18.0, 0.0)], ids=["both", "x-negative"])
 def test_swing_up_from_rest_and_balance_for_60_s(lean):
     controller, r = run(rest_on_the_stop(lean), 62.0)
     laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
