@@ -1,0 +1,197 @@
+"""The model check itself: residuals, every candidate cause fitted, the choice made on held-out data.
+
+Samples are cut into alternating time blocks, training and held-out, with a guard of one kernel
+width dropped on either side of every boundary so that no held-out residual shares a measurement
+with a training one.  Candidates are fitted on the training blocks and judged on the held-out ones:
+
+  weights = 1 / (s0^2 + u^2) per sample and channel (`residual_weights`); zero where the rod
+            touches its stop
+  score   = 1 - J(candidate) / J(nominal) - 2 k / n_eff
+            J = sum over channels of the held-out weighted mean square residual, each channel
+            divided by its nominal training value; k the candidate's parameter count; n_eff the
+            number of independent held-out samples (held-out time over the cart kernel's width)
+  chosen  = the best score, if it passes all of: score >= MIN_SCORE, the held-out RMS residual on
+            the cause's own channels falls by >= MIN_OWN_REDUCTION, and the held-out blocks it
+            improves hold at least MIN_BLOCK_WINS of the nominal error (two blocks at least).
+            Otherwise the answer is `none`.
+  close   = other candidates within TIE_FRACTION of the chosen score: reported as near-equivalent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ipcs_model.params import RigParams
+
+from .causes import Candidate, Fitter, fit_candidates
+from .data import ModelCheckInputError, Recording
+from .residuals import EquationError
+
+MIN_SCORE = 0.02
+MIN_OWN_REDUCTION = 0.10
+MIN_BLOCK_WINS = 0.75
+TIE_FRACTION = 0.25
+# Residuals below these are taken as exact (a cart that never moves has an exactly zero residual).
+CART_FLOOR_N = 1e-3
+ANGLE_FLOOR_NM = 1e-4
+# Alternating blocks: at least this many of each kind, each at least this long.
+MIN_BLOCKS_EACH = 3
+MIN_BLOCK_S = 0.6
+MAX_BLOCK_S = 5.0
+
+
+@dataclass
+class Split:
+    train: np.ndarray
+    held: np.ndarray
+    block: np.ndarray          # block index of every output sample (-1 in the guards)
+    held_blocks: list[int]
+
+
+def split_blocks(t: np.ndarray, guard_s: float) -> Split:
+    duration = float(t[-1] - t[0])
+    length = float(np.clip(duration / (2 * MIN_BLOCKS_EACH * 2), MIN_BLOCK_S, MAX_BLOCK_S))
+    n_blocks = int(duration // length)
+    if n_blocks < 2 * MIN_BLOCKS_EACH:
+        raise ModelCheckInputError(
+            f"recording too short to analyse: {duration + 2 * guard_s:.3g} s leaves {n_blocks} blocks of "
+            f"{length:.2g} s, need {2 * MIN_BLOCKS_EACH}")
+    length = duration / n_blocks
+    rel = t - t[0]
+    block = np.minimum((rel // length).astype(int), n_blocks - 1)
+    edge_distance = np.minimum(rel - block * length, (block + 1) * length - rel)
+    inner = (edge_distance > guard_s) | ((block == 0) & (rel < length / 2)) | \
+            ((block == n_blocks - 1) & (rel > duration - length / 2))
+    block = np.where(inner, block, -1)
+    train = (block >= 0) & (block % 2 == 0)
+    held = (block >= 0) & (block % 2 == 1)
+    return Split(train, held, block, sorted({int(b) for b in block[held]}))
+
+
+@dataclass
+class CheckResult:
+    ee: EquationError
+    split: Split
+    weights: np.ndarray
+    candidates: list[Candidate]                 # sorted by score, best first
+    chosen: Candidate | None
+    close: list[Candidate] = field(default_factory=list)
+    baseline_rms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def cause(self) -> str:
+        return self.chosen.cause if self.chosen else "none"
+
+
+def residual_weights(ee: EquationError, train: np.ndarray) -> np.ndarray:
+    """Inverse variances (n_out, channels) from the error model var = s0^2 + u^2: u the friction-
+    sign uncertainty of the sample (a worst case: the full 2 Ts jump over the unsure samples), s0
+    the channel's floor, the nominal model's mean square training residual where u is zero.
+    Taking the worst case keeps the few reversals that the quantised position cannot time from
+    steering a fit (on clean data they would otherwise favour small delays, masses or plays)."""
+    r2 = ee.baseline ** 2
+    u2 = ee.friction_uncertainty ** 2
+    w = np.empty_like(r2)
+    train = train & ~ee.on_stop
+    for ch in range(r2.shape[1]):
+        sure = train & (u2[:, ch] == 0)
+        base = r2[sure, ch] if sure.sum() >= 0.1 * train.sum() else r2[train, ch]
+        floor = (CART_FLOOR_N if ch < 2 else ANGLE_FLOOR_NM) / ee.force_scale[ch]
+        s0 = max(float(np.mean(base)), floor ** 2)
+        w[:, ch] = 1.0 / (s0 + u2[:, ch])
+    w[ee.on_stop] = 0.0
+    return w
+
+
+def weighted_ms(r: np.ndarray, w: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Per channel: the weighted mean square sum(w r^2) / sum(w) over `mask`."""
+    total = np.sum(w[mask], axis=0)
+    return np.sum(w[mask] * r[mask] ** 2, axis=0) / np.where(total > 0, total, np.inf)
+
+
+def held_cost(r: np.ndarray, split: Split, weights: np.ndarray, norm: np.ndarray) -> float:
+    return float(np.sum(weighted_ms(r, weights, split.held) / norm))
+
+
+def own_rms(ee: EquationError, r: np.ndarray, w: np.ndarray, mask: np.ndarray, channels) -> float:
+    """Weighted RMS in force units (N or N m) over the given channels."""
+    cols = [ee.channels.index(c) for c in channels]
+    return float(np.sqrt(np.mean(weighted_ms(r, w, mask)[cols] * ee.force_scale[cols] ** 2)))
+
+
+def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, norm: np.ndarray,
+           base_cost: float, n_eff: float) -> None:
+    c.held_cost = held_cost(c.residual, split, weights, norm)
+    c.score = 1.0 - c.held_cost / base_cost - 2.0 * c.n_params / n_eff
+    before = own_rms(ee, ee.baseline, weights, split.held, c.channels)
+    c.own_reduction = 1.0 - own_rms(ee, c.residual, weights, split.held, c.channels) / before
+    cols = [ee.channels.index(ch) for ch in c.channels]
+    # Blocks vote with the nominal error they hold; blocks where the candidate changes nothing
+    # (an idle axis) do not vote.  A cause needs two improved blocks at least.
+    improved, total, count = 0.0, 0.0, 0
+    for b in split.held_blocks:
+        inside = split.block == b
+        after = np.sum(weighted_ms(c.residual, weights, inside)[cols])
+        before = np.sum(weighted_ms(ee.baseline, weights, inside)[cols])
+        if abs(after - before) > 1e-9 * max(before, 1e-300):
+            total += before
+            if after < before:
+                improved += before
+                count += 1
+    c.block_wins = improved / total if total > 0 and count >= 2 else 0.0
+
+
+def significant(c: Candidate) -> bool:
+    return c.score >= MIN_SCORE and c.own_reduction >= MIN_OWN_REDUCTION and c.block_wins >= MIN_BLOCK_WINS
+
+
+MAX_ON_STOP = 0.8
+
+
+def check_usable(rec: Recording, params: RigParams) -> None:
+    """Refuse a recording whose rod lies on its mechanical stop most of the time (fallen)."""
+    if not rec.has_angles:
+        return
+    limit = np.radians(params.pendulum.stop_angle_deg - 0.1)
+    on_stop = float(np.mean((np.abs(rec.theta) >= limit) | (np.abs(rec.phi) >= limit)))
+    if on_stop > MAX_ON_STOP:
+        raise ModelCheckInputError(
+            f"{rec.source}: the rod rests on its mechanical stop for {100 * on_stop:.0f} % of the recording; "
+            "the model check needs the pendulum balancing (or a cart-only recording without angles)")
+
+
+def check(rec: Recording, params: RigParams, progress: Callable[[str], None] = lambda s: None) -> CheckResult:
+    """Run the whole model check on one recording against `params` (the model to test)."""
+    check_usable(rec, params)
+    ee = EquationError(rec, params)
+    guard = max(k.h for k in ee.kernels.values())
+    split = split_blocks(ee.t, guard)
+    on_stop = float(np.mean(ee.on_stop))
+    if on_stop > 0:
+        progress(f"the rod is on its stop around {100 * on_stop:.0f} % of the samples: those are left out")
+    if np.sum(split.held & ~ee.on_stop) < 0.1 * np.sum(split.held):
+        raise ModelCheckInputError(
+            f"{rec.source}: the rod rests on its mechanical stop for {100 * on_stop:.0f} % of the recording; "
+            "the model check needs the pendulum balancing (or a cart-only recording without angles)")
+    progress(f"residuals of the nominal model on {len(ee.t)} samples ({rec.duration_s:.1f} s), "
+             f"{len(split.held_blocks)} held-out blocks")
+    r0 = ee.baseline
+    weights = residual_weights(ee, split.train)
+    norm = weighted_ms(r0, weights, split.train)
+    fitter = Fitter(ee, split.train, weights / norm)
+    candidates = fit_candidates(fitter, lambda name: progress(f"fitting {name}"))
+    base_cost = held_cost(r0, split, weights, norm)
+    n_eff = max(float(np.sum(split.held)) * rec.dt / (2.0 * ee.cart_half_width_s), 10.0)
+    for c in candidates:
+        _score(c, ee, split, weights, norm, base_cost, n_eff)
+    candidates.sort(key=lambda c: -c.score)
+    passing = [c for c in candidates if significant(c)]
+    chosen = passing[0] if passing else None
+    close = []
+    if chosen is not None:
+        close = [c for c in candidates if c is not chosen and c.score >= (1.0 - TIE_FRACTION) * chosen.score]
+    baseline_rms = {ch: own_rms(ee, r0, weights, split.held, (ch,)) for ch in ee.channels}
+    return CheckResult(ee, split, weights, candidates, chosen, close, baseline_rms)

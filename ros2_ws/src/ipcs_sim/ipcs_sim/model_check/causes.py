@@ -1,0 +1,447 @@
+"""Candidate physical causes: each one a parametrised extension of the shared rig model.
+
+Every extension is a change to `RigParams` (its friction, masses, joint constants or its
+`imperfections`), so a fitted extension is directly a parameter file the simulator accepts.
+Fitting uses the equation error of `residuals.EquationError`: an extension changes the
+model side by a known response to its parameters (exactly linear for forces on the carts and
+joints, linearised for encoder offsets, a 1-D search for the nonlinear parameter of delays, dead
+zones, Stribeck velocities, cogging periods and backlash).  Parameters are fitted on the training
+samples only, on the channels of the cause's own axis.  The returned residual is that of the
+extended model: computed from the same responses where they are exact (tests check it against a
+fresh evaluation of the written parameters), re-evaluated otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import lsq_linear, minimize_scalar
+
+from ipcs_model.params import ANGLES, AXES, RigParams, TustinBranch
+
+from .residuals import MAX_DELAY_S, EquationError, drive_side, driver_volts
+
+CART_CAUSES = ("stribeck", "coulomb_asymmetry", "viscous", "dac_offset", "dac_deadzone", "servo_gain",
+               "cart_mass", "cable_spring", "cogging", "backlash")
+ANGLE_CAUSES = ("encoder_offset", "joint_friction")
+GLOBAL_CAUSES = ("input_delay",)
+CAUSES = GLOBAL_CAUSES + ANGLE_CAUSES + CART_CAUSES
+# The parameter each cause is judged by (its size and its report line).
+MAIN_PARAMETER = {
+    "input_delay": "delay_s", "encoder_offset": None, "stribeck": "stribeck_level_n",
+    "coulomb_asymmetry": None, "viscous": "td_n_s_per_m", "dac_offset": "offset_v", "dac_deadzone": "width_v",
+    "servo_gain": "gain_ratio", "cart_mass": "mass_kg", "cable_spring": "k_n_per_m", "cogging": "amplitude_n",
+    "joint_friction": "jc_n", "backlash": "width_m"}
+
+# Search ranges for the nonlinear parameters (physically plausible, wide).
+DEADZONE_MAX_V = 1.0
+STRIBECK_VELOCITY_RANGE_M_S = (5e-5, 0.05)
+COGGING_PERIOD_RANGE_M = (0.001, 0.025)
+BACKLASH_MAX_M = 5e-4
+ENCODER_STEP_RAD = 1e-3
+# Searches over a nonlinear parameter of a cart cause look at the cart channels only.
+CART_GROUP = ("cart",)
+CART_COLS = [0, 1]
+
+
+@dataclass
+class Candidate:
+    """One fitted extension."""
+
+    cause: str
+    axis: str | None
+    values: dict[str, float]
+    n_params: int
+    params: RigParams
+    residual: np.ndarray                      # residual of the extended model, (n_out, channels)
+    channels: tuple[str, ...]                 # the channels the cause acts on (its gain metric)
+    ee: EquationError | None = field(default=None, repr=False)   # when the measured side changes (backlash)
+    score: float = float("nan")
+    held_cost: float = float("nan")
+    own_reduction: float = float("nan")
+    block_wins: float = float("nan")
+
+    @property
+    def label(self) -> str:
+        return self.cause if self.axis in (None, "both") else f"{self.cause}/{self.axis}"
+
+
+class Fitter:
+    """Weighted least squares on the training samples of one EquationError."""
+
+    def __init__(self, ee: EquationError, train: np.ndarray, weights: np.ndarray, cols=None):
+        """`weights`: (n_out, channels), the inverse variance of each residual sample; `cols`: the
+        channels fitted (default all)."""
+        self.ee, self.train, self.w = ee, train, np.sqrt(weights[train])
+        self.weights, self.cols = weights, cols
+        self.r0 = ee.baseline
+
+    def on(self, cols) -> Fitter:
+        """The same fitter restricted to some channels."""
+        return Fitter(self.ee, self.train, self.weights, list(cols))
+
+    def _rows(self, r: np.ndarray, cols=None) -> np.ndarray:
+        cols = self.cols if cols is None else cols
+        if cols is None:
+            return (r[self.train] * self.w).ravel()
+        return (r[self.train][:, cols] * self.w[:, cols]).ravel()
+
+    def cost(self, r: np.ndarray, cols=None) -> float:
+        """Weighted training cost, optionally on some channels only (the others left out)."""
+        return float(np.sum(self._rows(r, cols) ** 2))
+
+    def linear(self, r: np.ndarray, regressors: list[np.ndarray], lower=None, upper=None, cols=None) -> np.ndarray:
+        """Coefficients c minimising |r - sum c_i g_i| on the training samples, within bounds."""
+        a = np.column_stack([self._rows(g, cols) for g in regressors])
+        b = self._rows(r, cols)
+        lo = np.full(len(regressors), -np.inf) if lower is None else np.asarray(lower, float)
+        hi = np.full(len(regressors), np.inf) if upper is None else np.asarray(upper, float)
+        scale = np.linalg.norm(a, axis=0)
+        scale[scale == 0] = 1.0
+        c = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
+        if np.all((c >= lo) & (c <= hi)):
+            return c
+        if len(c) == 1:        # a convex 1-D quadratic: the bound nearest the optimum
+            return np.clip(c, lo, hi)
+        return lsq_linear(a / scale, b, bounds=(lo * scale, hi * scale)).x / scale
+
+    def scalar(self, objective: Callable[[float], float], lo: float, hi: float, grid: int = 24,
+               log: bool = False) -> float:
+        """Minimise a 1-D training cost: coarse grid, then a bounded refinement around the best point."""
+        points = np.geomspace(lo, hi, grid) if log else np.linspace(lo, hi, grid)
+        costs = [objective(p) for p in points]
+        i = int(np.argmin(costs))
+        a, b = points[max(i - 1, 0)], points[min(i + 1, grid - 1)]
+        if a == b:
+            return float(points[i])
+        res = minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": (b - a) * 1e-3})
+        return float(res.x) if res.fun <= costs[i] else float(points[i])
+
+
+def subsystem(ee: EquationError, axis: str) -> list[int]:
+    """The channels of one axis's decoupled subsystem of eq. (13): its cart and the angle it drives.
+    A cause on one axis is fitted on these only: the other axis's residual is not white noise, and
+    the tiny cross-coupling would let its structured errors steer the fit."""
+    i = AXES.index(axis)
+    return [i, 2 + i] if ee.rec.has_angles else [i]
+
+
+def _with_imperfection(params: RigParams, axis: str, **changes) -> RigParams:
+    imp = params.imperfections
+    return params.with_changes(imperfections=replace(imp, **{axis: replace(getattr(imp, axis), **changes)}))
+
+
+def _with_branches(params: RigParams, axis: str, positive: TustinBranch, negative: TustinBranch) -> RigParams:
+    cart = dict(params.cart)
+    cart[axis] = replace(cart[axis], friction=replace(cart[axis].friction, positive=positive, negative=negative))
+    return params.with_changes(cart=cart)
+
+
+def _cart_force(ee: EquationError, axis: str, values: np.ndarray) -> np.ndarray:
+    """Sampled generalised forces (channels, n) with `values` on one cart."""
+    out = np.zeros((len(ee.channels), ee.rec.n))
+    out[AXES.index(axis)] = values
+    return out
+
+
+def _held_force(axis: str, values: np.ndarray) -> np.ndarray:
+    out = np.zeros((2, len(values)))
+    out[AXES.index(axis)] = values
+    return out
+
+
+def _candidate(cause, axis, values, n, params, ee, channels, residual=None, own_ee=None) -> Candidate:
+    source = own_ee or ee
+    r = source.residual(params) if residual is None else residual
+    return Candidate(cause, axis, values, n, params, r, channels, own_ee)
+
+
+# ---------------------------------------------------------------------------- global
+
+def fit_input_delay(f: Fitter) -> Candidate:
+    ee, p = f.ee, f.ee.params
+    drive = np.vstack([ee.drive_force_samples(p, a) for a in AXES])
+    at_zero = ee.response(held=drive, groups=CART_GROUP)
+
+    def residual(d):       # the search looks at the carts only: they carry nearly all the information
+        return f.r0 - (ee.response(held=drive, delay_s=d, groups=CART_GROUP) - at_zero)
+
+    d = f.scalar(lambda d: f.cost(residual(d), CART_COLS), 0.0, MAX_DELAY_S, grid=31)
+    params = p.with_changes(imperfections=replace(p.imperfections, input_delay_s=d))
+    return _candidate("input_delay", "both", {"delay_s": d}, 1, params, ee, ("x", "y"))
+
+
+# ---------------------------------------------------------------------------- angles
+
+def fit_encoder_offsets(f: Fitter) -> list[Candidate]:
+    ee, p = f.ee, f.ee.params
+    regs = {}
+    for angle in ANGLES:
+        shifted = ee.offset_derivative_terms(angle, ENCODER_STEP_RAD)
+        regs[angle] = (f.r0 - ee.residual(p, mass_terms=shifted)) / ENCODER_STEP_RAD
+    out = []
+    for which in (("theta",), ("phi",), ANGLES):
+        cols = sorted(c for a in which for c in subsystem(ee, AXES[ANGLES.index(a)]))
+        c = f.linear(f.r0, [regs[a] for a in which], cols=cols)
+        offsets = {"theta": 0.0, "phi": 0.0} | dict(zip(which, map(float, c)))
+        params = p.with_changes(imperfections=replace(p.imperfections, encoder_offset_rad=offsets))
+        axis = which[0] if len(which) == 1 else "both"
+        # First order in the offset (a degree changes sin by 1e-4 relative): no new pass over the data.
+        residual = f.r0 - sum(ci * regs[a] for ci, a in zip(c, which))
+        out.append(_candidate("encoder_offset", axis, {"theta_offset_rad": offsets["theta"],
+                                                       "phi_offset_rad": offsets["phi"]},
+                              len(which), params, ee, which, residual=residual))
+    return out
+
+
+def fit_joint_friction(f: Fitter, angle: str) -> Candidate:
+    """Eq. (8)'s joint Coulomb level jc; jd stays nominal.  In balancing the joint rates are a
+    tenth of a count per sample, so the viscous torque is a few per cent of the Coulomb one, and with
+    the rate estimated from 0.05 deg counts the two regressors are nearly collinear: a joint fit of
+    both trades one for the other.  (The angle rows of the residual hold no cart force, so the
+    fit sees the joint alone.)"""
+    f = f.on(subsystem(f.ee, AXES[ANGLES.index(angle)]))
+    ee, p = f.ee, f.ee.params
+    pend = p.pendulum
+    col = 2 + ANGLES.index(angle)
+    s = np.zeros((len(ee.channels), ee.rec.n))
+    s[col] = pend.joint_radius_m * ee.joint_sign(angle)
+    g = ee.response(sampled=s)     # the model has -tau: more Coulomb torque takes g away from it
+    jc0 = pend.joint_coulomb_n[angle]
+    # residual(jc) = r0 + (jc - jc0) g
+    jc = float(f.linear(f.r0 - jc0 * g, [-g], lower=[0.0])[0])
+    params = p.with_changes(pendulum=replace(pend, joint_coulomb_n={**pend.joint_coulomb_n, angle: jc}))
+    return _candidate("joint_friction", angle, {"jc_n": jc, "jd_kg_per_s": pend.joint_viscous_kg_per_s[angle]}, 1,
+                      params, ee, (angle,), residual=f.r0 + (jc - jc0) * g)
+
+
+# ---------------------------------------------------------------------------- carts
+
+def _friction_response(ee: EquationError, axis: str, values: np.ndarray, groups=None) -> np.ndarray:
+    """Response to extra friction `values` (N, signed like eq. (7)) on a sliding cart."""
+    return -ee.response(sampled=_cart_force(ee, axis, values), groups=groups)
+
+
+def fit_stribeck(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    fr = p.cart[axis].friction
+    speed = np.abs(ee.velocity(axis))
+    alpha = ee.positive_fraction(axis)          # the direction, as the model splits it
+    sign = 2.0 * alpha - 1.0
+    pos, neg = fr.positive, fr.negative
+    nominal = (alpha * (pos.stiction_n - pos.coulomb_n) * np.exp(-speed / pos.stribeck_velocity_m_s)
+               - (1.0 - alpha) * (neg.stiction_n - neg.coulomb_n) * np.exp(-speed / neg.stribeck_velocity_m_s))
+    r_without = f.r0 - _friction_response(ee, axis, -nominal)   # residual of the model without its Stribeck term
+
+    def fit(vs, groups=None):
+        g = _friction_response(ee, axis, sign * np.exp(-speed / vs), groups)
+        level = f.linear(r_without, [g], lower=[0.0], cols=[AXES.index(axis)] if groups else None)[0]
+        return level, r_without - level * g
+
+    vs = f.scalar(lambda s: f.cost(fit(s, CART_GROUP)[1], [AXES.index(axis)]), *STRIBECK_VELOCITY_RANGE_M_S, grid=24,
+                  log=True)
+    level, residual = fit(vs)
+    level = float(level)
+    params = _with_branches(p, axis, replace(pos, stiction_n=pos.coulomb_n + level, stribeck_velocity_m_s=vs),
+                            replace(neg, stiction_n=neg.coulomb_n + level, stribeck_velocity_m_s=vs))
+    values = {"stribeck_level_n": level, "stribeck_velocity_m_s": vs,
+              "ts_pos_n": pos.coulomb_n + level, "ts_neg_n": neg.coulomb_n + level}
+    return _candidate("stribeck", axis, values, 2, params, ee, (axis,), residual=residual)
+
+
+def fit_coulomb(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    alpha = ee.positive_fraction(axis)
+    g_pos = _friction_response(ee, axis, alpha)
+    g_neg = _friction_response(ee, axis, -(1.0 - alpha))
+    pos, neg = p.cart[axis].friction.positive, p.cart[axis].friction.negative
+    d_pos, d_neg = f.linear(f.r0, [g_pos, g_neg], lower=[-pos.coulomb_n, -neg.coulomb_n])
+    tc_pos, tc_neg = pos.coulomb_n + float(d_pos), neg.coulomb_n + float(d_neg)
+    # The Stribeck hump keeps its height: the whole curve of each direction shifts.
+    params = _with_branches(p, axis, replace(pos, coulomb_n=tc_pos, stiction_n=pos.stiction_n + float(d_pos)),
+                            replace(neg, coulomb_n=tc_neg, stiction_n=neg.stiction_n + float(d_neg)))
+    residual = f.r0 - d_pos * g_pos - d_neg * g_neg
+    return _candidate("coulomb_asymmetry", axis, {"tc_pos_n": tc_pos, "tc_neg_n": tc_neg}, 2, params, ee, (axis,),
+                      residual=residual)
+
+
+def fit_viscous(f: Fitter, axis: str) -> Candidate:
+    """Both directions' viscous coefficients scaled by one factor (their ratio kept: a change of
+    lubricant or temperature thickens both); reported as their mean, like the DOB's nominal Td."""
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    speed, alpha = np.abs(ee.velocity(axis)), ee.positive_fraction(axis)
+    pos, neg = p.cart[axis].friction.positive, p.cart[axis].friction.negative
+    g = _friction_response(ee, axis, (alpha * pos.viscous_n_s_per_m - (1.0 - alpha) * neg.viscous_n_s_per_m) * speed)
+    # residual(scale) = r0 - (scale - 1) g
+    scale = 1.0 + float(f.linear(f.r0, [g], lower=[-1.0])[0])
+    params = _with_branches(p, axis, replace(pos, viscous_n_s_per_m=scale * pos.viscous_n_s_per_m),
+                            replace(neg, viscous_n_s_per_m=scale * neg.viscous_n_s_per_m))
+    return _candidate("viscous", axis, {"td_n_s_per_m": scale * p.nominal_viscous(axis), "scale": scale}, 1,
+                      params, ee, (axis,), residual=f.r0 - (scale - 1.0) * g)
+
+
+def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    imp = getattr(p.imperfections, axis)
+    gain = p.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
+    g = ee.response(held=_held_force(axis, np.full(ee.rec.n, gain)), delay_s=p.imperfections.input_delay_s)
+    offset = float(f.linear(f.r0, [g])[0])
+    params = _with_imperfection(p, axis, dac_offset_v=imp.dac_offset_v + offset)
+    exact = None if imp.dac_deadzone_v else f.r0 - offset * g     # without a dead zone an offset is linear
+    return _candidate("dac_offset", axis, {"offset_v": imp.dac_offset_v + offset}, 1, params, ee, (axis,),
+                      residual=exact)
+
+
+def fit_dac_deadzone(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    imp = getattr(p.imperfections, axis)
+    gain = p.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
+    u = ee.rec.volts(axis) + imp.dac_offset_v
+    nominal = driver_volts(imp, ee.rec.volts(axis))
+    delay = p.imperfections.input_delay_s
+
+    def residual(width, groups=CART_GROUP):
+        with_zone = np.sign(u) * np.maximum(np.abs(u) - width, 0.0)
+        return f.r0 - ee.response(held=_held_force(axis, gain * (with_zone - nominal)), delay_s=delay,
+                                  groups=groups)
+
+    width = f.scalar(lambda w: f.cost(residual(w), [AXES.index(axis)]), 0.0, DEADZONE_MAX_V, grid=41)
+    params = _with_imperfection(p, axis, dac_deadzone_v=width)
+    return _candidate("dac_deadzone", axis, {"width_v": width}, 1, params, ee, (axis,),
+                      residual=residual(width, None))
+
+
+def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    drive = ee.drive_force_samples(p, axis)
+    g = ee.response(held=_held_force(axis, drive), delay_s=p.imperfections.input_delay_s)
+    ratio0 = getattr(p.imperfections, axis).servo_gain_ratio
+    # residual(ratio) = r0 - (ratio/ratio0 - 1) g
+    scale = float(f.linear(f.r0, [g], lower=[-0.9])[0])
+    ratio = float(np.clip(ratio0 * (1.0 + scale), 0.1, 10.0))
+    params = _with_imperfection(p, axis, servo_gain_ratio=ratio)
+    return _candidate("servo_gain", axis, {"gain_ratio": ratio}, 1, params, ee, (axis,),
+                      residual=f.r0 - (ratio / ratio0 - 1.0) * g)
+
+
+def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    i = AXES.index(axis)
+    a_out = ee.mass_terms[0][ee.out]
+    # True masses M + dm e e^T: the nominal model misses -dm M^-1 e xdd, so r = r0 + dm g.
+    g = a_out[:, :, i] * ee.measured[:, [i]]
+    if ee.rec.has_angles:
+        g[:, 2:] = 0.0          # the angle rows (force form) do not contain the cart's mass
+    m0 = p.cart[axis].mass_kg
+    dm = float(f.linear(f.r0, [-g], lower=[-0.9 * m0])[0])
+    cart = dict(p.cart)
+    cart[axis] = replace(cart[axis], mass_kg=m0 + dm)
+    params = p.with_changes(cart=cart)
+    return _candidate("cart_mass", axis, {"mass_kg": m0 + dm}, 1, params, ee, (axis,),
+                      residual=ee.residual(params, mass_terms=ee.mass_terms_with_cart_mass(axis, dm)))
+
+
+def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    x = ee.q[:, AXES.index(axis)]
+    g = ee.response(sampled=_cart_force(ee, axis, -x))
+    k0 = getattr(p.imperfections, axis).cable_spring_n_per_m
+    dk = float(f.linear(f.r0, [g], lower=[-k0])[0])
+    params = _with_imperfection(p, axis, cable_spring_n_per_m=k0 + dk)
+    return _candidate("cable_spring", axis, {"k_n_per_m": k0 + dk}, 1, params, ee, (axis,), residual=f.r0 - dk * g)
+
+
+def fit_cogging(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    i = AXES.index(axis)
+    x = ee.q[:, i]
+    moving = ee.moving(axis)
+    # The period search uses the cart's own channel only: one smoothing per trial period.
+    train = np.flatnonzero(f.train)
+    w = np.sqrt(f.weights[train, i])
+    gain = ee.inverse_mass_out[train, i, i] * w
+    target = f.r0[train, i] * w
+
+    def search_cost(period):
+        g = gain * ee.smooth(-np.sin(2.0 * np.pi * x / period) * moving)[train]
+        amp = max(0.0, float(g @ target) / max(float(g @ g), 1e-300))
+        return float(np.sum((target - amp * g) ** 2))
+
+    lo, hi = COGGING_PERIOD_RANGE_M
+    travel = float(np.ptp(x))
+    # The cost oscillates in the period with a spacing of about P^2 / travel: grid finer than that.
+    grid = int(np.clip(4.0 * travel * (1.0 / lo - 1.0 / hi), 24, 400))
+    period = f.scalar(search_cost, lo, hi, grid=grid, log=True)
+    g = ee.response(sampled=_cart_force(ee, axis, -np.sin(2.0 * np.pi * x / period)))
+    amp = float(f.linear(f.r0, [g], lower=[0.0])[0])
+    params = _with_imperfection(p, axis, cogging_amplitude_n=amp, cogging_period_m=period)
+    return _candidate("cogging", axis, {"amplitude_n": amp, "period_m": period}, 2, params, ee, (axis,),
+                      residual=f.r0 - amp * g)
+
+
+def fit_backlash(f: Fitter, axis: str) -> Candidate:
+    f = f.on(subsystem(f.ee, axis))
+    ee, p = f.ee, f.ee.params
+    i = AXES.index(axis)
+    # The encoder reads the motor, half the play ahead of the cart on the side the drive pushes;
+    # the measurement at sample k follows the command held over the sample before.
+    side = np.concatenate([[0.0], drive_side(p, axis, ee.rec.volts(axis))[:-1]])
+    lead = np.zeros((ee.rec.n, 2))
+    lead[:, i] = 0.5 * side
+
+    def corrected(width):
+        return ee.with_cart_positions(ee.q[:, :2] - width * lead)
+
+    def cost(width):
+        # Exact: the correction also moves the velocity estimate, the friction signs and the stuck
+        # samples, which matter when the drive force chatters across zero.
+        return f.cost(corrected(width).residual(p, groups=CART_GROUP), [i]) if width > 0 else f.cost(f.r0, [i])
+
+    grid = np.concatenate([[0.0], BACKLASH_MAX_M * 2.0 ** -np.arange(0, 9, 1.5)[::-1]])
+    costs = [cost(w) for w in grid]
+    k = int(np.argmin(costs))
+    width = float(grid[k])
+    if k > 0:
+        lo, hi = grid[k - 1], grid[min(k + 1, len(grid) - 1)]
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": (hi - lo) * 0.01})
+        if res.fun < costs[k]:
+            width = float(res.x)
+    best = corrected(width)
+    params = _with_imperfection(p, axis, backlash_m=width)
+    return _candidate("backlash", axis, {"width_m": width}, 1, params, ee, (axis,),
+                      residual=best.residual(p), own_ee=best)
+
+
+CART_FITTERS = {"stribeck": fit_stribeck, "coulomb_asymmetry": fit_coulomb, "viscous": fit_viscous,
+                "dac_offset": fit_dac_offset, "dac_deadzone": fit_dac_deadzone, "servo_gain": fit_servo_gain,
+                "cart_mass": fit_cart_mass, "cable_spring": fit_cable_spring, "cogging": fit_cogging,
+                "backlash": fit_backlash}
+
+
+def fit_candidates(f: Fitter, progress: Callable[[str], None] = lambda s: None) -> list[Candidate]:
+    """Every cause on every axis it can act on."""
+    out = []
+    progress("input_delay")
+    out.append(fit_input_delay(f))
+    if f.ee.rec.has_angles:
+        progress("encoder_offset")
+        out.extend(fit_encoder_offsets(f))
+        for angle in ANGLES:
+            progress(f"joint_friction/{angle}")
+            out.append(fit_joint_friction(f, angle))
+    for cause, fitter in CART_FITTERS.items():
+        for axis in AXES:
+            progress(f"{cause}/{axis}")
+            out.append(fitter(f, axis))
+    return out
