@@ -186,7 +186,8 @@ def test_a_failing_child_brings_the_group_down_with_a_reason(standins, tmp_path)
     pids = started_pids(tmp_path)
     assert {"can_hub", "rig", "driver"} <= set(pids)
     assert [name for name, pid in pids.items() if alive(pid)] == []
-    assert (out / "rig.stopped").read_text() == "SIGINT"
+    # A failed child: the others get SIGTERM first, which is quiet even while they are still importing.
+    assert (out / "rig.stopped").read_text() == "SIGTERM"
     rig_args = json.loads((out / "rig.json").read_text())["argv"]
     assert rig_args[-1] == "mode:=realtime" and "use_sim_time:=true" not in rig_args
 

@@ -179,11 +179,22 @@ def test_half_samples_that_do_not_pair_are_counted():
     xy7, ang7 = sample(7, [0] * 4, status=SampleStatus.ENABLED)
     ang7_other_status = sample(7, [0] * 4, status=0)[1]
     out = feed(pc, [xy5, xy6, ang6,          # xy5 never got its half
-                    xy7, ang5,               # halves of different samples
+                    xy7, ang5,               # halves of different samples: xy7, then ang5, lose their partner
                     xy7, ang7_other_status,  # same counter, different status
                     xy7, ang7])
     assert [o.counter for o in out] == [6, 7]
-    assert pc.rejected == {INCOMPLETE_SAMPLE: 1, INCONSISTENT_SAMPLE: 2}
+    assert pc.rejected == {INCOMPLETE_SAMPLE: 3, INCONSISTENT_SAMPLE: 1}
+
+
+def test_one_stray_half_costs_one_sample_not_all():
+    pc = PcDecoder()
+    stray = sample(4, [0] * 4)[1]
+    frames = [stray]
+    for k in range(5, 10):
+        frames += sample(k, [0] * 4)
+    out = feed(pc, frames)
+    assert [o.counter for o in out] == [5, 6, 7, 8, 9]
+    assert pc.rejected == {INCOMPLETE_SAMPLE: 1}
 
 
 def test_reserved_status_bits_are_rejected():

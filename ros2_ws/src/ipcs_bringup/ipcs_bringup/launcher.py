@@ -218,9 +218,12 @@ class Supervisor:
         running = [c for c in self.group.children if c.process.poll() is None]
         if running:
             self.say("stopping " + ", ".join(c.name for c in reversed(running)))
+        # A child failed: the others may still be importing, where SIGINT prints a traceback;
+        # SIGTERM ends them quietly, and running nodes stop cleanly on it (ipcs_common.runner).
+        first = signal.SIGINT if self.stop_signal is not None else signal.SIGTERM
         for child in reversed(self.group.children):
             was_running = child.process.poll() is None
-            code = self.group.stop(child, self.stop_timeout)
+            code = self.group.stop(child, self.stop_timeout, first)
             if was_running and code == -signal.SIGKILL:
                 self.killed.append(child.name)
                 self.say(f"{child.name}: did not stop on SIGINT or SIGTERM; killed")

@@ -144,11 +144,12 @@ class ProcessGroup:
             return ""
         return "\n".join(child.log_path.read_text(errors="replace").splitlines()[-lines:])
 
-    def stop(self, child: Child, timeout: float = 5.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL, each to the child's whole process group."""
+    def stop(self, child: Child, timeout: float = 5.0, first: int = signal.SIGINT) -> int | None:
+        """`first` (SIGINT), then SIGTERM, then SIGKILL, each to the child's whole process group."""
         process = child.process
         was_running = process.poll() is None
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        steps = [(first, timeout)] + [(sig, 2.0) for sig in (signal.SIGTERM, signal.SIGKILL) if sig != first]
+        for sig, wait in steps:
             if process.poll() is not None:
                 break
             if not signal_group(process.pid, sig):

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+import yaml
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -33,6 +34,25 @@ def fail(program: str, message: str, code: int = 2) -> int:
     return code
 
 
+def params_file_problem(args: list[str]) -> str | None:
+    """Check every --params-file before rcl does: rcl's own message is a multi-line log."""
+    for flag, path in zip(args, args[1:]):
+        if flag != "--params-file":
+            continue
+        try:
+            with open(path) as handle:
+                data = yaml.safe_load(handle)
+        except OSError as exc:
+            return f"parameter file {path}: cannot read: {exc.strerror or exc}"
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" at line {mark.line + 1}" if mark is not None else ""
+            return f"parameter file {path}: not valid YAML{where}"
+        if not isinstance(data, dict):
+            return f"parameter file {path}: expected 'NODE_NAME: {{ros__parameters: {{...}}}}' at the top level"
+    return None
+
+
 def make_executor(kind: str):
     if kind == "events" and EventsExecutor is not None:
         return EventsExecutor()
@@ -45,6 +65,9 @@ def run_node(program: str, factory: Callable[[], object], argv: list[str] | None
              executor: str = "events", expected_errors: tuple[type[BaseException], ...] = ()) -> int:
     """Create the node with `factory()` and spin it until SIGINT/SIGTERM or node.finished."""
     args = sys.argv if argv is None else argv
+    problem = params_file_problem(args)
+    if problem:
+        return fail(program, problem)
     try:
         rclpy.init(args=args)
     except RCLError as exc:

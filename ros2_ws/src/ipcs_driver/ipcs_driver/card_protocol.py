@@ -498,8 +498,13 @@ class SampleAssembler:
         if pending_is_angles == is_angles:
             self._pending = (is_angles, data)     # the other half of the pending sample was lost
             return INCOMPLETE_SAMPLE
+        if pending[-2] != data[-2]:
+            # Halves of two different samples: the older one lost its partner. Keep the newer half
+            # pending, or one stray frame would put every later pair a sample apart for good.
+            self._pending = (is_angles, data)
+            return INCOMPLETE_SAMPLE
         self._pending = None
-        if pending[-2:] != data[-2:]:
+        if pending[-1] != data[-1]:
             return INCONSISTENT_SAMPLE
         xy, angles = (data, pending) if pending_is_angles else (pending, data)
         return self._complete(data[-2], data[-1], self._unpack(xy) + self._unpack(angles))

@@ -1,0 +1,109 @@
+"""Benchmark (not a test): how fast the full stack runs in lockstep, in multiples of real time.
+
+    python bench/lockstep_speed.py [--seconds 20] [--out results/bench/lockstep_speed.json]
+
+Hub, rig (mode lockstep: one sample per driver answer, /clock), driver and controller (use_sim_time)
+as separate processes; the hybrid controller swings the pendulum up from its 18 deg rest and
+balances it. The factor is simulated time / wall time between the first ARMED sample and
+`--seconds` of simulated time later, from the sample counters of the driver's states. Every
+sample is one full round trip: rig -> CAN -> driver -> DDS -> controller -> DDS -> driver -> CAN
+-> rig; the rig's `command_after_tick` (its tick -> the answer frame's arrival) and the driver's
+`answer_latency` (sample in -> command frame out) split it into the CAN hub's share and the rest.
+The pendulum starts near upright (the H-inf law, strategy hinf_tustin, balances it) and the controller runs with the
+priority of bench/loop_latency.py's Stack. Target: >= 2x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from loop_latency import (
+    CONTROLLER_STATUS,
+    DRIVER_STATUS,
+    DT,
+    NEAR_UPRIGHT,
+    RESULTS,
+    RIG_STATUS,
+    STRATEGY,
+    BenchNode,
+    Stack,
+    load_average,
+)
+
+
+def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 90.0) -> dict:
+    stack = Stack(mode="lockstep", rig={"initial_state": NEAR_UPRIGHT}, controller={"strategy": STRATEGY},
+                  driver={"auto_arm": True, "lockstep_controller_wait_s": 60.0},
+                  log_dir=RESULTS / "logs" / "lockstep_speed")
+    bench = BenchNode(record_commands=False)
+    load_before = load_average()
+    try:
+        stack.start(bench)
+        deadline = time.monotonic() + 60.0
+        while bench.first_armed_counter is None:
+            stack.check_alive()
+            if time.monotonic() > deadline:
+                raise RuntimeError("the driver did not arm within 60 s")
+            time.sleep(0.01)
+        with bench.lock:
+            start_counter, start_wall = bench.last_state[0], time.monotonic()
+        target = start_counter + round(seconds / DT)
+        limit = start_wall + wall_limit_s
+        while True:
+            stack.check_alive()
+            with bench.lock:
+                counter, now = bench.last_state[0], time.monotonic()
+            if counter >= target or now > limit:
+                break
+            time.sleep(0.005)
+        sim_s = (counter - start_counter) * DT
+        wall_s = now - start_wall
+        diag = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS, CONTROLLER_STATUS)}
+        with bench.lock:
+            max_angle = bench.max_angle_rad
+            driver_state = bench.last_state[1]
+    finally:
+        stack.stop()
+    factor = sim_s / wall_s if wall_s > 0 else None
+    driver, rig, controller = diag[DRIVER_STATUS], diag[RIG_STATUS], diag[CONTROLLER_STATUS]
+    result = {"benchmark": "lockstep_speed", "date": time.strftime("%Y-%m-%d %H:%M"), "strategy": STRATEGY,
+              "load_average_1min": [load_before, load_average()],
+              "simulated_s": round(sim_s, 3), "wall_s": round(wall_s, 3),
+              "x_real_time": round(factor, 2) if factor else None,
+              "round_trip_ms": round(1e3 * wall_s / max(1, counter - start_counter), 3),
+              "driver_controller_misses": driver.get("controller_misses"),
+              "rig_lockstep_misses": rig.get("lockstep_misses"),
+              "driver_state_at_end": driver.get("state"), "driver_reason": driver.get("reason"),
+              "controller_laws_at_end": [controller.get("law_x"), controller.get("law_y")],
+              "driver_answer_latency_p50_us": driver.get("answer_latency_p50_us"),
+              "driver_answer_latency_p99_us": driver.get("answer_latency_p99_us"),
+              "rig_command_after_tick_p50_us": rig.get("command_after_tick_p50_us"),
+              "rig_command_after_tick_p99_us": rig.get("command_after_tick_p99_us"),
+              "controller_callback_p50_us": controller.get("callback_time_p50_us"),
+              "controller_callback_p99_us": controller.get("callback_time_p99_us"),
+              "max_abs_angle_while_armed_deg": round(max_angle * 180 / 3.141592653589793, 2),
+              "last_driver_state_code": driver_state}
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds to time")
+    parser.add_argument("--out", type=Path, default=RESULTS / "lockstep_speed.json")
+    args = parser.parse_args(argv)
+    result = run(args.seconds, args.out)
+    print(f"full stack in lockstep: {result['x_real_time']}x real time ({result['simulated_s']} s simulated in "
+          f"{result['wall_s']} s; {result['round_trip_ms']} ms per sample)")
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
