@@ -703,7 +703,8 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
         seen = len(p.states)
     stray = bytes(6) + bytes([(counter + 100) & 0xFF, 0x01])       # counts 0, a far counter, status ENABLED
     intruder.bus.send(can.Message(arbitration_id=PROTOCOL.sample_angles_id, data=stray, is_extended_id=False))
-    time.sleep(1.0)
+    # A stalled decoder never gets here; a machine that is merely slow gets there later.
+    p.wait_for(lambda: len(p.states) - seen > 500, 15, "500 samples after the stray frame", stack)
     after = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
         new = p.states[seen:]
@@ -712,7 +713,7 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     print(f"one stray frame: {len(new)} samples in the next second, {rejected} frames rejected, {lost} lost")
     rejections = {k: v for k, v in after.items() if k.startswith("rejected")}
     assert len(new) > 400, f"the driver stopped decoding samples ({rejections})"
-    assert rejected <= 3 and after["state"] == "armed"
+    assert rejected <= 3 and after["state"] == "armed", after
 
 
 # -- bad parameters: one clear line, a non-zero exit, no traceback
