@@ -693,8 +693,9 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     p = probe(answer=lambda m: (0.0, 0.0))
     stack = Stack(processes)
     stack.start_hub()
-    stack.start("rig")
-    stack.start("driver", {"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
+    # Lockstep: what is tested is the decoding, not this shared machine's real-time timing.
+    stack.start("rig", {"mode": "lockstep"})
+    stack.start("driver", {"auto_arm": True, "use_sim_time": True})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     intruder = can_clients(stack.channel)
