@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 from ipcs_common import names, qos
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
 from ipcs_common.runner import StartupError, run_node
+from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
 
 from .card_protocol import CardState, NmtCommand
@@ -114,11 +115,6 @@ def safety_config_from(values: dict, params) -> SafetyConfig:
             left_stop_margin_rad=values["safety.left_stop_margin_rad"])
     except SafetyConfigError as exc:
         raise ParameterError(str(exc).replace("safety key '", "parameter 'safety.")) from None
-
-
-def _stamp(msg_stamp, seconds: float) -> None:
-    ns = int(round(seconds * 1e9))
-    msg_stamp.sec, msg_stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
 
 
 class DriverNode(LifecycleNode):

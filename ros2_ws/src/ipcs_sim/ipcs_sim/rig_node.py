@@ -30,6 +30,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from ipcs_common import names, qos
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
 from ipcs_common.runner import run_node
+from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_driver.card_protocol import DacCommand, SyncTick
 from ipcs_driver.node_params import (
     bus_specs,
@@ -126,11 +127,6 @@ class Histogram:
             if seen >= rank and n:
                 return self.max if i == self.BINS else min(self.max, (i + 1) * self.BIN_S)
         return self.max
-
-
-def _stamp(msg_stamp, seconds: float) -> None:
-    ns = int(round(seconds * 1e9))
-    msg_stamp.sec, msg_stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
 
 
 class RigNode(Node):
