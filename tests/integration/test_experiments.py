@@ -7,7 +7,7 @@ the Table VI sweep and the maximum-operation-angle search. The assertions are ph
 of the runs (balanced, recovered, the sign of the undershoot, the ordering of Table VI), with bounds
 taken from the controller's own configuration and the encoders' resolution.
 
-Four properties the paper reports are not reproduced by the
+Three properties the paper reports are not reproduced by the
 current controller on the simulated rig; they are strict xfails with the measured reason
 (docs/experiments.md, "Measured"): they fail the suite as soon as they start to hold, so that the
 mark is removed.
@@ -29,14 +29,12 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 SWITCHING = controller_config()["switching"]
 
 NOT_REPRODUCED = {
-    "table_vi": "measured: H-inf + DOB (8.89/8.82 mm) and H-inf + Tustin (6.78/6.09 mm) reach smaller "
-                "|x_e|max/|y_e|max than full compensation (8.97/8.94 mm) on the simulated rig",
-    "moa": "measured: hybrid MOA 3.0 deg (X) / 6.25 deg (Y) against 9.25 deg for H-inf alone: from 4 deg on X the "
-           "cart reaches the table's end while feedback linearization recovers the angle",
-    "impacts": "measured: the controller recovers from head impulses up to 0.048 N s; the 9 V battery "
-               "estimate is 0.075 N s (50 g at 1.5 m/s) and the cart runs into the table's end",
-    "head_50g": "measured: balanced before the battery (0.6 deg), but the 0.075 N s impulse on the 50 g head "
-                "takes the rod to the stop",
+    "table_vi": "measured: H-inf + Tustin (6.7/8.6 mm) reaches a smaller |x_e|max than full compensation "
+                "(8.9/8.9 mm); the limit cycle comes from the joint's Coulomb friction (docs/control.md)",
+    "moa": "measured: hybrid MOA 3.0 deg (X) / 6.25 deg (Y) against 9.25/9.5 deg for H-inf alone: from 4 deg on X "
+           "feedback linearization catches the angle at the DAC limit and the cart reaches the table's end",
+    "head_50g": "measured: balanced before the battery (0.5/0.7 deg); the same controller recovers the 50 g head "
+                "from 0.015 N s, not from the 0.0405 N s battery (the rod reaches the stop)",
 }
 
 
@@ -147,7 +145,6 @@ def test_battery_impact_reaches_the_rod(impacts):
     assert m.balance(trace, 0.0, SWITCHING["hinf_enter_deg"], end=first.time_s).balanced
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_REPRODUCED["impacts"])
 def test_battery_impacts_recover(impacts):
     trace = impacts.traces["run"]
     assert [e.axis for e in trace.events if e.kind == "head_impulse"] == ["x", "y"]

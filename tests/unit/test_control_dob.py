@@ -105,7 +105,9 @@ def test_q_is_the_zoh_of_a_100_hz_butterworth():
 
 
 @pytest.mark.parametrize("kwargs, word", [({"cutoff_hz": 250.0}, "Nyquist"), ({"cutoff_hz": -1.0}, "cutoff"),
-                                          ({"servo_gain_n_per_v": 0.0}, "servo gain")])
+                                          ({"servo_gain_n_per_v": 0.0}, "servo gain"),
+                                          ({"command_delay_samples": -1}, "delay"),
+                                          ({"command_delay_samples": 1.5}, "delay")])
 def test_bad_arguments_are_rejected(kwargs, word):
     args = {"servo_gain_n_per_v": 2.3, "nominal_mass_kg": 3.4, "nominal_viscous_n_s_per_m": 12.0,
             "cutoff_hz": 100.0, "dt": DT, **kwargs}

@@ -8,8 +8,8 @@ which checks failed), 2 on bad arguments, 3 when the run could not be made.
 
 Usage: demo [--out DIR] [--impulse NS]
   --out      default results/demo; an earlier demo there is replaced
-  --impulse  the battery's impulse at the head (N s); default: the estimate for a 50 g 9 V battery at
-             1.5 m/s, 0.075 N s (docs/experiments.md)
+  --impulse  the battery's impulse at the head (N s); default: a 45 g 9 V battery at 0.9 m/s,
+             0.0405 N s (docs/experiments.md gives the reasons)
 """
 
 from __future__ import annotations

@@ -109,8 +109,10 @@ def fmt(value, digits: int = 2, unit: str = "") -> str:
 # ---------------------------------------------------------------- the in-process backend
 
 def run_in_process(experiment: Experiment) -> m.Trace:
-    """The experiment with ipcs_sim.simulate: the same plant, estimator and controller library, no ROS."""
+    """The experiment with ipcs_sim.simulate: the same plant, estimator and controller library and the
+    card's timing (the answer to sample k acts from tick k + 1), no ROS."""
     from ipcs_control.supervisor import HybridController
+    from ipcs_driver.card_protocol import COMMAND_DELAY_SAMPLES
     from ipcs_model.params import load_rig_params
     from ipcs_model.sensors import resolutions
     from ipcs_sim.simulate import simulate
@@ -118,7 +120,8 @@ def run_in_process(experiment: Experiment) -> m.Trace:
     controller = HybridController(load_rig_params(), dict(experiment.controller_config) or None,
                                   strategy=experiment.strategy)
     scenario = experiment.scenario()
-    result = simulate(controller, scenario, experiment.duration_s, seed=experiment.seed)
+    result = simulate(controller, scenario, experiment.duration_s, seed=experiment.seed,
+                      command_delay_samples=COMMAND_DELAY_SAMPLES)
     measured = result.estimated_state.copy()
     measured[:, :4] = result.counts * np.array(resolutions(scenario.params))
     laws = np.stack([result.info["law_x"], result.info["law_y"]], axis=1)
@@ -486,11 +489,23 @@ def impacts(out_dir: Path, backend: str = FULL_STACK, say=_quiet, impulse_ns: fl
                      r.recovery_time_s is not None, f"peak {fmt(r.peak_angle_deg)} deg")
     result.check(f"balanced at the end (|angle| < {enter:g} deg over the last 2 s, no fault)", final.balanced,
                  _balance_detail(final))
+    from ipcs_control.impulse_analysis import head_impulse_response
+    from ipcs_model.params import load_rig_params
+
+    bounds = {axis: head_impulse_response(load_rig_params(), axis) for axis in ("x", "y")}
+    half = 0.5 * load_rig_params().hardware.table_travel_m
+    result.rows.append(Row("largest head impulse the H-inf law absorbs within the half table, X / Y "
+                           "(linear model)",
+                           " / ".join(f"{bounds[a].admissible_impulse_ns(half):.3f}" for a in ("x", "y")) + " N s",
+                           "Figure 13 recovers"))
     result.notes.append(
         f"Impulse: a 9 V battery (~{sc.BATTERY_MASS_KG * 1e3:.0f} g) meeting the head at ~{sc.BATTERY_SPEED_M_S:g} m/s "
-        f"and stopping there hands over J = m v = {impulse_ns:.3f} N s, horizontal, at the head (a bounce would "
-        "double it; 1-2 m/s spans 0.05-0.1 N s without a bounce). The first blow pushes toward +x, the second "
-        "toward +y.")
+        f"and stopping there hands over J = m v = {impulse_ns:.4f} N s, horizontal, at the head. The paper gives no "
+        "speed; on the linear model the paper's H-inf law moves the cart "
+        + " / ".join(f"{bounds[a].excursion_m_per_ns:.2f}" for a in ("x", "y"))
+        + f" m per N s (X / Y), so a blow above {min(b.admissible_impulse_ns(half) for b in bounds.values()):.3f} N s "
+        "would take the cart to the table's end, and Figure 13 shows recovery. The first blow pushes toward +x, the "
+        "second toward +y.")
     result.notes.append("Recovery time: from the impact until the angle stays for 1 s within the band it kept "
                         "before the impact or in the 2 s before the next event (whichever is wider), plus one "
                         "encoder count.")
@@ -841,8 +856,8 @@ def headline(out_dir: Path, say=_quiet, swing_s: float = 6.0,
                  _balance_detail(final))
     estimate = (f" (the estimate for a {sc.BATTERY_MASS_KG * 1e3:.0f} g battery at {sc.BATTERY_SPEED_M_S:g} m/s, "
                 "no bounce)" if impulse_ns == sc.BATTERY_IMPULSE_NS else
-                f" (given with --impulse; the estimate for the battery is {sc.BATTERY_IMPULSE_NS:.3f} N s)")
-    result.notes.append(f"The battery: J = {impulse_ns:.3f} N s at the head{estimate}, toward +x then +y, 1 s and "
+                f" (given with --impulse; the estimate for the battery is {sc.BATTERY_IMPULSE_NS:.4f} N s)")
+    result.notes.append(f"The battery: J = {impulse_ns:.4f} N s at the head{estimate}, toward +x then +y, 1 s and "
                         "9.9 s into the balance as in Figure 13; the shift goes -75 mm on both axes and back 5 s "
                         "later. A run whose driver stays in FAULT for 1 s ends there; the later phases then do "
                         "not happen.")

@@ -14,6 +14,7 @@ d in  M v' + Td v = F* + d, with the sign flipped: the force to add to the comma
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +69,7 @@ class DisturbanceObserver:
     """One axis. Per sample: `compensation()` (eq. (10), N), then `update(F*, xdot)`."""
 
     def __init__(self, servo_gain_n_per_v: float, nominal_mass_kg: float, nominal_viscous_n_s_per_m: float,
-                 cutoff_hz: float, dt: float) -> None:
+                 cutoff_hz: float, dt: float, command_delay_samples: int = 0) -> None:
         for name, value in (("servo gain", servo_gain_n_per_v), ("nominal mass", nominal_mass_kg),
                             ("cutoff", cutoff_hz), ("sample time", dt)):
             if not (math.isfinite(value) and value > 0.0):
@@ -83,6 +84,12 @@ class DisturbanceObserver:
         # Q / Pn = Q (M s + Td) / Ka: volts per (m/s)
         self.q_over_pn = zoh(np.polymul(num, [nominal_mass_kg, nominal_viscous_n_s_per_m]) / servo_gain_n_per_v,
                              den, dt)
+        if isinstance(command_delay_samples, bool) or not isinstance(command_delay_samples, int) \
+                or not 0 <= command_delay_samples <= 10:
+            raise ValueError(f"DOB: command delay must be an integer number of samples in 0..10, "
+                             f"got {command_delay_samples!r}")
+        self.command_delay_samples = command_delay_samples
+        self._pending: deque[float] = deque()
         self._q = _Biquad(self.q)
         self._q_over_pn = _Biquad(self.q_over_pn)
 
@@ -92,9 +99,12 @@ class DisturbanceObserver:
 
     def update(self, applied_force_n: float, velocity_m_s: float) -> None:
         """Feed this sample's force input of the nominal plant (N) and measured velocity."""
-        self._q.push(applied_force_n / self.servo_gain)
+        pending = self._pending
+        pending.append(applied_force_n / self.servo_gain)
+        self._q.push(pending.popleft() if len(pending) > self.command_delay_samples else 0.0)
         self._q_over_pn.push(velocity_m_s)
 
     def reset(self) -> None:
+        self._pending.clear()
         self._q.reset()
         self._q_over_pn.reset()

@@ -86,7 +86,8 @@ class HybridController:
                                 su["first_push"], su["travel_margin_m"])
         self.dobs = tuple(DisturbanceObserver(params.cart[a].servo_gain_n_per_v, params.k0(a),
                                               params.nominal_viscous(a), cfg["dob"]["cutoff_hz"],
-                                              params.sample_time_s) for a in AXES)
+                                              params.sample_time_s, cfg["dob"]["command_delay_samples"])
+                          for a in AXES)
         self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
         self._sample_rate = params.hardware.sample_rate_hz
         self.force_limit = tuple(params.hardware.dac_range_v * params.cart[a].servo_gain_n_per_v for a in AXES)
@@ -95,6 +96,7 @@ class HybridController:
         self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
         self._timeout = su["timeout_s"]
         self._reference_rate = cfg["hinf"]["setpoint_rate_m_s"]
+        self._warm = sw["warm_hinf"]
         self.set_strategy(strategy)
         self.reset()
 
@@ -115,6 +117,7 @@ class HybridController:
         self._fresh = True
         self._entering = [False, False]
         self._reference = [0.0, 0.0]
+        self._reference_live = [False, False]
         self._t_last = None
         self._position_before = [None, None]
         for k in self.hinf:
@@ -196,6 +199,12 @@ class HybridController:
         for i in (0, 1):
             if laws[i] == Law.HINF:
                 self.hinf[i].advance(errors[i])
+            elif self._warm and laws[i] == Law.FEEDBACK_LINEARIZATION:
+                # Track the plant while FL drives it, so that the H-inf state holds the plant's recent
+                # history when it takes over (docs/control.md).
+                self.hinf[i].advance((self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i]))
+            else:
+                self._reference_live[i] = False
 
         forces = [0.0, 0.0]
         tustin = [0.0, 0.0]
@@ -228,7 +237,8 @@ class HybridController:
     def _reference_for(self, i: int, position: float, setpoint: float, dt: float) -> float:
         """The H-inf position reference: it starts where the cart enters the H-inf region and
         moves to the setpoint at most at setpoint_rate_m_s, so a position step is not a force step."""
-        r = position if self._entering[i] else self._reference[i]
+        r = self._reference[i] if self._reference_live[i] else position
+        self._reference_live[i] = True
         step = self._reference_rate * dt
         r = min(setpoint, r + step) if setpoint > r else max(setpoint, r - step)
         self._reference[i] = r

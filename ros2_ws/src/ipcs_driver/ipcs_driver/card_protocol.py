@@ -71,6 +71,10 @@ class FaultCode(IntEnum):
     ESTOP_INPUT = 0xFF02    # e-stop button on the card
 
 
+# The card writes its DAC at the SYNC after the one whose sample a command answers: a command
+# computed from sample k acts from tick k + 1 (docs/card_protocol.md).
+COMMAND_DELAY_SAMPLES = 1
+
 SAMPLE_STATUS_BITS = int(SampleStatus.ENABLED | SampleStatus.ESTOP | SampleStatus.FAULT | SampleStatus.WATCHDOG
                          | SampleStatus.LIMIT_X | SampleStatus.LIMIT_Y)
 COMMAND_FLAG_BITS = int(CommandFlags.OUTPUT_ENABLE)

@@ -1,5 +1,9 @@
 """Closed-loop runs without ROS: plant -> counts -> alpha-beta estimate -> controller -> volts -> DAC codes -> plant.
 
+`command_delay_samples` is the card's timing: 0 applies the answer to sample k from t[k] (an ideal card),
+1 from t[k+1], as the rig's card does (ipcs_driver.card_protocol.COMMAND_DELAY_SAMPLES); the default is 0 so
+that recordings for the model tools keep their codes aligned with the counts they caused.
+
 The controller is any object with `step(t, estimated_state8, setpoint_xy) -> forces_xy (2,)`.  If after a
 step it has an attribute `last_info` (a mapping of names to numbers or small arrays), those are recorded
 per sample in `SimResult.info`.
@@ -8,6 +12,7 @@ per sample in `SimResult.info`.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -26,8 +31,8 @@ class Controller(Protocol):
 @dataclass
 class SimResult:
     """One run, sample k at t[k]: the true state and the counts read at t[k], the estimate made from
-    them, the controller's forces (N), the DAC output (V, after rounding and saturation) and codes held
-    from t[k] to t[k+1]."""
+    them, the controller's forces (N), and the DAC output (V, after rounding and saturation) and codes
+    held from t[k] to t[k+1] (with a command delay: the answer to an earlier sample)."""
 
     scenario: Scenario
     t: np.ndarray
@@ -51,10 +56,14 @@ def _forces(raw: Any, t: float) -> tuple[float, float]:
     return float(f[0]), float(f[1])
 
 
-def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: int = 0) -> SimResult:
+def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: int = 0,
+             command_delay_samples: int = 0) -> SimResult:
     """Run `controller` on the simulated rig of `scenario` for `seconds`; `seed` drives any sensor noise."""
     if not (math.isfinite(seconds) and seconds > 0.0):
         raise ValueError(f"simulate: seconds must be finite and > 0, got {seconds}")
+    if isinstance(command_delay_samples, bool) or not isinstance(command_delay_samples, int) \
+            or command_delay_samples < 0:
+        raise ValueError(f"simulate: command_delay_samples must be an integer >= 0, got {command_delay_samples!r}")
     if not callable(getattr(controller, "step", None)):
         raise ValueError(f"simulate: controller {type(controller).__name__} has no step(t, state, setpoint) method")
     params = scenario.params
@@ -71,6 +80,7 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
     events = list(scenario.events)
     next_event = 0
     volts_per_code = code_to_volts(params, 1)
+    pending = deque([(0, 0)] * command_delay_samples)
 
     for k in range(n):
         t = k * dt
@@ -82,7 +92,8 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
         state_hat = estimator.update(counts)
         estimate.append(state_hat)
         fx, fy = _forces(controller.step(t, state_hat, scenario.setpoint_at(t)), t)
-        code = (volts_to_code(params, fx / gains[0]), volts_to_code(params, fy / gains[1]))
+        pending.append((volts_to_code(params, fx / gains[0]), volts_to_code(params, fy / gains[1])))
+        code = pending.popleft()
         forces.append((fx, fy))
         volts.append((code[0] * volts_per_code, code[1] * volts_per_code))
         codes.append(code)
