@@ -102,8 +102,8 @@ class Stack:
     """Hub, controller, rig and driver started in this order (the rig holds the pendulum until the driver
     enables the card, so nothing moves before the controller is up). Parameters: the packages' files plus
     one overlay per node. `hub_priority`: SCHED_FIFO for the hub, which stands in for a CAN wire;
-    `controller_priority`: SCHED_FIFO for the controller process, between the rig's (20) and the driver's
-    (30) realtime_priority; 0 runs it with normal scheduling, as `ros2 run` does."""
+    `controller_priority`: the controller's realtime_priority (SCHED_FIFO for its executor and DDS threads;
+    25, its default, is between the rig's 20 and the driver's 30); 0 runs it with normal scheduling."""
 
     mode: str = "realtime"
     rig: dict = field(default_factory=dict)
@@ -111,7 +111,7 @@ class Stack:
     controller: dict = field(default_factory=dict)
     log_dir: Path | None = None
     hub_priority: int = 10
-    controller_priority: int = 25    # whole-process SCHED_FIFO (the controller has no realtime_priority parameter)
+    controller_priority: int = 25    # the controller's realtime_priority parameter
     nodes: tuple[str, ...] = ("controller", "rig", "driver")
 
     def start(self, bench: BenchNode | None = None, wait_s: float = 60.0) -> None:
@@ -123,7 +123,8 @@ class Stack:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         files = {}
         for name, (package, executable) in CONFIG_FILES.items():
-            values = {"rig": self.rig, "driver": self.driver, "controller": self.controller}[name]
+            values = {"rig": self.rig, "driver": self.driver,
+                      "controller": {"realtime_priority": self.controller_priority, **self.controller}}[name]
             overlay = self.log_dir / f"{name}_overlay.yaml"
             overlay.write_text(yaml.safe_dump({OVERLAY_NODE[name]: {"ros__parameters": values}}))
             files[name] = tuple(f for f in (package_config(package, executable), str(overlay)) if f)
@@ -139,10 +140,7 @@ class Stack:
         if bench is not None:
             bench.open(self.lease.domain_id)
         for name in self.nodes:
-            command = self.specs[name].command
-            if name == "controller" and FIFO and self.controller_priority:
-                command = ["chrt", "-f", str(self.controller_priority), *command]
-            self.children[name] = self.group.start(name, command)
+            self.children[name] = self.group.start(name, self.specs[name].command)
             if name == "controller" and bench is not None:
                 bench.wait_publisher("/ipcs/command", wait_s, self)
             if name == "rig" and bench is not None:
@@ -777,7 +775,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--out", type=Path, default=RESULTS / "loop_latency.json")
     parser.add_argument("--controller-priority", type=int, default=25,
-                        help="SCHED_FIFO priority of the controller process (0: normal scheduling)")
+                        help="the controller's realtime_priority (0: normal scheduling)")
     parser.add_argument("--dump", type=Path, help="also write the raw frames and commands (pickle) here")
     args = parser.parse_args(argv)
     result = run(args.seconds, args.out, controller_priority=args.controller_priority, dump=args.dump)

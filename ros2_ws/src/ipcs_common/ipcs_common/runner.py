@@ -4,6 +4,10 @@ Executors in the PyPI Jazzy wheels: the MultiThreadedExecutor stalls with a
 subscription plus a timer (rclpy #1452) and the EventsExecutor dispatches only
 from spin_once(timeout_sec=...). We therefore drive an executor with
 spin_once in our own loop; `events` is the default (see bench/ for figures).
+
+Once the node exists, the objects of the start-up (imports, the controller's design, ...) are
+frozen out of the garbage collector (ipcs_common.realtime.freeze_startup_objects): a full
+collection of them takes 45-60 ms in the controller, longer than the driver's watchdog.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from .parameters import ParameterError
+from .realtime import freeze_startup_objects
 
 try:  # available in Jazzy
     from rclpy.experimental import EventsExecutor
@@ -86,6 +91,7 @@ def run_node(program: str, factory: Callable[[], object], argv: list[str] | None
             node = factory()
         except (ParameterError, StartupError, *expected_errors) as exc:
             return fail(program, str(exc))
+        freeze_startup_objects()
         spinner = make_executor(executor)
         spinner.add_node(node)
         while rclpy.ok() and not stopping["flag"] and not getattr(node, "finished", False):

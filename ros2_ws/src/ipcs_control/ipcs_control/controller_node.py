@@ -9,6 +9,10 @@ Arming: the laws run only after the controller is armed (service names.CONTROLLE
 driver reports as ARMED: when the driver leaves ARMED the controller disarms (zero force, law
 OFF) so that its swing-up clock and integrators do not run on while nothing acts on the rig.
 Non-finite inputs give zero force and law FAULT. See docs/controller_node.md.
+
+Real time (no use_sim_time): the executor thread and DDS's threads (through which every state
+arrives) run at SCHED_FIFO `realtime_priority` (25: between the rig's 20 and the driver's 30), as the driver's and
+the rig's do; on a loaded machine a controller with normal scheduling goes silent for tens of ms.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
 from ipcs_model.actuator import force_to_volts, volts_to_code
 from ipcs_model.params import RigParamsError, load_rig_params
@@ -82,6 +87,10 @@ NODE_SPECS = [
               "must be an integer >= 1"),
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
               "must be in [0.05, 60] s"),
+    ParamSpec("realtime_priority", 25, "real time: SCHED_FIFO priority of the executor and DDS threads (0: normal "
+              "scheduling; needs CAP_SYS_NICE, else a warning)",
+              lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 99,
+              "must be an integer in [0, 99]"),
 ]
 CONFIG_SPECS = [ParamSpec(name, default, "controller configuration (ipcs_control.design)")
                 for name, default in config_leaves(DEFAULT_CONFIG)]
@@ -161,6 +170,8 @@ class ControllerNode(Node):
         # Wall time: diagnostics must not stop when /clock does.
         self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if not self.get_parameter("use_sim_time").value:     # lockstep needs no priority: it waits for us
+            set_realtime_priority(values["realtime_priority"], self.get_logger(), with_middleware=True)
         gammas = ", ".join(f"{d.axis} {d.gamma:.3f}" for d in getattr(self.controller, "designs", ()))
         self.get_logger().info(
             f"ready: strategy {self.strategy}, H-inf design {self.design_time_s * 1e3:.0f} ms"

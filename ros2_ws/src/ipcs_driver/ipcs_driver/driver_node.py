@@ -26,6 +26,7 @@ from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
+from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import StartupError, run_node
 from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
@@ -38,7 +39,6 @@ from .node_params import (
     card_protocol_specs,
     load_params_file,
     open_bus,
-    set_realtime_priority,
 )
 from .safety import SafetyConfig, SafetyConfigError, SafetyState
 
@@ -85,7 +85,8 @@ SPECS = [
               lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s"),
     ParamSpec("lockstep_controller_wait_s", 5.0, "lockstep: wall time to wait for a controller before the first "
               "sample (0: do not wait)", lambda v: 0.0 <= v <= 600.0, "must be in [0, 600] s"),
-    ParamSpec("realtime_priority", 30, "real time: SCHED_FIFO priority of the CAN reader and executor threads "
+    ParamSpec("realtime_priority", 30, "real time: SCHED_FIFO priority of the CAN reader, the executor and the DDS "
+              "threads "
               "(0: normal scheduling; needs CAP_SYS_NICE, else a warning)",
               lambda v: isinstance(v, int) and 0 <= v <= 99,
               "must be an integer in [0, 99]"),
@@ -173,8 +174,9 @@ class DriverNode(LifecycleNode):
         self._joint_msg.name = list(names.JOINT_NAMES)
 
         if not self.lockstep:
-            # The executor thread (commands) and the reader share the GIL: both get the priority.
-            set_realtime_priority(values["realtime_priority"], self.get_logger())
+            # The executor (commands), the reader started below (it shares the GIL with the executor) and
+            # DDS's threads, through which every controller command arrives.
+            set_realtime_priority(values["realtime_priority"], self.get_logger(), with_middleware=True)
         self._autostarting = bool(values["autostart"])
         if self._autostarting:
             self.trigger_configure()

@@ -13,7 +13,6 @@ The sample rate is not a protocol key: it is the rig parameters' hardware.sample
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import can
@@ -105,19 +104,3 @@ def open_bus(interface: str, channel: str, bitrate: int = 0) -> can.BusABC:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise StartupError(f"cannot open the CAN bus (interface '{interface}', channel '{channel}'): "
                            f"{reason}") from None
-
-
-def set_realtime_priority(priority: int, logger) -> bool:
-    """SCHED_FIFO at `priority` for the calling thread (0: leave it); a warning if the OS refuses.
-
-    Only for threads that block between their short jobs (a tick loop, a bus reader): a FIFO
-    thread that spins would starve the machine.
-    """
-    if not priority:
-        return False
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # 0: this thread only
-    except (OSError, AttributeError) as exc:
-        logger.warning(f"realtime_priority {priority}: not granted ({exc}); normal scheduling")
-        return False
-    return True

@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ipcs_common import names, qos
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import run_node
 from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_driver.card_protocol import DacCommand, SyncTick
@@ -38,7 +39,6 @@ from ipcs_driver.node_params import (
     card_protocol_specs,
     load_params_file,
     open_bus,
-    set_realtime_priority,
 )
 from ipcs_model.actuator import code_to_volts
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
@@ -92,8 +92,9 @@ SPECS = [
               lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
     ParamSpec("limit_switch_m", 0.155, "cart limit switches at |x|, |y| >= this (0: none); latch FAULT",
               lambda v: 0.0 <= v <= 1.0, "must be in [0, 1] m"),
-    ParamSpec("realtime_priority", 20, "realtime mode: SCHED_FIFO priority of the tick and CAN threads (0: normal "
-              "scheduling; needs CAP_SYS_NICE, else a warning)", lambda v: isinstance(v, int) and 0 <= v <= 99,
+    ParamSpec("realtime_priority", 20, "realtime mode: SCHED_FIFO priority of the tick, CAN, executor and DDS "
+              "threads; 0: normal scheduling; needs CAP_SYS_NICE, else a warning)",
+              lambda v: isinstance(v, int) and 0 <= v <= 99,
               "must be an integer in [0, 99]"),
     ParamSpec("publish_truth", True, "publish the true state on " + names.RIG_TRUTH),
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
@@ -182,8 +183,9 @@ class RigNode(Node):
         self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
 
         if not self.lockstep:
-            # Every thread of ours that takes the GIL gets the priority: a preempted holder stalls the ticks.
-            set_realtime_priority(v["realtime_priority"], self.get_logger())
+            # Our threads (they take the GIL: a preempted holder stalls the ticks; those started below
+            # inherit it) and DDS's (they carry the service calls) get the priority.
+            set_realtime_priority(v["realtime_priority"], self.get_logger(), with_middleware=True)
         self.bus = open_bus(v["can_interface"], v["can_channel"], v["can_bitrate"])
         self._rx = threading.Thread(target=self._receive_loop, name="can-rx", daemon=True)
         if self.lockstep:
