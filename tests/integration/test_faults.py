@@ -156,7 +156,7 @@ class Stack:
 class Probe:
     """The test's ROS node: the card's DAC output, the driver's states, the diagnostics; optionally a controller."""
 
-    def __init__(self, domain_id: int | None = None, answer=None, truth: bool = False) -> None:
+    def __init__(self, domain_id: int | None = None, answer=None, truth: bool = False, commands: bool = False) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node("fault_test_probe", context=self.context, start_parameter_services=False)
@@ -164,6 +164,7 @@ class Probe:
         self.states: list[PendulumState] = []
         self.truth: list[PendulumState] = []
         self.rig_dac: list[ActuatorCommand] = []
+        self.commands: list[tuple[int, float, float]] = []     # the controller's: (state_sample_counter, fx, fy)
         self.diagnostics: dict[str, dict[str, str]] = {}
         self.answer = answer
         self.sequence = 0
@@ -178,6 +179,8 @@ class Probe:
         self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
         if truth:
             self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep)
+        if commands:
+            self.node.create_subscription(ActuatorCommand, names.COMMAND, self._on_command, deep)
         self.node.create_subscription(ActuatorCommand, RIG_DAC, self._on_rig_dac, latched)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
         self.executor = EventsExecutor(context=self.context) if EventsExecutor is not None \
@@ -210,6 +213,10 @@ class Probe:
                 self.command_pub.publish(out)
         with self.lock:
             self.states.append(msg)
+
+    def _on_command(self, msg) -> None:
+        with self.lock:
+            self.commands.append((msg.state_sample_counter, msg.force_x, msg.force_y))
 
     def _on_truth(self, msg) -> None:
         with self.lock:
@@ -349,7 +356,7 @@ def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
     loaded machine a controller with normal scheduling is preempted for tens of ms at a time."""
     stack = Stack(processes)
     stack.start_hub()
-    stack.start("controller", {"strategy": STRATEGY}, priority=CONTROLLER_PRIORITY)
+    stack.start("controller", {"strategy": STRATEGY})     # SCHED_FIFO 25: its realtime_priority default
     p.wait_for(lambda: p.node.count_publishers(names.COMMAND) > 0, 60, "the controller", stack)
     stack.start("rig", {"initial_state": NEAR_UPRIGHT})
     stack.start("driver", {"auto_arm": True, "autostart": False, "safety.sample_timeout_s": SAMPLE_TIMEOUT_S,
@@ -386,12 +393,22 @@ def assert_no_trip(diag: dict[str, str], what: str) -> None:
 # ---------------------------------------------------------------------------------------------------- tests
 
 
-SCHEDULING_SLACK_S = 10e-3
+BOUND_S = 2e-3                    # issue 7: 0 V at the card within the watchdog + 2 ms
 
 
 def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processes, probe, can_clients):
-    """SIGKILL the controller while it balances: the card's DAC reads 0 V within the watchdog + 2 ms."""
-    p = probe()
+    """SIGKILL the controller while it balances: the card's DAC reads 0 V within the watchdog + 2 ms of the
+    tick at which the controller's last command took effect.
+
+    Measured at the card, from the CAN traffic: the probe records the controller's commands (DDS), the tap
+    every frame with the hub's timestamp and the rig its ticks (/ipcs/rig/true_state) and its output
+    (/ipcs/rig/dac, stamped with the tick a change takes effect). The last answer frame is the first
+    command frame after the sample a command answers that carries the codes the driver makes of it (the
+    latest command that has one: one the driver never got cannot count). It takes effect at the first tick
+    after the hub relayed it; 0 V takes effect at the tick of the rig's zero change. The driver's
+    keep-alives repeat the held codes and the controller's consecutive answers often coincide, so neither
+    the last change at the card nor the first frame of a run of equal codes identifies the last answer."""
+    p = probe(truth=True, commands=True)
     stack = start_balancing(processes, p)
     tap = can_clients(stack.channel)
     first = len(p.states)
@@ -409,26 +426,43 @@ def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processe
                "0 V at the card")
     time.sleep(0.5)
     with p.lock:
-        changes = list(p.rig_dac)
+        changes, commands, ticks = list(p.rig_dac), list(p.commands), [stamp_s(m) for m in p.truth]
     zero_at = next(i for i, m in enumerate(changes) if codes_of(m) == (0, 0) and stamp_s(m) > killed_at - 0.1)
     zero, last_live = changes[zero_at], changes[zero_at - 1]
     assert codes_of(last_live) != (0, 0) and stamp_s(last_live) < killed_at + 0.02, "driven until the kill"
-    at_card = stamp_s(zero) - stamp_s(last_live)
-    # The same from the frames: the last command answering the controller (the first of the final run of
-    # frames holding its codes) and the zero frame, both at the hub.
     frames = tap.commands()
     z = next(i for i, (t, c, live) in enumerate(frames) if t > killed_at - 0.1 and (c == (0, 0) or not live))
-    a = z - 1
-    while a > 0 and frames[a - 1][1:] == frames[z - 1][1:]:
-        a -= 1
-    on_bus = frames[z][0] - frames[a][0]
-    print(f"killed controller: last live output -> 0 V at the card {at_card * 1e3:.2f} ms; last answer frame -> "
-          f"zero frame on the bus {on_bus * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
-    # The issue's bound is the watchdog + 2 ms. On this shared 2-vCPU VM the driver's reaction was measured
-    # 3-8 ms late in 2 of 5 runs (docs/performance.md), so the test allows the watchdog + 10 ms and prints
-    # the figure; the 2 ms bound is reported as missed there, not hidden here.
-    assert WATCHDOG_S - 2 * DT <= at_card <= WATCHDOG_S + SCHEDULING_SLACK_S, "card: 0 V within the watchdog"
-    assert WATCHDOG_S - 1e-3 <= on_bus <= WATCHDOG_S + SCHEDULING_SLACK_S, "bus: the zero frame within the watchdog"
+    zero_frame_t = frames[z][0]
+    samples = [(t, data[6]) for t, can_id, data in list(tap.frames)
+               if can_id == PROTOCOL.sample_xy_id and len(data) == 8 and t < zero_frame_t]
+    answer_t = None
+    for counter, fx, fy in reversed(commands[-50:]):       # the latest command the driver wrote a frame for
+        codes = (force_to_code(PARAMS, "x", fx), force_to_code(PARAMS, "y", fy))
+        sample_t = next((t for t, c in reversed(samples) if c == counter & 0xFF), None)
+        if sample_t is None:
+            continue
+        answer_t = next((t for t, c, live in frames[:z] if t > sample_t and c == codes and live), None)
+        if answer_t is not None:
+            break
+    assert answer_t is not None, "no command frame answers any of the controller's last 50 commands"
+    took_effect = next(t for t in ticks if t > answer_t)
+    at_card = stamp_s(zero) - took_effect
+    on_bus = zero_frame_t - answer_t
+    print(f"killed controller: the last answer's tick -> 0 V at the card {at_card * 1e3:.2f} ms; last answer frame "
+          f"-> zero frame on the bus {on_bus * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
+    print("frames around the last answer and the zero (hub time after the zero frame, id, data):")
+    for t, can_id, data in list(tap.frames):
+        if -6e-3 < t - zero_frame_t < 4e-3 or -3e-3 < t - answer_t < 3e-3:
+            print(f"  {1e3 * (t - zero_frame_t):+8.3f} ms  {can_id:#05x} {data.hex()}")
+    print(f"  the last answer took effect at {1e3 * (took_effect - zero_frame_t):+8.3f} ms; the card's output: "
+          + ", ".join(f"{codes_of(m)} at {1e3 * (stamp_s(m) - zero_frame_t):+.3f} ms"
+                      for m in changes[max(0, zero_at - 3):zero_at + 1]))
+    # The issue's bound: the watchdog + 2 ms. The driver decides the zero at the last sample at or before the
+    # deadline (safety.py: the next sample would be past it), so the zero frame leaves 0-2 ms before the
+    # deadline and the card, which latches a frame at its next tick, holds 0 V from the first tick past it:
+    # nominally exactly the watchdog at the card, with one tick (2 ms) to spare for the machine's stalls.
+    assert WATCHDOG_S - 2 * DT <= at_card <= WATCHDOG_S + BOUND_S, "card: 0 V within the watchdog + 2 ms"
+    assert WATCHDOG_S - DT - 1e-3 <= on_bus <= WATCHDOG_S + BOUND_S, "bus: the zero frame within the watchdog + 2 ms"
     assert all(codes_of(m) == (0, 0) for m in changes[zero_at:]), "and the output stays at 0 V"
     diag = p.fresh_diag(DRIVER_STATUS)
     assert diag["state"] == "fault" and "no command" in diag["reason"] and diag["watchdog_trips"] == "1", diag

@@ -172,6 +172,21 @@ def test_watchdog_deadline_and_the_zero_frame_of_the_trip():
     assert [(w.codes, w.output_enable) for w in out] == [((0, 0), False)]
 
 
+def test_the_zero_frame_answers_the_last_sample_before_the_watchdog_deadline():
+    """The card holds a frame from its next tick: the zero goes out in answer to the last sample at or before
+    the deadline, so the card's output is 0 V from the first tick past the watchdog."""
+    core, rig = armed(watchdog_s=0.05)
+    rig.command(1.0, 1.0)
+    t_command = rig.t + 0.0005
+    for _ in range(24):
+        _, out = rig.sample()
+        assert core.safety_state is SafetyState.ARMED and all(w.output_enable for w in out)
+    _, out = rig.sample()                       # 49.5 ms after the command; the next sample is past 50 ms
+    assert rig.t < t_command + 0.05
+    assert [(w.codes, w.output_enable) for w in out] == [((0, 0), False)]
+    assert core.safety_state is SafetyState.FAULT and core.supervisor.counters["watchdog_trips"] == 1
+
+
 def test_error_frames_fault_and_heartbeat_disabled_asks_for_enable_again():
     core, rig = armed()
     rig.command(1.0, 0.0)
@@ -265,7 +280,7 @@ def test_lockstep_watchdog_counts_samples_not_wall_time():
         if core.safety_state is SafetyState.FAULT:
             break
     first_fault = next(k for k, state in trips if state is SafetyState.FAULT)
-    assert first_fault == 26, "more than 50 ms = 25 samples of sim time without a command"
+    assert first_fault == 25, "the 25th sample without a command: its zero is held from 50 ms of sim time on"
     assert out[0].codes == (0, 0)
 
 

@@ -57,6 +57,7 @@ def test_config_from_mapping_overrides_and_pairs():
     ({"watchdog": 0.02}, "watchdog"),
     ({"watchdog_s": 0.0}, "watchdog_s"),
     ({"watchdog_s": float("nan")}, "watchdog_s"),
+    ({"watchdog_s": 0.003}, "watchdog_s"),                        # under two samples: it would trip at every one
     ({"position_limit_m": [0.15, 0.2]}, "position_limit_m"),     # beyond half the 320 mm table
     ({"position_limit_m": 0.1}, "position_limit_m"),
     ({"max_output_v": 12.0}, "max_output_v"),
@@ -149,17 +150,47 @@ def test_arm_while_armed_changes_nothing():
 def test_watchdog_zeroes_the_output_and_faults():
     sup = armed()
     assert feed(sup, DT, (1.0, 1.0)) != (0, 0)
-    t = DT
-    while t + DT < DT + CONFIG.watchdog_s:              # samples keep coming, commands do not
-        t += DT
-        sup.on_sample(t, state8())
-        assert sup.dac_codes(t) != (0, 0), t
-    late = DT + CONFIG.watchdog_s + 0.001
-    sup.on_sample(late, state8())
-    assert sup.dac_codes(late) == (0, 0) and sup.state is SafetyState.FAULT
+    for n in range(1, 25):                              # samples keep coming, commands do not
+        sup.on_sample(DT + n * DT, state8())
+        assert sup.dac_codes(DT + n * DT) != (0, 0), n
+    at_deadline = DT + CONFIG.watchdog_s               # the 25th sample: the next one would be past 50 ms
+    sup.on_sample(at_deadline, state8())
+    assert sup.dac_codes(at_deadline) == (0, 0) and sup.state is SafetyState.FAULT
     assert sup.counters["watchdog_trips"] == 1 and "no command" in sup.reason
-    sup.on_command(late, (1.0, 1.0))
-    assert sup.dac_codes(late) == (0, 0)                             # a late command does not re-arm
+    sup.on_command(at_deadline, (1.0, 1.0))
+    assert sup.dac_codes(at_deadline) == (0, 0)                      # a late command does not re-arm
+
+
+def test_watchdog_trips_at_the_last_sample_before_the_deadline():
+    """The card latches a frame at its next tick: the zero must be decided at the last sample at or before
+    the deadline, not at the first one after it (that zero would act a sample past the watchdog)."""
+    sup = armed()
+    command_t = DT + 0.0007                  # the answer to the sample at DT, 0.7 ms later
+    sup.on_sample(DT, state8())
+    sup.on_command(command_t, (1.0, 1.0))
+    last_safe = DT + 24 * DT                 # the next sample (at DT + 50 ms) is before the deadline
+    for n in range(1, 25):
+        sup.on_sample(DT + n * DT, state8())
+    assert sup.state is SafetyState.ARMED and sup.dac_codes(last_safe) != (0, 0)
+    before_deadline = DT + 25 * DT           # 49.3 ms after the command: the next sample would be past 50 ms
+    assert before_deadline < command_t + CONFIG.watchdog_s
+    sup.on_sample(before_deadline, state8())
+    assert sup.state is SafetyState.FAULT and sup.dac_codes(before_deadline) == (0, 0)
+    assert sup.counters["watchdog_trips"] == 1 and "no command" in sup.reason
+
+
+def test_between_samples_the_watchdog_trips_only_once_expired():
+    """Commands, heartbeats and polls between samples do not look ahead: they are the back-stop for
+    samples that stop coming, at the watchdog itself."""
+    sup = armed()
+    sup.on_sample(DT, state8())
+    sup.on_command(DT, (1.0, 1.0))
+    for n in range(1, 21):                   # then the samples stop, 10 ms before the sample timeout
+        sup.on_sample(DT + n * DT, state8())
+    sup.on_heartbeat(DT + CONFIG.watchdog_s - 1e-4)
+    assert sup.dac_codes(DT + CONFIG.watchdog_s - 1e-4) != (0, 0) and sup.state is SafetyState.ARMED
+    assert sup.dac_codes(DT + CONFIG.watchdog_s + 1e-4) == (0, 0)
+    assert sup.state is SafetyState.FAULT and sup.counters["watchdog_trips"] == 1
 
 
 def test_watchdog_period_is_configurable():

@@ -16,6 +16,14 @@ past the stop by more than `over_stop_tolerance_rad`, or a pendulum that fell ba
 the stop. A non-finite command is counted and zeroes the output, a stale one is counted
 and ignored; neither feeds the watchdog.
 
+The watchdog looks one sample ahead. The card latches a command frame at its next tick, one
+sample period T after the sample the driver answers, so a zero decided at a sample acts at the
+next one. A sample at time t therefore trips the watchdog when the NEXT sample would be past it
+(t + T - last_command > watchdog_s): the zero goes out right after the last sample at or before
+the deadline and is at the card's output by the first tick past the watchdog, not one sample
+later. At any other input (a command, a heartbeat, a timer poll) the watchdog trips when it has
+expired (t - last_command > watchdog_s), the back-stop when samples stop coming.
+
 The soft limit only zeroes the drive, it does not brake: in torque mode the cart coasts
 against its friction (m/c = 0.28 s on X, 0.24 s on Y at the paper's values): 15 / 13 mm
 from 0.1 m/s, 62 / 53 mm from 0.3 m/s. The 10 mm between the default 0.15 m limit and the
@@ -115,6 +123,11 @@ class SafetyConfig:
             raise SafetyConfigError(f"safety key 'command_units': must be one of {COMMAND_UNITS}, "
                                     f"got {self.command_units!r}")
         number("watchdog_s", high=1.0)
+        if self.watchdog_s < 2 * self.params.sample_time_s - _TIME_TOLERANCE_S:
+            # A controller answers each sample about a sample after the previous answer; with the
+            # one-sample look-ahead a shorter watchdog trips at every sample.
+            raise SafetyConfigError(f"safety key 'watchdog_s': must be at least two sample periods "
+                                    f"({2 * self.params.sample_time_s:g} s), got {self.watchdog_s!r}")
         number("sample_timeout_s", high=1.0)
         if self.heartbeat_timeout_s is not None:
             number("heartbeat_timeout_s", high=10.0)
@@ -134,6 +147,10 @@ class SafetyConfig:
     def output_limit_v(self) -> float:
         return self.params.hardware.dac_range_v if self.max_output_v is None else self.max_output_v
 
+
+# Sample times in lockstep are index * T: a tolerance keeps "the next sample is past the watchdog" exact
+# (50 ms = 25 samples) against the rounding of those products.
+_TIME_TOLERANCE_S = 1e-9
 
 _COUNTERS = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faults", "can_errors", "bad_samples",
              "limit_trips", "over_stop_trips", "fall_trips", "rejected_commands", "stale_commands",
@@ -178,6 +195,11 @@ class SafetySupervisor:
             self._enter(SafetyState.DISARMED, "not armed")
         if self.state is SafetyState.ARMED:
             self._check_rig()
+        c = self.config
+        if self.state is SafetyState.ARMED and \
+                t + c.params.sample_time_s - self._last_command_t > c.watchdog_s + _TIME_TOLERANCE_S:
+            # The next sample would be past the watchdog: the card's output must be zero from then on.
+            self._trip(f"no command for {c.watchdog_s * 1e3:.0f} ms", "watchdog_trips")
 
     def on_command(self, t: float, forces_or_volts: Sequence[float], seq: int | None = None) -> bool:
         """Take a controller command (units: config.command_units); False if rejected."""
