@@ -20,13 +20,11 @@ if not (INSTALL / "setup.bash").exists() or "ipcs_msgs" not in os.environ.get("A
 
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment  # noqa: E402
 
-
-def executable(package: str, name: str) -> str:
-    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
-        path = Path(prefix) / "lib" / package / name
-        if path.exists():
-            return str(path)
-    raise FileNotFoundError(f"{package}/{name} is not installed")
+# Helpers shared by test modules (rig_bench.py) import as plain modules: --import-mode=importlib does not put
+# this directory on sys.path.
+HERE = str(Path(__file__).resolve().parent)
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
 
 
 @pytest.fixture
@@ -59,3 +57,19 @@ def python():
 def require_tool(name):
     if shutil.which(name) is None:
         pytest.fail(f"{name} is required on PATH")
+
+
+@pytest.fixture
+def probe(ros_env):
+    """probe(**kwargs) -> a rig_bench.Probe in this test's domain; all are closed at the end of the test."""
+    from rig_bench import Probe
+
+    probes = []
+
+    def make(**kwargs):
+        probes.append(Probe(**kwargs))
+        return probes[-1]
+
+    yield make
+    for p in probes:
+        p.close()

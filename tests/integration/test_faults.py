@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import signal
 import subprocess
 import threading
@@ -24,43 +23,22 @@ from pathlib import Path
 
 import can
 import pytest
-import rclpy
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
-from lifecycle_msgs.srv import ChangeState
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rig_bench import DRIVER_STATUS, EXECUTABLES, RIG_STATUS, SRC, Probe, Stack, codes_of, installed, stamp_s
 from std_srvs.srv import Trigger
 
-from ipcs_bringup.processes import can_hub_command, free_tcp_port, remote_can_channel, wait_for_port
-from ipcs_common import names, qos
+from ipcs_common import names
 from ipcs_control.design import DEFAULT_CONFIG
 from ipcs_driver.card_protocol import CardProtocolConfig
 from ipcs_model.actuator import force_to_code, volts_to_code
 from ipcs_model.params import load_rig_params
-from ipcs_msgs.msg import ActuatorCommand, PendulumState
-
-try:
-    from rclpy.experimental import EventsExecutor
-except ImportError:  # pragma: no cover
-    EventsExecutor = None
+from ipcs_msgs.msg import PendulumState
 
 pytestmark = pytest.mark.integration
 
-ROOT = Path(__file__).resolve().parents[2]
-SRC = ROOT / "ros2_ws" / "src"
-CONFIG = {"rig": SRC / "ipcs_sim" / "config" / "rig.yaml", "driver": SRC / "ipcs_driver" / "config" / "driver.yaml",
-          "controller": SRC / "ipcs_control" / "config" / "controller.yaml"}
-EXECUTABLES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
-               "controller": ("ipcs_control", "controller")}
 PAPER_YAML = SRC / "ipcs_model" / "ipcs_model" / "config" / "paper.yaml"
-RIG_DAC = "/ipcs/rig/dac"
-DRIVER_STATUS = "ipcs_driver: card and safety"
-RIG_STATUS = "ipcs_rig: simulated card and plant"
 CONTROLLER_STATUS = "controller: hybrid control"
 PARAMS = load_rig_params()
 DT = PARAMS.sample_time_s
@@ -68,7 +46,6 @@ WATCHDOG_S = 0.05                 # the driver's default (driver.yaml)
 PROTOCOL = CardProtocolConfig()   # the IDs of node 1, as both config files say
 NEAR_UPRIGHT = [0.0, 0.0, math.radians(0.5), math.radians(-0.3), 0.0, 0.0, 0.0, 0.0]
 HINF_EXIT_RAD = math.radians(DEFAULT_CONFIG["switching"]["hinf_exit_deg"])   # balanced = the H-inf region
-CONTROLLER_PRIORITY = 25          # between the rig's (20) and the driver's (30) realtime_priority
 # H-inf + Tustin, no disturbance observer: with the card's one-sample hold the DOB of the default "hybrid"
 # strategy keeps both axes in a saturated limit cycle (docs/performance.md); these tests are about faults.
 STRATEGY = "hinf_tustin"
@@ -78,211 +55,6 @@ SAMPLE_TIMEOUT_S = 0.2
 DISCOVERY_SETTLE_S = 2.5
 TRIP_COUNTERS = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faults", "can_errors",
                  "limit_trips", "over_stop_trips", "fall_trips", "bad_samples")
-
-
-def _fifo_allowed() -> bool:
-    return shutil.which("chrt") is not None and subprocess.run(["chrt", "-f", "1", "true"],
-                                                               capture_output=True).returncode == 0
-
-
-FIFO_ALLOWED = _fifo_allowed()
-
-
-def installed(package: str, name: str) -> str:
-    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
-        path = Path(prefix) / "lib" / package / name
-        if path.exists():
-            return str(path)
-    raise FileNotFoundError(f"{package}/{name} is not installed")
-
-
-def ros_args(params: dict, params_file: Path | None) -> list[str]:
-    args = ["--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
-    for key, value in params.items():
-        if isinstance(value, bool):
-            text = "true" if value else "false"
-        elif isinstance(value, (list, tuple)):
-            text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
-        else:
-            text = str(value)
-        args += ["-p", f"{key}:={text}"]
-    return args
-
-
-def stamp_s(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-
-def codes_of(msg) -> tuple[int, int]:
-    return (msg.dac_code_x, msg.dac_code_y)
-
-
-class Stack:
-    """The hub and the nodes of one test, started one by one with the packages' parameter files."""
-
-    def __init__(self, processes, port: int | None = None) -> None:
-        self.processes = processes
-        self.port = port or free_tcp_port()
-        self.channel = remote_can_channel(self.port)
-        self.children = {}
-        self.hub_starts = 0
-
-    def start_hub(self):
-        # The hub stands in for the CAN wire; under load it gets the priority the rig's and driver's threads get.
-        self.hub_starts += 1
-        command = (["chrt", "-f", "10"] if FIFO_ALLOWED else []) + can_hub_command(self.port, "faults")
-        self.children["can_hub"] = self.processes.start(f"can_hub_{self.hub_starts}", command)
-        wait_for_port(self.port)
-        return self.children["can_hub"]
-
-    def start(self, name: str, params: dict | None = None, label: str | None = None, priority: int = 0):
-        """`priority`: SCHED_FIFO for the whole process (the controller has no realtime_priority of its own)."""
-        params = dict(params or {})
-        if name in ("rig", "driver"):
-            params = {"can_channel": self.channel, **params}
-        command = [installed(*EXECUTABLES[name]), *ros_args(params, CONFIG[name])]
-        if priority and FIFO_ALLOWED:
-            command = ["chrt", "-f", str(priority), *command]
-        self.children[name] = self.processes.start(label or name, command)
-        return self.children[name]
-
-    def check_alive(self) -> None:
-        for name, child in self.children.items():
-            code = child.process.poll()
-            if code is not None:
-                raise AssertionError(f"{name} exited with {code}:\n{self.processes.log_tail(child)}")
-
-
-class Probe:
-    """The test's ROS node: the card's DAC output, the driver's states, the diagnostics; optionally a controller."""
-
-    def __init__(self, domain_id: int | None = None, answer=None, truth: bool = False, commands: bool = False) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("fault_test_probe", context=self.context, start_parameter_services=False)
-        self.lock = threading.Lock()
-        self.states: list[PendulumState] = []
-        self.truth: list[PendulumState] = []
-        self.rig_dac: list[ActuatorCommand] = []
-        self.commands: list[tuple[int, float, float]] = []     # the controller's: (state_sample_counter, fx, fy)
-        self.diagnostics: dict[str, dict[str, str]] = {}
-        self.answer = answer
-        self.sequence = 0
-        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL) \
-            if answer is not None else None
-        self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
-        if truth:
-            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep)
-        if commands:
-            self.node.create_subscription(ActuatorCommand, names.COMMAND, self._on_command, deep)
-        self.node.create_subscription(ActuatorCommand, RIG_DAC, self._on_rig_dac, latched)
-        self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
-        self.executor = EventsExecutor(context=self.context) if EventsExecutor is not None \
-            else SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        if FIFO_ALLOWED:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))   # a test controller answers in time
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutting down
-                if self._running:
-                    raise
-
-    def _on_state(self, msg: PendulumState) -> None:
-        if self.answer is not None:
-            forces = self.answer(msg)
-            if forces is not None:
-                out = ActuatorCommand()
-                out.header.stamp = msg.header.stamp
-                self.sequence += 1
-                out.sequence = self.sequence
-                out.state_sample_counter = msg.sample_counter
-                out.force_x, out.force_y = float(forces[0]), float(forces[1])
-                self.command_pub.publish(out)
-        with self.lock:
-            self.states.append(msg)
-
-    def _on_command(self, msg) -> None:
-        with self.lock:
-            self.commands.append((msg.state_sample_counter, msg.force_x, msg.force_y))
-
-    def _on_truth(self, msg) -> None:
-        with self.lock:
-            self.truth.append(msg)
-
-    def _on_rig_dac(self, msg) -> None:
-        with self.lock:
-            self.rig_dac.append(msg)
-
-    def _on_diagnostics(self, msg) -> None:
-        with self.lock:
-            for status in msg.status:
-                self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
-
-    def wait_for(self, predicate, timeout: float, what: str, stack: Stack | None = None):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            value = predicate()
-            if value:
-                return value
-            if stack is not None:
-                stack.check_alive()
-            time.sleep(0.02)
-        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-
-    def fresh_diag(self, status: str, timeout: float = 3.0) -> dict[str, str]:
-        """The next diagnostics of `status` published after now."""
-        with self.lock:
-            self.diagnostics.pop(status, None)
-        return self.wait_for(lambda: self.diagnostics.get(status), timeout, f"diagnostics '{status}'")
-
-    def latest_diag(self, status: str) -> dict[str, str]:
-        """The latest diagnostics of `status` seen (empty if none), without waiting."""
-        with self.lock:
-            return dict(self.diagnostics.get(status, {}))
-
-    def armed(self) -> bool:
-        with self.lock:
-            return bool(self.states) and self.states[-1].driver_state == PendulumState.DRIVER_ARMED
-
-    def call(self, srv_type, service: str, request=None, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise AssertionError(f"service {service} is not available")
-            future = client.call_async(request if request is not None else srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            if not future.done():
-                raise AssertionError(f"service {service} did not answer within {timeout:g} s")
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def change_driver_state(self, transition_id: int) -> None:
-        request = ChangeState.Request()
-        request.transition.id = transition_id
-        assert self.call(ChangeState, "/ipcs_driver/change_state", request).success, f"transition {transition_id}"
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 class CanClient:
@@ -323,19 +95,6 @@ class CanClient:
 
 
 @pytest.fixture
-def probe(ros_env):
-    probes = []
-
-    def make(**kwargs):
-        probes.append(Probe(**kwargs))
-        return probes[-1]
-
-    yield make
-    for p in probes:
-        p.close()
-
-
-@pytest.fixture
 def can_clients():
     clients = []
 
@@ -354,7 +113,7 @@ def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
     pendulum within a degree of upright (real time, the defaults otherwise). The controller runs with
     the SCHED_FIFO priority the driver's and the rig's threads take (when the OS grants it): on a
     loaded machine a controller with normal scheduling is preempted for tens of ms at a time."""
-    stack = Stack(processes)
+    stack = Stack(processes, hub_channel="faults")
     stack.start_hub()
     stack.start("controller", {"strategy": STRATEGY})     # SCHED_FIFO 25: its realtime_priority default
     p.wait_for(lambda: p.node.count_publishers(names.COMMAND) > 0, 60, "the controller", stack)
@@ -371,8 +130,8 @@ def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
     # The graph shows both endpoints before the two processes have matched each other; a controller that
     # answers late lets the pendulum fall before the driver can arm.
     time.sleep(DISCOVERY_SETTLE_S)
-    p.change_driver_state(1)    # configure
-    p.change_driver_state(3)    # activate: the card is enabled, the rig lets the pendulum go
+    assert p.change_driver_state(1), "configure"
+    assert p.change_driver_state(3), "activate: the card is enabled, the rig lets the pendulum go"
     try:
         # Armed within half a second, or the pendulum has left the H-inf region.
         p.wait_for(p.armed, 0.5, "the driver to arm", stack)
@@ -586,7 +345,7 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
     frames = malformed_frames(1000)
     assert len(frames) == 1000
     p = probe(answer=lambda m: (0.0, 0.0))
-    stack = Stack(processes)
+    stack = Stack(processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
     # Frames are under test, not timing: generous timeouts keep a loaded machine from tripping the driver.
@@ -632,7 +391,7 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
               ("sane", (0.2, 1.0))]
     current = {"forces": (0.0, 0.0)}
     p = probe(answer=lambda m: current["forces"])
-    stack = Stack(processes)
+    stack = Stack(processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")                  # at rest on the 18 deg stop; the clipped forces cannot move it
     stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5,
@@ -678,7 +437,7 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     forces = (0.4, 2.0)                 # below the breakaway: the DAC is live, nothing moves
     code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
     p = probe(answer=lambda m: forces)
-    stack = Stack(processes)
+    stack = Stack(processes, hub_channel="faults")
     hub = stack.start_hub()
     stack.start("rig")
     stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5})
@@ -702,7 +461,7 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
         p.rig_dac.clear()
     stack.start("rig", label="rig_restarted")
     for transition in (4, 2, 1, 3):     # deactivate, cleanup (closes the dead bus), configure, activate
-        p.change_driver_state(transition)
+        assert p.change_driver_state(transition), f"transition {transition}"
     with p.lock:
         p.diagnostics.pop(RIG_STATUS, None)
     p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20,
@@ -725,7 +484,7 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     loses at most a sample or two and decodes every sample after it (card_protocol.md: a bad frame costs
     one frame, not every frame after it)."""
     p = probe(answer=lambda m: (0.0, 0.0))
-    stack = Stack(processes)
+    stack = Stack(processes, hub_channel="faults")
     stack.start_hub()
     # Lockstep: what is tested is the decoding, not this shared machine's real-time timing.
     stack.start("rig", {"mode": "lockstep"})

@@ -7,268 +7,49 @@ the controller (it publishes ActuatorCommand itself) and records what it needs.
 from __future__ import annotations
 
 import math
-import os
-import shutil
 import subprocess
-import threading
 import time
-from pathlib import Path
 
 import can
 import pytest
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rig_bench import DRIVER_STATUS, RIG_STATUS, Probe, Stack, installed, ros_args
 from std_srvs.srv import Trigger
 
-from ipcs_bringup.processes import (
-    DomainLease,
-    ProcessGroup,
-    can_hub_command,
-    free_tcp_port,
-    remote_can_channel,
-    ros_environment,
-    wait_for_port,
-)
-from ipcs_common import names, qos
+from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
+from ipcs_common import names
 from ipcs_model.actuator import force_to_code
 from ipcs_model.estimation import StateEstimator
 from ipcs_model.params import load_rig_params
 from ipcs_model.sensors import quantise, resolutions
-from ipcs_msgs.msg import ActuatorCommand, PendulumState
+from ipcs_msgs.msg import PendulumState
 from ipcs_msgs.srv import ApplyDisturbance
 from ipcs_sim.plant import RigPlant
 
-try:
-    from rclpy.experimental import EventsExecutor
-except ImportError:  # pragma: no cover
-    EventsExecutor = None
-
 pytestmark = pytest.mark.integration
 
-ROOT = Path(__file__).resolve().parents[2]
-RIG_YAML = ROOT / "ros2_ws" / "src" / "ipcs_sim" / "config" / "rig.yaml"
-DRIVER_YAML = ROOT / "ros2_ws" / "src" / "ipcs_driver" / "config" / "driver.yaml"
-RIG_DAC = "/ipcs/rig/dac"
-RIG_STATUS = "ipcs_rig: simulated card and plant"
-DRIVER_STATUS = "ipcs_driver: card and safety"
 STOP = math.radians(18.0)
 
 
-def _fifo_allowed() -> bool:
-    return shutil.which("chrt") is not None and subprocess.run(["chrt", "-f", "1", "true"],
-                                                               capture_output=True).returncode == 0
-
-
-FIFO_ALLOWED = _fifo_allowed()
-
-
-def installed(package: str, name: str) -> str:
-    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
-        path = Path(prefix) / "lib" / package / name
-        if path.exists():
-            return str(path)
-    raise FileNotFoundError(f"{package}/{name} is not installed")
-
-
-def ros_args(params: dict, params_file: Path | None) -> list[str]:
-    args = ["--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
-    for key, value in params.items():
-        if isinstance(value, bool):
-            text = "true" if value else "false"
-        elif isinstance(value, (list, tuple)):
-            text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
-        else:
-            text = str(value)
-        args += ["-p", f"{key}:={text}"]
-    return args
-
-
-class Bench:
-    """The hub, the rig and the driver in one ProcessGroup."""
+class Bench(Stack):
+    """The hub, the rig and the driver (rig_bench.Stack)."""
 
     def __init__(self, processes, rig: dict | None = None, driver: dict | None = None, start_driver: bool = True):
-        self.processes = processes
-        self.port = free_tcp_port()
-        self.channel = remote_can_channel(self.port)
-        hub = can_hub_command(self.port, "rigtest")
-        # The hub relays every frame; under load give it the priority the rig and driver threads get.
-        self.hub = processes.start("can_hub", (["chrt", "-f", "10"] if FIFO_ALLOWED else []) + hub)
-        wait_for_port(self.port)
-        self.rig = processes.start("rig", [installed("ipcs_sim", "rig"),
-                                           *ros_args({"can_channel": self.channel, **(rig or {})}, RIG_YAML)])
+        super().__init__(processes, hub_channel="rigtest")
+        self.hub = self.start_hub()
+        self.rig = self.start("rig", rig)
         self.driver = None
         if start_driver:
             self.start_driver(driver)
 
     def start_driver(self, driver: dict | None = None):
-        self.driver = self.processes.start("driver", [installed("ipcs_driver", "driver"), *ros_args(
-            {"can_channel": self.channel, **(driver or {})}, DRIVER_YAML)])
+        self.driver = self.start("driver", driver)
         return self.driver
-
-    def check_alive(self) -> None:
-        for child in self.processes.children:
-            code = child.process.poll()
-            if code is not None:
-                raise AssertionError(f"{child.name} exited with {code}:\n{self.processes.log_tail(child)}")
-
-
-class Probe:
-    """The test's ROS node. `answer(state_msg) -> (fx, fy) | None` makes it a controller."""
-
-    def __init__(self, name: str = "rig_test_probe", answer=None, truth: bool = True, driver_dac: bool = False,
-                 domain_id: int | None = None) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context)
-        self.lock = threading.Lock()
-        self.states: list[PendulumState] = []
-        self.state_times: list[float] = []
-        self.truth: list[PendulumState] = []
-        self.rig_dac: list[tuple[float, ActuatorCommand]] = []   # (time.time() at receipt, msg)
-        self.driver_dac: list[ActuatorCommand] = []
-        self.diagnostics: dict[str, dict[str, str]] = {}
-        self.answer = answer
-        self.sequence = 0
-        self.last_command_wall: float | None = None   # time.time() of the latest command published
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
-        deep_sensor = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
-                                 reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-        self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
-        self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep_sensor)
-        if truth:
-            deep_reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_reliable)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(ActuatorCommand, RIG_DAC, self._on_rig_dac, latched)
-        if driver_dac:
-            self.node.create_subscription(ActuatorCommand, names.DAC, self._on_driver_dac, deep_sensor)
-        self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
-        self.executor = EventsExecutor(context=self.context) if EventsExecutor is not None \
-            else SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        if FIFO_ALLOWED:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))   # answers on time under load
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutting down
-                if self._running:
-                    raise
-
-    def _on_state(self, msg: PendulumState) -> None:
-        if self.answer is not None:
-            forces = self.answer(msg)
-            if forces is not None:
-                self.publish_command(*forces, answers=msg.sample_counter)
-        with self.lock:
-            self.states.append(msg)
-            self.state_times.append(time.monotonic())
-
-    def _on_truth(self, msg):
-        with self.lock:
-            self.truth.append(msg)
-
-    def _on_rig_dac(self, msg):
-        with self.lock:
-            self.rig_dac.append((time.time(), msg))
-
-    def _on_driver_dac(self, msg):
-        with self.lock:
-            self.driver_dac.append(msg)
-
-    def _on_diagnostics(self, msg):
-        with self.lock:
-            for status in msg.status:
-                self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
-
-    def publish_command(self, fx: float, fy: float, answers: int = 0) -> None:
-        msg = ActuatorCommand()
-        msg.header.stamp = self.node.get_clock().now().to_msg()
-        self.sequence += 1
-        msg.sequence = self.sequence
-        msg.state_sample_counter = answers
-        msg.force_x, msg.force_y = float(fx), float(fy)
-        self.command_pub.publish(msg)
-        self.last_command_wall = time.time()
-
-    def wait_for(self, predicate, timeout: float, what: str, bench: Bench | None = None):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            value = predicate()
-            if value:
-                return value
-            if bench is not None:
-                bench.check_alive()
-            time.sleep(0.02)
-        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
-
-    def diag(self, status: str) -> dict[str, str]:
-        with self.lock:
-            return dict(self.diagnostics.get(status, {}))
-
-    def fresh_diag(self, status: str, timeout: float = 3.0) -> dict[str, str]:
-        """The next diagnostics of `status` published after now."""
-        with self.lock:
-            self.diagnostics.pop(status, None)
-        return self.wait_for(lambda: self.diagnostics.get(status), timeout, f"diagnostics '{status}'")
-
-    def call(self, srv_type, service: str, request=None, timeout: float = 5.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise AssertionError(f"service {service} is not available")
-            future = client.call_async(request if request is not None else srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            if not future.done():
-                raise AssertionError(f"service {service} did not answer within {timeout:g} s")
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def snapshot(self):
-        with self.lock:
-            return list(self.states), list(self.truth), list(self.rig_dac)
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 PARAMS = load_rig_params()
 DT = PARAMS.sample_time_s
 WATCHDOG_S = 0.05          # the driver's default (driver.yaml)
-
-
-@pytest.fixture
-def probe(ros_env):
-    probes = []
-
-    def make(**kwargs):
-        probes.append(Probe(**kwargs))
-        return probes[-1]
-
-    yield make
-    for p in probes:
-        p.close()
 
 
 def wait_states(probe, bench, count, timeout=45.0, what="driver states"):
@@ -287,12 +68,6 @@ def counts_of(m):
 def fields_of(m):
     return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_counter, m.x, m.y, m.theta, m.phi, m.x_dot,
             m.y_dot, m.theta_dot, m.phi_dot, *counts_of(m), m.driver_state)
-
-
-def change_state(probe, transition_id: int) -> bool:
-    request = ChangeState.Request()
-    request.transition.id = transition_id
-    return probe.call(ChangeState, "/ipcs_driver/change_state", request).success
 
 
 def realtime_offset(states, truth):
@@ -316,12 +91,13 @@ def test_driver_reports_the_rig_state_exactly(processes, probe):
     are those counts in SI, and its rates are the alpha-beta filter's on them. The driver is started by
     hand through its lifecycle; the rig holds the pendulum at the initial state until the card is enabled."""
     initial = [0.0123, -0.0456, math.radians(2.0), math.radians(-1.0), 0.0, 0.0, 0.0, 0.0]
-    p = probe()
+    p = probe(truth=True)
     bench = Bench(processes, rig={"initial_state": initial}, driver={"autostart": False})
     p.wait_for(lambda: p.node.count_publishers(names.STATE) > 0, 20, "the driver node", bench)
-    assert change_state(p, Transition.TRANSITION_CONFIGURE) and change_state(p, Transition.TRANSITION_ACTIVATE)
+    assert p.change_driver_state(Transition.TRANSITION_CONFIGURE)
+    assert p.change_driver_state(Transition.TRANSITION_ACTIVATE)
     wait_states(p, bench, 1200)      # the pendulum falls onto its stops within ~1 s
-    assert change_state(p, Transition.TRANSITION_DEACTIVATE)
+    assert p.change_driver_state(Transition.TRANSITION_DEACTIVATE)
     p.wait_for(lambda: p.fresh_diag(RIG_STATUS)["card_state"] == "DISABLED", 5, "the card disabled", bench)
     states, truth, _ = p.snapshot()
     offset = realtime_offset(states, truth)
@@ -375,7 +151,7 @@ def test_stiction_holds_the_cart_still_on_the_stop(processes, probe):
     start = len(p.states)
     wait_states(p, bench, 750)
     phase["forces"] = (below_x, below_y)
-    p.wait_for(lambda: p.rig_dac and p.rig_dac[-1][1].dac_code_x != 0, 5, "the force at the card", bench)
+    p.wait_for(lambda: p.rig_dac and p.rig_dac[-1].dac_code_x != 0, 5, "the force at the card", bench)
     wait_states(p, bench, 750)
     states, truth, dac = p.snapshot()
     window = states[start:]
@@ -385,7 +161,7 @@ def test_stiction_holds_the_cart_still_on_the_stop(processes, probe):
     assert {counts_of(s) for s in window} == {(0, 0, stop_counts, 0)}
     assert all(t.x_dot == t.y_dot == t.theta_dot == t.phi_dot == 0.0 for t in truth[-1000:])
     expected = (force_to_code(PARAMS, "x", below_x), force_to_code(PARAMS, "y", below_y))
-    assert (dac[-1][1].dac_code_x, dac[-1][1].dac_code_y) == expected, "the card outputs the commanded force"
+    assert (dac[-1].dac_code_x, dac[-1].dac_code_y) == expected, "the card outputs the commanded force"
 
     # The same stiction gives way to a push above the breakaway (the rig's disturbance service).
     request = ApplyDisturbance.Request(kind="cart_force", axis="x", magnitude=3.0, duration_s=0.2)
@@ -406,7 +182,7 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
     bench = Bench(processes, rig={"mode": "lockstep"}, driver={"auto_arm": True, "use_sim_time": True})
     p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
     states, truth, dac = p.snapshot()
-    changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for _, m in dac)
+    changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for m in dac)
     code = force_to_code(PARAMS, "x", force)
     # The answer to sample k acts from tick k + 1 (the card's zero-order hold at the next sample).
     assert changes[:2] == [(start + 1, (code, 0)), (start + length + 1, (0, 0))]
@@ -445,10 +221,10 @@ def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
     p = probe(answer=lambda m: forces if answering["on"] else None, truth=False)
     bench = Bench(processes, driver={"auto_arm": True, "safety.sample_timeout_s": 0.5})   # the watchdog is tested
     for _attempt in range(3):      # a false trip under load spoils an attempt, not the test
-        p.wait_for(lambda: p.rig_dac and (p.rig_dac[-1][1].dac_code_x, p.rig_dac[-1][1].dac_code_y) == code,
+        p.wait_for(lambda: p.rig_dac and (p.rig_dac[-1].dac_code_x, p.rig_dac[-1].dac_code_y) == code,
                    20, "the commanded output at the card", bench)
         time.sleep(1.0)
-        live = (p.rig_dac[-1][1].dac_code_x, p.rig_dac[-1][1].dac_code_y) == code
+        live = (p.rig_dac[-1].dac_code_x, p.rig_dac[-1].dac_code_y) == code
         if live:
             changes_before = len(p.rig_dac)
             answering["on"] = False
@@ -458,7 +234,7 @@ def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
         raise AssertionError("the driver tripped on its own three times while commands flowed")
     p.wait_for(lambda: len(p.rig_dac) > changes_before, 2.0, "the output to change", bench)
     last_command = p.last_command_wall
-    _, zero = p.rig_dac[changes_before]
+    zero = p.rig_dac[changes_before]
     assert (zero.dac_code_x, zero.dac_code_y) == (0, 0)
     delay = zero.header.stamp.sec + 1e-9 * zero.header.stamp.nanosec - last_command
     print(f"last command -> 0 V at the card: {delay * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
@@ -522,7 +298,12 @@ def _lockstep_recording(tmp_path, seed):
     try:
         bench = Bench(group, rig={"mode": "lockstep", "seed": seed, "encoder_noise_counts": 0.4,
                                   "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]},
-                      driver={"auto_arm": True, "use_sim_time": True})
+                      start_driver=False)
+        # The driver starts the run once the probe follows it; the truth must be followed from sample 0 too
+        # (a loaded machine matched it 2 s late: the first 957 samples missing).
+        p.wait_for(lambda: p.node.count_publishers(names.RIG_TRUTH) > 0, 30, "the rig's truth publisher", bench)
+        time.sleep(0.5)
+        bench.start_driver({"auto_arm": True, "use_sim_time": True})
         p.wait_for(lambda: len(p.states) > 1500, 30, "1500 lockstep samples", bench)
         states, truth, _ = p.snapshot()
         misses = int(p.fresh_diag(DRIVER_STATUS)["controller_misses"])
