@@ -31,8 +31,8 @@ SWITCHING = controller_config()["switching"]
 NOT_REPRODUCED = {
     "table_vi": "measured: H-inf + Tustin (6.7/8.6 mm) reaches a smaller |x_e|max than full compensation "
                 "(8.9/8.9 mm); the limit cycle comes from the joint's Coulomb friction (docs/control.md)",
-    "moa": "measured: hybrid MOA 3.0 deg (X) / 6.25 deg (Y) against 9.25/9.5 deg for H-inf alone: from 4 deg on X "
-           "feedback linearization catches the angle at the DAC limit and the cart reaches the table's end",
+    "moa": "measured: hybrid MOA 9.25 deg (X) / 8.25 deg (Y) against 9.25/9.5 deg for H-inf alone; from the table's "
+           "centre every law tried (hybrid, H-inf, a position-weighted LQR) runs out of table from 10 deg",
     "head_50g": "measured: balanced before the battery (0.5/0.7 deg); the same controller recovers the 50 g head "
                 "from 0.015 N s, not from the 0.0405 N s battery (the rod reaches the stop)",
 }

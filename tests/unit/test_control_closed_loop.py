@@ -81,7 +81,7 @@ def test_the_dob_knows_the_card_delay_and_does_not_chatter():
     """With the DOB's Q path delayed like the card (default), balancing needs newtons; told there is
     no delay, the DOB drives both axes into a limit cycle near the DAC's limit (23 N on X)."""
     _, told = run(TWO_DEGREES, 10.0)
-    _, untold = run(TWO_DEGREES, 10.0, config={"dob": {"command_delay_samples": 0}})
+    _, untold = run(TWO_DEGREES, 10.0, config={"timing": {"command_delay_samples": 0}})
     late = told.t >= 5.0
     median_told = np.median(np.abs(told.forces[late]), axis=0)
     median_untold = np.median(np.abs(untold.forces[late]), axis=0)
@@ -100,3 +100,15 @@ def test_the_balancing_limit_cycle_comes_from_the_joint_coulomb_friction():
         amplitude[name] = np.max(np.abs(r.true_state[late][:, :2]), axis=0)
     assert np.all(amplitude["paper"] > 5e-3), amplitude
     assert np.all(amplitude["no joint coulomb"] < amplitude["paper"] / 3.0), amplitude
+
+
+@pytest.mark.parametrize("start, recovers", [("cost_to_go", True), ("least_norm", False)])
+def test_a_release_at_six_degrees_needs_the_cost_to_go_handover(start, recovers):
+    """Let go at rest at 6 deg on X: FL catches the rod at the DAC limit and hands over at 3 deg; from
+    the cost-to-go state the H-inf law stops the cart on the table, from the least-norm one it does not."""
+    initial = [0.0, 0.0, math.radians(6.0), 0.0, 0.0, 0.0, 0.0, 0.0]
+    controller, r = run(initial, 5.0, config={"switching": {"hinf_start": start}})
+    laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
+    on_table = np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
+    balanced = not np.any(laws == Law.FAULT) and abs(math.degrees(r.true_state[-1, 2])) < 1.0
+    assert (on_table and balanced) == recovers, (np.max(np.abs(r.true_state[:, 0])), r.true_state[-1, 2])

@@ -14,12 +14,14 @@ controller:
     # given keep the library's defaults (the paper's). Floats need a decimal point (30.0, not 30).
     # Examples, with the defaults:
     # friction_compensation: {zero_band_counts_per_sample: 1.0}
+    # timing: {command_delay_samples: 1}                            # the card applies a command a tick late
     # dob: {cutoff_hz: 100.0, velocity: position_difference}       # or rate_estimate
     # feedback_linearization:
     #   k_angle: {x: 254.5, y: 145.6}
     #   k_rate: {x: 32.02, y: 24.3}
     # hinf: {w1_gain: 2.4, w1_zero_rad_s: 5.0, w1_pole_rad_s: 12.0, w2_position: 30.0, w2_angle: 90.0,
     #        w1_scaling: servo_gain, gamma_factor: 1.0, reduced_order: 4, setpoint_rate_m_s: 0.1}
-    # switching: {hinf_enter_deg: 3.0, hinf_exit_deg: 3.5, fl_max_deg: 12.0, fault_deg: 12.5}
+    # switching: {hinf_enter_deg: 3.0, hinf_exit_deg: 3.5, fl_max_deg: 12.0, fault_deg: 12.5,
+    #             hinf_start: cost_to_go, start_cost: {position: 1.0e6, angle: 8100.0, force: 1.0}}
     # swing_up: {voltage_v: 6.0, reference_angle_deg: 18.0, push_duration_s: 0.5, timeout_s: 3.0,
     #            first_push: away_from_head, travel_margin_m: 0.01}

@@ -26,9 +26,10 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "friction_compensation": {"zero_band_counts_per_sample": 1.0},
     # velocity: "position_difference" (backward difference of the position estimate) or
     # "rate_estimate" (the state's rate); see docs/control.md for why the default is the first.
-    # command_delay_samples: the samples between a command's sample and the tick the card applies
-    # it (docs/card_protocol.md: 1); the DOB compares the velocity with the command that caused it.
-    "dob": {"cutoff_hz": 100.0, "velocity": "position_difference", "command_delay_samples": 1},
+    # The samples between a command's sample and the tick the card applies it (docs/card_protocol.md:
+    # 1). The DOB compares each velocity with the command that caused it; the H-inf handover models it.
+    "timing": {"command_delay_samples": 1},
+    "dob": {"cutoff_hz": 100.0, "velocity": "position_difference"},
     "feedback_linearization": {"k_angle": {"x": 254.5, "y": 145.6},
                                "k_rate": {"x": 32.02, "y": 24.3}},
     "hinf": {"w1_gain": 2.4, "w1_zero_rad_s": 5.0, "w1_pole_rad_s": 12.0,
@@ -40,11 +41,13 @@ DEFAULT_CONFIG: dict[str, Any] = {
              # The position reference moves to a new setpoint (or back from where the cart entered
              # the H-inf region) at most this fast.
              "setpoint_rate_m_s": 0.1},
-    # warm_hinf: the H-inf controller runs beside the FL law on the measured errors, so that its state
-    # holds the plant's history when it takes over; off (default), it takes over from the least-norm
-    # state that continues the FL force. docs/control.md has the measured trade-off.
+    # hinf_start: the H-inf state when it takes over from FL, its force continuing the FL force
+    # (ipcs_control.handover): "cost_to_go" (the state that minimises the closed loop's cost to come,
+    # weighted by start_cost: per m^2, rad^2, N^2; 1 mm of cart costs as 1 N, 1 deg as 1.6 N) or
+    # "least_norm" (the smallest change of the state).
     "switching": {"hinf_enter_deg": 3.0, "hinf_exit_deg": 3.5, "fl_max_deg": 12.0, "fault_deg": 12.5,
-                  "warm_hinf": False},
+                  "hinf_start": "cost_to_go",
+                  "start_cost": {"position": 1.0e6, "angle": 8100.0, "force": 1.0}},
     "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
                  "first_push": "away_from_head", "travel_margin_m": 0.01},
 }
@@ -96,7 +99,7 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _number("friction_compensation.zero_band_counts_per_sample",
             c["friction_compensation"]["zero_band_counts_per_sample"], 0.0, low_open=False)
     _number("dob.cutoff_hz", c["dob"]["cutoff_hz"], 0.0)
-    _number("dob.command_delay_samples", c["dob"]["command_delay_samples"], 0, high=10, low_open=False,
+    _number("timing.command_delay_samples", c["timing"]["command_delay_samples"], 0, high=10, low_open=False,
             integer=True)
     _choice("dob.velocity", c["dob"]["velocity"], ("position_difference", "rate_estimate"))
     for gains in ("k_angle", "k_rate"):
@@ -110,9 +113,9 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _number("hinf.setpoint_rate_m_s", h["setpoint_rate_m_s"], 0.0)
     _number("hinf.reduced_order", h["reduced_order"], 1, high=6, low_open=False, integer=True)
     s = c["switching"]
-    if not isinstance(s["warm_hinf"], bool):
-        raise ControllerConfigError(f"controller config key 'switching.warm_hinf': expected true or false, "
-                                    f"got {s['warm_hinf']!r}")
+    _choice("switching.hinf_start", s["hinf_start"], ("cost_to_go", "least_norm"))
+    for name in ("position", "angle", "force"):
+        _number(f"switching.start_cost.{name}", s["start_cost"][name], 0.0, low_open=name == "force")
     for name in ("hinf_enter_deg", "hinf_exit_deg", "fl_max_deg", "fault_deg"):
         _number(f"switching.{name}", s[name], 0.0, high=90.0)
     if not s["hinf_enter_deg"] <= s["hinf_exit_deg"] < s["fl_max_deg"] <= s["fault_deg"]:

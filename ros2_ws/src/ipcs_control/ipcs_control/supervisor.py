@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -34,6 +35,7 @@ from .design import controller_config, design_hinf, validate_against_rig
 from .dob import DisturbanceObserver
 from .feedback_linearization import FeedbackLinearization
 from .friction_compensation import FrictionCompensator
+from .handover import cost_to_go_start
 from .lsdp import DiscreteController
 from .strategies import Strategy, get_strategy
 from .swing_up import SwingUp
@@ -78,6 +80,10 @@ class HybridController:
         self.designs = tuple(design_hinf(params, axis, cfg) for axis in AXES)
         self.design_time_s = time.perf_counter() - started
         self.hinf = tuple(DiscreteController(d.discrete) for d in self.designs)
+        sw = cfg["switching"]
+        self._starts = (None if sw["hinf_start"] == "least_norm" else
+                        tuple(cost_to_go_start(params, a, d.discrete, cfg["timing"]["command_delay_samples"],
+                                               sw["start_cost"]) for a, d in zip(AXES, self.designs)))
         fl = cfg["feedback_linearization"]
         self.feedback_linearization = FeedbackLinearization(
             params, [fl["k_angle"][a] for a in AXES], [fl["k_rate"][a] for a in AXES])
@@ -86,7 +92,7 @@ class HybridController:
                                 su["first_push"], su["travel_margin_m"])
         self.dobs = tuple(DisturbanceObserver(params.cart[a].servo_gain_n_per_v, params.k0(a),
                                               params.nominal_viscous(a), cfg["dob"]["cutoff_hz"],
-                                              params.sample_time_s, cfg["dob"]["command_delay_samples"])
+                                              params.sample_time_s, cfg["timing"]["command_delay_samples"])
                           for a in AXES)
         self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
         self._sample_rate = params.hardware.sample_rate_hz
@@ -96,7 +102,6 @@ class HybridController:
         self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
         self._timeout = su["timeout_s"]
         self._reference_rate = cfg["hinf"]["setpoint_rate_m_s"]
-        self._warm = sw["warm_hinf"]
         self.set_strategy(strategy)
         self.reset()
 
@@ -117,7 +122,7 @@ class HybridController:
         self._fresh = True
         self._entering = [False, False]
         self._reference = [0.0, 0.0]
-        self._reference_live = [False, False]
+        self._sent = deque([(0.0, 0.0)] * self.config["timing"]["command_delay_samples"])
         self._t_last = None
         self._position_before = [None, None]
         for k in self.hinf:
@@ -194,17 +199,16 @@ class HybridController:
                     # Bumpless: the H-inf output (with the DOB term it brings in) continues this step's FL force.
                     if use_dob:
                         law_force[i] -= dob_out[i]
-                    self.hinf[i].match_output(errors[i], law_force[i])
+                    if self._starts is None:
+                        self.hinf[i].match_output(errors[i], law_force[i])
+                    else:
+                        plant = (s[i] - self._reference[i], s[4 + i], s[2 + i], s[6 + i])
+                        pending = [sent[i] for sent in self._sent]
+                        self.hinf[i].x = self._starts[i].state(plant, pending, errors[i], law_force[i])
                     hinf_force[i] = law_force[i]
         for i in (0, 1):
             if laws[i] == Law.HINF:
                 self.hinf[i].advance(errors[i])
-            elif self._warm and laws[i] == Law.FEEDBACK_LINEARIZATION:
-                # Track the plant while FL drives it, so that the H-inf state holds the plant's recent
-                # history when it takes over (docs/control.md).
-                self.hinf[i].advance((self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i]))
-            else:
-                self._reference_live[i] = False
 
         forces = [0.0, 0.0]
         tustin = [0.0, 0.0]
@@ -224,6 +228,9 @@ class HybridController:
                 self._position_before[i] = s[i]
             # The DOB's nominal plant is driven by everything but the Tustin term (docs/control.md).
             self.dobs[i].update(total - tustin[i], velocity)
+        if self._sent:
+            self._sent.popleft()
+            self._sent.append((forces[0], forces[1]))
         self.last = StepRecord((laws[0], laws[1]), np.array(tustin), np.array(dob_applied),
                                np.array((-dob_out[0], -dob_out[1])), np.array(hinf_force),
                                time.perf_counter() - started)
@@ -237,8 +244,7 @@ class HybridController:
     def _reference_for(self, i: int, position: float, setpoint: float, dt: float) -> float:
         """The H-inf position reference: it starts where the cart enters the H-inf region and
         moves to the setpoint at most at setpoint_rate_m_s, so a position step is not a force step."""
-        r = self._reference[i] if self._reference_live[i] else position
-        self._reference_live[i] = True
+        r = position if self._entering[i] else self._reference[i]
         step = self._reference_rate * dt
         r = min(setpoint, r + step) if setpoint > r else max(setpoint, r - step)
         self._reference[i] = r
