@@ -780,13 +780,14 @@ def realtime_balance(out_dir: Path, backend: str = FULL_STACK, say=_quiet, durat
         with ProcessPoolExecutor(SIM_WORKERS, mp_context=multiprocessing.get_context("spawn")) as pool:
             outcomes = list(pool.map(_balances_with_delay, [(d, 8.0) for d in grid]))
         result.data["delay_outcomes"] = dict(zip(grid, outcomes))
-        result.rows.append(Row("in process, the same start with a plant input delay of 0 / 0.5 / 1 / 1.5 / 2 ms: "
-                               "balanced?", " / ".join("yes" if ok else "no" for ok in outcomes),
+        result.rows.append(Row("in process, the same start with a plant input delay of 0 / 0.5 / 1 / 1.5 / 2 ms "
+                               "beyond the card's sample: balanced?", " / ".join("yes" if ok else "no" for ok in outcomes),
                                "the rig's own delay is not given"))
-        result.notes.append("Lockstep answers each sample before the next one (no delay); in real time the command "
-                            "for sample k reaches the card a latency later, so it acts up to a sample later. The "
-                            "in-process rows put the same delay into the plant (imperfections.input_delay_s) to "
-                            "show how much of it the controller tolerates.")
+        result.notes.append("In lockstep the answer to sample k always reaches the card before tick k + 1 and acts "
+                            "from there (the card's one sample, which the controller's design knows); in real time a "
+                            "command that arrives after tick k + 1 acts a sample later still. The in-process rows "
+                            "add such a delay to the plant (imperfections.input_delay_s) on top of the card's "
+                            "sample, to show how much of it the controller tolerates.")
     result.notes.append(LATENCY_NOTE)
     result.figures.append(_figure(trace, out_dir / "realtime_balance.png", f"Balancing in real time, "
                                   f"{duration_s:g} s"))
