@@ -7,7 +7,6 @@ the linear model of eq. (13), not from figures written into the test.
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import threading
 import time
@@ -21,6 +20,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rig_bench import installed
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
@@ -43,14 +43,6 @@ HINF, FL, SWING_UP = (ControllerStatus.LAW_HINF, ControllerStatus.LAW_FEEDBACK_L
                       ControllerStatus.LAW_SWING_UP)
 OFF, FAULT = ControllerStatus.LAW_OFF, ControllerStatus.LAW_FAULT
 SMALL, LARGE = math.radians(2.0), math.radians(6.0)
-
-
-def executable(package: str, name: str) -> str:
-    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
-        path = Path(prefix) / "lib" / package / name
-        if path.exists():
-            return str(path)
-    raise FileNotFoundError(f"{package}/{name} is not installed")
 
 
 def restoring_sign(axis: str, angle: float) -> float:
@@ -187,7 +179,7 @@ def start_controller(processes, **params):
     args = ["--ros-args", "--params-file", str(CONTROLLER_YAML), "-p", "use_sim_time:=true"]
     for key, value in params.items():
         args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
-    return processes.start("controller", [executable("ipcs_control", "controller"), *args])
+    return processes.start("controller", [installed("ipcs_control", "controller"), *args])
 
 
 def check_command(command: ActuatorCommand, state: PendulumState) -> None:
@@ -333,7 +325,7 @@ def test_bad_parameters_exit_2_with_one_line(ros_env, tmp_path):
         for case, (text, _) in BAD_PARAMS.items():
             path = tmp_path / f"{case.replace(' ', '_')}.yaml"
             path.write_text(text)
-            running[case] = subprocess.Popen([executable("ipcs_control", "controller"), "--ros-args",
+            running[case] = subprocess.Popen([installed("ipcs_control", "controller"), "--ros-args",
                                               "--params-file", str(path)], env=ros_env, stdout=subprocess.PIPE,
                                              stderr=subprocess.PIPE, text=True, start_new_session=True)
         for case, process in running.items():
