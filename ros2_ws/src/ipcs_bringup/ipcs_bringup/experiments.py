@@ -146,6 +146,20 @@ def _run_many(experiments: Sequence[Experiment], workers: int = SIM_WORKERS) -> 
         return list(pool.map(run_in_process, experiments))
 
 
+def _one_run(experiment: Experiment, backend: str, out_dir: Path, say, name: str, title: str):
+    """An experiment of one run: its result (still empty), the trace, the full-stack run (or None), the start time."""
+    started = time.monotonic()
+    trace, run = _run(experiment, backend, out_dir, say)
+    return ExperimentResult(name, title, trace.backend), trace, run, started
+
+
+def _close(result: ExperimentResult, run, trace: m.Trace, started: float) -> ExperimentResult:
+    _full_stack_notes(result, run, trace)
+    result.traces["run"] = trace
+    result.wall_time_s = time.monotonic() - started
+    return result
+
+
 def _run(experiment: Experiment, backend: str, out_dir: Path, say) -> tuple[m.Trace, object | None]:
     if backend == IN_PROCESS:
         say(f"{experiment.name}: in process, {experiment.duration_s:g} s")
@@ -206,10 +220,9 @@ def _full_stack_notes(result: ExperimentResult, run, trace: m.Trace) -> None:
 
 def swing_up(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: float = 8.0) -> ExperimentResult:
     experiment = sc.swing_up(duration_s)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("swing_up", "1. Swing-up from rest at the 18 deg stops, both axes, then balance",
-                              _backend_name(trace))
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "swing_up",
+                                           "1. Swing-up from rest at the 18 deg stops, both axes, then balance")
     enter = _hinf_enter_deg(experiment)
     up = m.swing_up(trace, band_deg=enter)
     final = m.balance(trace, duration_s - 3.0, enter)
@@ -228,14 +241,7 @@ def swing_up(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
     result.check("both axes in the H-inf law over the last 3 s", final.hinf_share > 0.99,
                  f"{100 * final.hinf_share:.1f} % of the samples")
     result.figures.append(_figure(trace, out_dir / "fig10_swing_up.png", "Figure 10: swing-up and balance"))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
-
-
-def _backend_name(trace: m.Trace) -> str:
-    return trace.backend
+    return _close(result, run, trace, started)
 
 
 def _figure(trace: m.Trace, path: Path, title: str, **kwargs) -> Path:
@@ -456,9 +462,8 @@ def impacts(out_dir: Path, backend: str = FULL_STACK, say=_quiet, impulse_ns: fl
             first_s: float = 1.0, second_s: float = 9.9, duration_s: float = 14.0,
             tolerance: bool = True) -> ExperimentResult:
     experiment = sc.impacts(first_s, second_s, duration_s, impulse_ns)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("impacts", "4. 9 V battery impact on the head at 1 s and 9.9 s", trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "impacts", "4. 9 V battery impact on the head at 1 s and 9.9 s")
     if tolerance:
         say("impacts: the largest impulse the controller recovers from, in process")
         limits = impulse_tolerance()
@@ -510,10 +515,7 @@ def impacts(out_dir: Path, backend: str = FULL_STACK, say=_quiet, impulse_ns: fl
                         "before the impact or in the 2 s before the next event (whichever is wider), plus one "
                         "encoder count.")
     result.figures.append(_figure(trace, out_dir / "fig13_impacts.png", "Figure 13: 9 V battery impacts"))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 def impact_recoveries(trace: m.Trace, end_s: float) -> list[m.Recovery]:
@@ -539,9 +541,8 @@ def impact_recoveries(trace: m.Trace, end_s: float) -> list[m.Recovery]:
 def shift(out_dir: Path, backend: str = FULL_STACK, say=_quiet, first_s: float = 0.4, back_s: float = 10.4,
           duration_s: float = 15.0) -> ExperimentResult:
     experiment = sc.shift(first_s, back_s, duration_s)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("shift", "5. 75 mm rapid shift backward and forward: non-minimum phase", trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "shift", "5. 75 mm rapid shift backward and forward: non-minimum phase")
     steps = shift_undershoots(trace)
     enter = _hinf_enter_deg(experiment)
     final = m.balance(trace, duration_s - 2.0, enter)
@@ -569,10 +570,7 @@ def shift(out_dir: Path, backend: str = FULL_STACK, say=_quiet, first_s: float =
                         "move against the step within 1 s; the return step starts from wherever the cart is, so "
                         "its undershoot is hidden when the cart is still moving toward it.")
     result.figures.append(_figure(trace, out_dir / "fig14_shift.png", "Figure 14: 75 mm shift (non-minimum phase)"))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 def shift_undershoots(trace: m.Trace) -> list[m.Undershoot]:
@@ -592,9 +590,8 @@ def shift_undershoots(trace: m.Trace) -> list[m.Undershoot]:
 def head_50g(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: float = 8.0,
              impact_s: float = 3.0) -> ExperimentResult:
     experiment = sc.head_50g(duration_s, impact_s)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("head_50g", "6. 50 g head at 8 cm, the same controller, battery impact", trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "head_50g", "6. 50 g head at 8 cm, the same controller, battery impact")
     enter = _hinf_enter_deg(experiment)
     before = m.balance(trace, 1.0, enter, end=impact_s)
     final = m.balance(trace, duration_s - 2.0, enter)
@@ -621,10 +618,7 @@ def head_50g(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
                         "head_50g_8cm.yaml); the controller is unchanged, designed for the paper's 250 g at 32 cm. "
                         "The run starts 1 deg off upright on both axes, the battery hits toward +x.")
     result.figures.append(_figure(trace, out_dir / "head_50g.png", "50 g head at 8 cm, same controller"))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 # ---------------------------------------------------------------- 7. inclined table, 0.1 mm steps
@@ -632,9 +626,8 @@ def head_50g(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
 def inclined(out_dir: Path, backend: str = FULL_STACK, say=_quiet, steps: int = 5, hold_s: float = 1.5,
              settle_s: float = 3.0) -> ExperimentResult:
     experiment = sc.inclined_tracking(steps, hold_s, settle_s)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("inclined", "7. X axis inclined 10 deg, tracking 0.1 mm position steps", trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "inclined", "7. X axis inclined 10 deg, tracking 0.1 mm position steps")
     enter = _hinf_enter_deg(experiment)
     held = m.balance(trace, 1.0, enter)
     levels = m.tracking_levels(trace, "x")
@@ -661,10 +654,7 @@ def inclined(out_dir: Path, backend: str = FULL_STACK, say=_quiet, steps: int = 
                         "downhill with a constant k0x g sin(10 deg) that the DOB has to take up.")
     result.figures.append(_figure(trace, out_dir / "inclined.png", "X inclined 10 deg, 0.1 mm steps",
                                   start=settle_s - 1.0))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 # ---------------------------------------------------------------- 8. real time
@@ -674,9 +664,8 @@ def realtime(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
     if backend != FULL_STACK:
         raise ValueError("realtime: only the full stack runs in real time")
     experiment = sc.realtime(duration_s)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("realtime", f"8. {duration_s:g} s in real time: loop statistics", trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "realtime", f"8. {duration_s:g} s in real time: loop statistics")
     stats = _loop_statistics(run)
     period_us = 1e6 * experiment.params.sample_time_s
     rate = experiment.params.hardware.sample_rate_hz
@@ -715,10 +704,7 @@ def realtime(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
     result.notes.append("The run starts exactly upright at rest: the rod stays put on the joint's friction, so the "
                         "run measures the loop, not the balance (8b does that).")
     result.notes.append(LATENCY_NOTE)
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 LATENCY_NOTE = ("Latency is the card's view: from the rig sending a sample frame to the command frame for it "
@@ -757,10 +743,9 @@ def realtime_balance(out_dir: Path, backend: str = FULL_STACK, say=_quiet, durat
     if backend != FULL_STACK:
         raise ValueError("realtime_balance: only the full stack runs in real time")
     experiment = sc.realtime(duration_s, tilt_deg=1.0)
-    started = time.monotonic()
-    trace, run = _run(experiment, backend, out_dir, say)
-    result = ExperimentResult("realtime_balance", f"8b. Balancing in real time ({duration_s:g} s from 1 deg)",
-                              trace.backend)
+    result, trace, run, started = _one_run(experiment, backend, out_dir, say,
+                                           "realtime_balance",
+                                           f"8b. Balancing in real time ({duration_s:g} s from 1 deg)")
     enter = _hinf_enter_deg(experiment)
     held = m.balance(trace, 2.0, enter)
     stats = _loop_statistics(run)
@@ -781,7 +766,8 @@ def realtime_balance(out_dir: Path, backend: str = FULL_STACK, say=_quiet, durat
             outcomes = list(pool.map(_balances_with_delay, [(d, 8.0) for d in grid]))
         result.data["delay_outcomes"] = dict(zip(grid, outcomes))
         result.rows.append(Row("in process, the same start with a plant input delay of 0 / 0.5 / 1 / 1.5 / 2 ms "
-                               "beyond the card's sample: balanced?", " / ".join("yes" if ok else "no" for ok in outcomes),
+                               "beyond the card's sample: balanced?",
+                               " / ".join("yes" if ok else "no" for ok in outcomes),
                                "the rig's own delay is not given"))
         result.notes.append("In lockstep the answer to sample k always reaches the card before tick k + 1 and acts "
                             "from there (the card's one sample, which the controller's design knows); in real time a "
@@ -791,10 +777,7 @@ def realtime_balance(out_dir: Path, backend: str = FULL_STACK, say=_quiet, durat
     result.notes.append(LATENCY_NOTE)
     result.figures.append(_figure(trace, out_dir / "realtime_balance.png", f"Balancing in real time, "
                                   f"{duration_s:g} s"))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 # ---------------------------------------------------------------- the demo's headline run
@@ -868,10 +851,7 @@ def headline(out_dir: Path, say=_quiet, swing_s: float = 6.0,
                ("fig14_shift.png", "Figure 14: 75 mm shift", shift_start - 0.5, None)]
     for name, title, start, end in windows:
         result.figures.append(_figure(trace, out_dir / name, title, start=start, end=end))
-    _full_stack_notes(result, run, trace)
-    result.traces["run"] = trace
-    result.wall_time_s = time.monotonic() - started
-    return result
+    return _close(result, run, trace, started)
 
 
 DESCRIPTIONS = {
