@@ -682,12 +682,19 @@ def soak(seconds: float, out: Path | None, progress=print, controller_priority: 
     The pendulum rests on its 18 deg stop and the controller (strategy hinf_only: no swing-up, so law
     FAULT beyond 12.5 deg, zero force) answers every state: the command stream the watchdog guards is
     the real controller's, at 500 Hz, and nothing moves, so the driver can be re-armed after a trip and
-    the run goes on. All safety parameters are the defaults."""
+    the run goes on. All safety parameters are the defaults.
+
+    Latency (every answer is 0 N here, so the frames cannot tell an answer from a keep-alive): the
+    driver's own since-start figure, sample in -> the frame of the controller's answer to it out, late
+    answers included (`answer_latency_total_*`, `late_answers`: written after the next sample came),
+    and the rig's `command_after_tick` (its tick -> the next command frame at the card, both hub legs;
+    a frame later than a tick counts from the next one). The load averages are os.getloadavg() (as
+    `uptime` shows them) before and after."""
     def make_stack() -> Stack:
         return Stack(driver={"auto_arm": True, "autostart": False}, controller={"strategy": "hinf_only"},
                      log_dir=RESULTS / "logs" / "soak", controller_priority=controller_priority)
 
-    load_before = load_average()
+    load_before = [round(v, 2) for v in os.getloadavg()]
     stack, bench, notes = start_armed(make_stack, record_commands=False, max_angle_deg=90.0, progress=progress)
     trips: list[dict] = []
     try:
@@ -720,18 +727,25 @@ def soak(seconds: float, out: Path | None, progress=print, controller_priority: 
                 "limit_trips", "over_stop_trips")
     gaps = ("command_gaps_over_10ms", "command_gaps_over_20ms", "command_gaps_over_50ms", "command_gaps_over_100ms")
     result = {"benchmark": "soak", "date": time.strftime("%Y-%m-%d %H:%M"), "seconds": seconds,
-              "start_notes": notes, "load_average_1min": [load_before, load_average()],
+              "start_notes": notes, "load_average_1_5_15min": {"before": load_before,
+                                                               "after": [round(v, 2) for v in os.getloadavg()]},
               "machine_cpu_during_run": cpu, "fifo_priorities": FIFO,
               "controller_priority": controller_priority if FIFO else 0, "strategy": "hinf_only (on the stop)",
               "trips": trips,
               "driver": {**{k: _delta(driver, before[DRIVER_STATUS], k) for k in (*counters, "samples", "late_cycles")},
                          **{k: diag_number(driver, k) for k in (*gaps, "command_gap_max_ms")},
+                         "answer_latency_us": {k: diag_number(driver, f"answer_latency_total_{k}_us")
+                                               for k in ("p50", "p99", "p999", "max")},
+                         "answers_timed": diag_number(driver, "answers_timed"),
+                         "late_answers": diag_number(driver, "late_answers"),
                          "state_at_end": driver.get("state")},
               "rig": {"late_ticks_over_0.5ms": _delta(rig, before[RIG_STATUS], "late_ticks"),
                       "ticks": _delta(rig, before[RIG_STATUS], "ticks"),
                       "tick_lateness_us": {k: diag_number(rig, f"tick_lateness_{k}_us") for k in
                                            ("p50", "p99", "p999", "max")},
-                      "card_watchdog_trips": _delta(rig, before[RIG_STATUS], "card_watchdog_trips")}}
+                      "card_watchdog_trips": _delta(rig, before[RIG_STATUS], "card_watchdog_trips"),
+                      "command_after_tick_us": {k: diag_number(rig, f"command_after_tick_{k}_us")
+                                                for k in ("p50", "p99", "p999", "max")}}}
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=2))
@@ -777,7 +791,13 @@ def main(argv=None) -> int:
     parser.add_argument("--controller-priority", type=int, default=25,
                         help="the controller's realtime_priority (0: normal scheduling)")
     parser.add_argument("--dump", type=Path, help="also write the raw frames and commands (pickle) here")
+    parser.add_argument("--soak", action="store_true", help="the soak instead (default watchdog, --seconds of real "
+                        "time, results/bench/soak.json)")
     args = parser.parse_args(argv)
+    if args.soak:
+        out = args.out if args.out != RESULTS / "loop_latency.json" else RESULTS / "soak.json"
+        print(json.dumps(soak(args.seconds, out, controller_priority=args.controller_priority), indent=2))
+        return 0
     result = run(args.seconds, args.out, controller_priority=args.controller_priority, dump=args.dump)
     print(describe(result))
     print(json.dumps(result, indent=2))

@@ -191,6 +191,10 @@ def summary_markdown(results: dict, started: float) -> str:
             f"{_fmt(driver.get('command_gaps_over_50ms'), digits=0)}, longest {driver.get('command_gap_max_ms')} ms); "
             f"also sample timeouts {_fmt(driver.get('sample_timeouts'), digits=0)}, heartbeat losses "
             f"{_fmt(driver.get('heartbeat_losses'), digits=0)}", "0", watchdog == 0)
+        latency = driver.get("answer_latency_us") or {}
+        if latency:
+            figures = " / ".join(f"{_fmt((latency.get(k) or 0) / 1e3, digits=2)}" for k in ("p50", "p99", "max"))
+            row("the same run: sample -> its answer's frame at the driver, p50 / p99 / max", figures + " ms", "-", None)
     else:
         row("watchdog default over 10 min real time: false trips", "not run (python bench/run_all.py --soak)", "0",
             None)

@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
+from ipcs_common.histogram import Histogram
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import StartupError, run_node
@@ -55,6 +56,7 @@ _LEVELS = {SafetyState.ARMED: DiagnosticStatus.OK, SafetyState.DISARMED: Diagnos
 _MAX_BUS_ERRORS = 50            # consecutive recv/send failures before the bus counts as lost
 _GATE_SETTLE_S = 0.3            # lockstep: let DDS finish matching both ways before the first sample
 COMMAND_GAP_LIMITS_S = (0.01, 0.02, 0.05, 0.1)   # wall-time gaps between commands counted in /diagnostics
+_SAMPLE_RING = 64               # reception times of the latest samples, to time the answers that come late
 
 
 SPECS = [
@@ -144,6 +146,9 @@ class DriverNode(LifecycleNode):
         self._gate_started = 0.0
         self._gate_ready_since: float | None = None
         self._latencies: list[float] = []
+        self._answer_latency = Histogram()                  # since start: sample in -> its answer's frame out
+        self._late_answers = 0                              # answers written after the next sample came
+        self._sample_walls: list[tuple[int, float] | None] = [None] * _SAMPLE_RING
         self._last_command_wall: float | None = None       # gaps between commands: what a watchdog would see
         self._command_gap_max = 0.0
         self._command_gaps = dict.fromkeys(COMMAND_GAP_LIMITS_S, 0)
@@ -305,6 +310,7 @@ class DriverNode(LifecycleNode):
                     core.nmt_outbox.clear()
                 if sample is not None:
                     self._samples_in_period += 1
+                    self._sample_walls[sample.index % _SAMPLE_RING] = (sample.index, wall)
                 state = core.safety_state
             if state is not self._logged_state:
                 self._log_state(state)
@@ -438,10 +444,13 @@ class DriverNode(LifecycleNode):
             self._last_command_wall = wall
             written = self.core.on_command((msg.force_x, msg.force_y), msg.sequence, msg.state_sample_counter, wall)
             self._send_frames(written)
-            last = self.core.last_sample_wall
-            if written and last is not None and self.core.index is not None \
-                    and msg.state_sample_counter == self.core.index & 0xFFFFFFFF:
-                self._latencies.append(written[0].wall_s - last)
+            answered = self._sample_walls[msg.state_sample_counter % _SAMPLE_RING]
+            if written and answered is not None and answered[0] & 0xFFFFFFFF == msg.state_sample_counter:
+                latency = written[0].wall_s - answered[1]
+                self._latencies.append(latency)
+                self._answer_latency.add(latency)
+                if self.core.index is not None and self.core.index > answered[0]:
+                    self._late_answers += 1
         if written:
             self._publish_written(written)
 
@@ -553,6 +562,12 @@ class DriverNode(LifecycleNode):
                 values["fault_injection.dropped_commands"] = self._dropped_commands
             for limit, count in self._command_gaps.items():
                 values[f"command_gaps_over_{limit * 1e3:g}ms"] = count
+            total = self._answer_latency.copy()       # its quantiles outside the lock the reader needs
+            values["answers_timed"] = total.total
+            values["late_answers"] = self._late_answers
+        if total.total:
+            for label, q in (("p50", 0.5), ("p99", 0.99), ("p999", 0.999), ("max", 1.0)):
+                values[f"answer_latency_total_{label}_us"] = round(total.quantile(q) * 1e6, 1)
         if latencies:
             for label, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0)):
                 values[f"answer_latency_{label}_us"] = round(_quantile(latencies, q) * 1e6, 1)

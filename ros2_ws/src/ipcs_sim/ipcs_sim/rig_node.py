@@ -28,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ipcs_common import names, qos
+from ipcs_common.histogram import Histogram
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import run_node
@@ -100,34 +101,6 @@ SPECS = [
     ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
               "must be in [0.05, 60] s"),
 ]
-
-
-class Histogram:
-    """Durations in 10 us bins up to 20 ms (and one overflow bin): O(1) to add, cheap percentiles."""
-
-    BIN_S = 10e-6
-    BINS = 2000
-
-    def __init__(self) -> None:
-        self.counts = [0] * (self.BINS + 1)
-        self.total = 0
-        self.max = 0.0
-
-    def add(self, seconds: float) -> None:
-        self.counts[min(self.BINS, max(0, int(seconds / self.BIN_S)))] += 1
-        self.total += 1
-        if seconds > self.max:
-            self.max = seconds
-
-    def quantile(self, q: float) -> float:
-        """Upper edge of the bin holding the q-quantile (the overflow bin reports the maximum)."""
-        rank = q * self.total
-        seen = 0
-        for i, n in enumerate(self.counts):
-            seen += n
-            if seen >= rank and n:
-                return self.max if i == self.BINS else min(self.max, (i + 1) * self.BIN_S)
-        return self.max
 
 
 class RigNode(Node):
