@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ipcs_bringup.processes import can_hub_command, free_tcp_port, remote_can_channel, wait_for_port
 from ipcs_common import names, qos
+from ipcs_common.realtime import freeze_startup_objects
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
 
 try:
@@ -135,6 +136,10 @@ class Probe:
 
     def __init__(self, name: str = "rig_test_probe", domain_id: int | None = None, answer=None,
                  truth: bool = False, commands: bool = False, driver_dac: bool = False) -> None:
+        # The test process's own start-up objects (pytest, hypothesis, scipy, ...: about 95 000) out of the
+        # garbage collector, as the nodes do: a full collection of them took 50 ms, and a test controller
+        # that pauses for that under load misses the driver's lockstep timeout (0.2 s).
+        freeze_startup_objects()
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, context=self.context, start_parameter_services=False)

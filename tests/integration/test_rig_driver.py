@@ -70,6 +70,14 @@ def fields_of(m):
             m.y_dot, m.theta_dot, m.phi_dot, *counts_of(m), m.driver_state)
 
 
+def follow_truth(probe, bench) -> None:
+    """Wait until the probe follows the rig's ground truth, before the driver lets the plant go: on a loaded
+    machine the reliable truth subscription matched up to 2 s after the driver's state (957 lockstep
+    samples missing; half the real-time samples)."""
+    probe.wait_for(lambda: probe.node.count_publishers(names.RIG_TRUTH) > 0, 30, "the rig's truth publisher", bench)
+    time.sleep(0.5)
+
+
 def realtime_offset(states, truth):
     """Rig index - driver index (a multiple of 256): the driver counts from the first sample it saw."""
     rig = {m.sample_counter & 0xFF: [] for m in truth}
@@ -80,7 +88,9 @@ def realtime_offset(states, truth):
         for t in rig.get(s.sample_counter & 0xFF, []):
             if abs(t.header.stamp.sec + 1e-9 * t.header.stamp.nanosec - stamp) < 0.1:
                 return t.sample_counter - s.sample_counter
-    raise AssertionError("no driver sample matches a rig sample in counter and time")
+    raise AssertionError(f"no driver sample matches a rig sample in counter and time ({len(states)} states, "
+                         f"{len(truth)} truth samples, rig indices "
+                         f"{[truth[0].sample_counter, truth[-1].sample_counter] if truth else '-'})")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -94,6 +104,7 @@ def test_driver_reports_the_rig_state_exactly(processes, probe):
     p = probe(truth=True)
     bench = Bench(processes, rig={"initial_state": initial}, driver={"autostart": False})
     p.wait_for(lambda: p.node.count_publishers(names.STATE) > 0, 20, "the driver node", bench)
+    follow_truth(p, bench)
     assert p.change_driver_state(Transition.TRANSITION_CONFIGURE)
     assert p.change_driver_state(Transition.TRANSITION_ACTIVATE)
     wait_states(p, bench, 1200)      # the pendulum falls onto its stops within ~1 s
@@ -179,7 +190,9 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
         return (force if start <= m.sample_counter < start + length else 0.0, 0.0)
 
     p = probe(answer=answer, truth=True)
-    bench = Bench(processes, rig={"mode": "lockstep"}, driver={"auto_arm": True, "use_sim_time": True})
+    bench = Bench(processes, rig={"mode": "lockstep"}, start_driver=False)
+    follow_truth(p, bench)
+    bench.start_driver({"auto_arm": True, "use_sim_time": True})
     p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
     states, truth, dac = p.snapshot()
     changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for m in dac)
@@ -299,10 +312,7 @@ def _lockstep_recording(tmp_path, seed):
         bench = Bench(group, rig={"mode": "lockstep", "seed": seed, "encoder_noise_counts": 0.4,
                                   "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]},
                       start_driver=False)
-        # The driver starts the run once the probe follows it; the truth must be followed from sample 0 too
-        # (a loaded machine matched it 2 s late: the first 957 samples missing).
-        p.wait_for(lambda: p.node.count_publishers(names.RIG_TRUTH) > 0, 30, "the rig's truth publisher", bench)
-        time.sleep(0.5)
+        follow_truth(p, bench)
         bench.start_driver({"auto_arm": True, "use_sim_time": True})
         p.wait_for(lambda: len(p.states) > 1500, 30, "1500 lockstep samples", bench)
         states, truth, _ = p.snapshot()
