@@ -127,7 +127,54 @@ class Stack:
                 raise AssertionError(f"{name} exited with {code}:\n{self.processes.log_tail(child)}")
 
 
-class Probe:
+class TestNode:
+    """A test's own ROS node in its own context, spun by a background thread."""
+
+    def __init__(self, name: str, domain_id: int | None = None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context, start_parameter_services=False)
+        self.lock = threading.Lock()
+
+    def start_spinning(self, executor) -> None:
+        self.executor = executor
+        self.executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # shutting down
+                if self._running:
+                    raise
+
+    def call(self, srv_type, service: str, request=None, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"service {service} is not available")
+            future = client.call_async(request if request is not None else srv_type.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.005)
+            if not future.done():
+                raise AssertionError(f"service {service} did not answer within {timeout:g} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(2.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+class Probe(TestNode):
     """The test's ROS node. `answer(state_msg) -> (fx, fy) | None` makes it a controller.
 
     Records the driver's states (and when they came), and if asked the rig's ground truth (reliable: a
@@ -140,10 +187,7 @@ class Probe:
         # garbage collector, as the nodes do: a full collection of them took 50 ms, and a test controller
         # that pauses for that under load misses the driver's lockstep timeout (0.2 s).
         freeze_startup_objects()
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context, start_parameter_services=False)
-        self.lock = threading.Lock()
+        super().__init__(name, domain_id)
         self.states: list[PendulumState] = []
         self.state_times: list[float] = []                     # time.monotonic() at receipt
         self.truth: list[PendulumState] = []
@@ -167,22 +211,13 @@ class Probe:
             self.node.create_subscription(ActuatorCommand, names.DAC, self._on_driver_dac, deep)
         self.node.create_subscription(ActuatorCommand, names.RIG_DAC, self._on_rig_dac, latched)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
-        self.executor = EventsExecutor(context=self.context) if EventsExecutor is not None \
-            else SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.start_spinning(EventsExecutor(context=self.context) if EventsExecutor is not None
+                            else SingleThreadedExecutor(context=self.context))
 
     def _spin(self) -> None:
         if FIFO_ALLOWED:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_PRIORITY))
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # shutting down
-                if self._running:
-                    raise
+        super()._spin()
 
     def _on_state(self, msg: PendulumState) -> None:
         if self.answer is not None:
@@ -254,29 +289,8 @@ class Probe:
         with self.lock:
             return list(self.states), list(self.truth), list(self.rig_dac)
 
-    def call(self, srv_type, service: str, request=None, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise AssertionError(f"service {service} is not available")
-            future = client.call_async(request if request is not None else srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            if not future.done():
-                raise AssertionError(f"service {service} did not answer within {timeout:g} s")
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
     def change_driver_state(self, transition_id: int) -> bool:
         request = ChangeState.Request()
         request.transition.id = transition_id
         return self.call(ChangeState, "/ipcs_driver/change_state", request).success
 
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)

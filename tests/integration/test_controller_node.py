@@ -8,19 +8,15 @@ from __future__ import annotations
 
 import math
 import subprocess
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rig_bench import installed
+from rig_bench import TestNode, installed
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
@@ -52,18 +48,15 @@ def restoring_sign(axis: str, angle: float) -> float:
     return -np.sign(b_angle) * np.sign(angle)
 
 
-class Client:
+class Client(TestNode):
     """The test's node: publishes states and setpoints, records commands, status and diagnostics."""
 
     def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = Node("controller_test_client", context=self.context)
+        super().__init__("controller_test_client")
         deep_best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
         deep_reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-        self.lock = threading.Lock()
         self.commands: dict[int, ActuatorCommand] = {}
         self.sequences: list[int] = []
         self.statuses: list[ControllerStatus] = []
@@ -75,15 +68,7 @@ class Client:
         self.status_sub = self.node.create_subscription(ControllerStatus, names.CONTROLLER_STATUS,
                                                         self._on_status, deep_reliable)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, deep_reliable)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.start_spinning(SingleThreadedExecutor(context=self.context))
 
     def _on_command(self, msg: ActuatorCommand) -> None:
         with self.lock:
@@ -142,30 +127,11 @@ class Client:
                 time.sleep(0.0002)
         raise AssertionError(f"no answer to the state with sample_counter {counter} within {timeout:g} s")
 
-    def call(self, srv_type, service: str, request=None, timeout: float = 5.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            assert client.wait_for_service(timeout_sec=timeout), f"service {service} is not available"
-            future = client.call_async(request if request is not None else srv_type.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.005)
-            assert future.done(), f"service {service} did not answer within {timeout:g} s"
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
     def fresh_diagnostics(self, timeout: float = 5.0) -> dict[str, str]:
         with self.lock:
             self.diagnostics.pop(DIAGNOSTIC_NAME, None)
         return self.wait_for(lambda: self.diagnostics.get(DIAGNOSTIC_NAME), timeout, "the controller's diagnostics")
 
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture

@@ -709,9 +709,9 @@ def realtime(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
 
 LATENCY_NOTE = ("Latency is the card's view: from the rig sending a sample frame to the command frame for it "
                 "arriving back (CAN hub -> driver -> DDS -> controller -> DDS -> driver -> CAN hub), cumulative "
-                "over the run, from the rig's last /diagnostics. The rig's and the driver's threads ask for "
-                "SCHED_FIFO (their realtime_priority parameters); the controller and the CAN hub run at normal "
-                "priority. The machine is shared: other jobs' load shows here.")
+                "over the run, from the rig's last /diagnostics. The rig's, the driver's and the controller's "
+                "threads (DDS threads included) ask for SCHED_FIFO (their realtime_priority parameters); the CAN "
+                "hub runs at normal priority. The machine is shared: other jobs' load shows here.")
 
 
 def _loop_statistics(run) -> m.LoopStatistics:

@@ -9,6 +9,7 @@ controller:
     require_driver_armed: true          # laws run only on states the driver reports as ARMED
     status_decimation: 1                # /ipcs/controller/status every N steps (and on every law change)
     diagnostics_period_s: 1.0
+    realtime_priority: 25               # SCHED_FIFO for the executor and DDS threads (0: normal scheduling)
     # The controller configuration: any key of ipcs_control/design.py DEFAULT_CONFIG, as ROS
     # parameters (nested here, dotted on the command line: -p hinf.gamma_factor:=1.1). Keys not
     # given keep the library's defaults (the paper's). Floats need a decimal point (30.0, not 30).
