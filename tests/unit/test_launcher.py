@@ -23,6 +23,7 @@ from ipcs_bringup.suite import (  # noqa: E402
     SuiteError,
     SuiteOptions,
     build_suite,
+    fifo_allowed,
     options_from_arguments,
     parse_value,
     render_value,
@@ -57,6 +58,25 @@ def test_realtime_suite_runs_on_wall_time():
     assert suite.hub.url == "ws://127.0.0.1:5000/"
     assert params_of(suite.node("rig"))["mode"] == "realtime"
     assert all("use_sim_time" not in params_of(n) for n in suite.nodes)
+
+
+def test_the_hub_gets_fifo_in_real_time_only_where_allowed():
+    realtime = build_suite(SuiteOptions(mode="realtime", can_port=5000, hub_priority=15), prefixes=NO_PREFIXES)
+    lockstep = build_suite(SuiteOptions(mode="lockstep", can_port=5000, hub_priority=15), prefixes=NO_PREFIXES)
+    off = build_suite(SuiteOptions(mode="realtime", can_port=5000, hub_priority=0), prefixes=NO_PREFIXES)
+    assert lockstep.hub.command()[0] != "chrt" and off.hub.command()[0] != "chrt"
+    if fifo_allowed(15):
+        assert realtime.hub.command()[:3] == ["chrt", "-f", "15"]
+        assert realtime.hub.command()[3:] == off.hub.command()
+    else:
+        assert realtime.hub.command() == off.hub.command()
+
+
+def test_hub_priority_argument_is_checked():
+    assert options_from_arguments({"hub_priority": "0"}).hub_priority == 0
+    for bad in ("x", "-1", "100"):
+        with pytest.raises(SuiteError, match="hub_priority"):
+            options_from_arguments({"hub_priority": bad})
 
 
 def test_port_zero_asks_for_a_free_port_once():

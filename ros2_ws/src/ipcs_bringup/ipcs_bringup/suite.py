@@ -13,6 +13,8 @@ mode the rig publishes /clock and the driver and controller use sim time.
 from __future__ import annotations
 
 import os
+import resource
+import shutil
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -50,14 +52,26 @@ class HubSpec:
     name: str = HUB_NAME
     host: str = HUB_HOST
     ready_text: str = HUB_READY_TEXT
+    priority: int = 0                  # SCHED_FIFO priority (through chrt); 0: normal scheduling
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}/"
 
     def command(self, python: str | None = None) -> list[str]:
-        return [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
-                "-H", self.host, "-p", str(self.port)]
+        hub = [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
+               "-H", self.host, "-p", str(self.port)]
+        return (["chrt", "-f", str(self.priority)] if self.priority else []) + hub
+
+
+def fifo_allowed(priority: int) -> bool:
+    """Whether chrt can give a child SCHED_FIFO at `priority` here (root, or an RLIMIT_RTPRIO that allows it)."""
+    if priority <= 0 or shutil.which("chrt") is None:
+        return False
+    if os.geteuid() == 0:
+        return True
+    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return soft == resource.RLIM_INFINITY or soft >= priority
 
 
 @dataclass(frozen=True)
@@ -101,6 +115,7 @@ class SuiteOptions:
     mode: str = "lockstep"
     can_port: int = 0                  # 0: any free port, picked when the suite is built
     can_channel: str = "ipcs"          # the hub's virtual bus name
+    hub_priority: int = 15             # SCHED_FIFO of the hub in real time (0: normal scheduling)
     nodes: tuple[str, ...] = tuple(NODES)
     # node -> parameter files used INSTEAD of the package's config/<executable>.yaml
     params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
@@ -192,8 +207,11 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
             from .processes import free_tcp_port
             pick_port = free_tcp_port
         port = pick_port()
-    hub = HubSpec(channel=options.can_channel, port=port)
     lockstep = options.mode == "lockstep"
+    # In real time the hub is the CAN wire of every sample and command: it runs at SCHED_FIFO beside the
+    # rig's and the driver's threads where that is allowed, else normally.
+    priority = options.hub_priority if not lockstep and fifo_allowed(options.hub_priority) else 0
+    hub = HubSpec(channel=options.can_channel, port=port, priority=priority)
     nodes = []
     for name in NODES:       # fixed start order, whatever order the options list them in
         if name not in options.nodes:
@@ -224,6 +242,7 @@ LAUNCH_ARGUMENTS = (
     ("mode", "lockstep", "lockstep (the rig advances one sample per driver cycle, /clock) or realtime (500 Hz)"),
     ("can_port", "0", "TCP port of the CAN hub on 127.0.0.1; 0 picks a free one"),
     ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
+    ("hub_priority", "15", "SCHED_FIFO priority of the CAN hub in real time, where allowed (0: normal scheduling)"),
     ("nodes", ",".join(NODES), "comma-separated nodes to run, of: " + ", ".join(NODES)),
     *((f"{name}_params_files", "", f"parameter files for the {name} (comma-separated), instead of the package's "
        f"config/{NODES[name][1]}.yaml") for name in NODES),
@@ -251,8 +270,14 @@ def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) ->
         port = int(values["can_port"])
     except ValueError:
         raise SuiteError(f"can_port: must be an integer, got '{values['can_port']}'") from None
+    try:
+        hub_priority = int(values["hub_priority"])
+    except ValueError:
+        raise SuiteError(f"hub_priority: must be an integer, got '{values['hub_priority']}'") from None
+    if not 0 <= hub_priority <= 99:
+        raise SuiteError(f"hub_priority: must be 0..99, got {hub_priority}")
     nodes = tuple(n.strip() for n in values["nodes"].split(",") if n.strip())
     params_files = {name: tuple(f.strip() for f in values[f"{name}_params_files"].split(",") if f.strip())
                     for name in NODES if values[f"{name}_params_files"].strip()}
-    return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"], nodes=nodes,
-                        params_files=params_files, overrides=overrides)
+    return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"],
+                        hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides)
