@@ -45,8 +45,14 @@ RESULTS = ROOT / "results" / "bench"
 SRC = ROOT / "ros2_ws" / "src"
 
 from ipcs_bringup.launcher import child_specs  # noqa: E402
-from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port  # noqa: E402
-from ipcs_bringup.suite import SuiteOptions, build_suite, package_config  # noqa: E402
+from ipcs_bringup.processes import (  # noqa: E402
+    DomainLease,
+    ProcessGroup,
+    can_hub_command,
+    ros_environment,
+    wait_for_port,
+)
+from ipcs_bringup.suite import SuiteOptions, build_suite, fifo_allowed, package_config  # noqa: E402
 from ipcs_driver.card_protocol import CardProtocolConfig  # noqa: E402
 from ipcs_model.actuator import force_to_volts, volts_to_code  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
@@ -73,16 +79,7 @@ CONFIG_FILES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
 OVERLAY_NODE = {"rig": "/**", "driver": "/**", "controller": "controller"}
 
 
-def fifo_allowed() -> bool:
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-    except (OSError, AttributeError):
-        return False
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    return True
-
-
-FIFO = fifo_allowed()
+FIFO = fifo_allowed(1)
 
 
 def set_fifo(priority: int) -> None:
@@ -128,12 +125,11 @@ class Stack:
             overlay = self.log_dir / f"{name}_overlay.yaml"
             overlay.write_text(yaml.safe_dump({OVERLAY_NODE[name]: {"ros__parameters": values}}))
             files[name] = tuple(f for f in (package_config(package, executable), str(overlay)) if f)
-        self.suite = build_suite(SuiteOptions(mode=self.mode, params_files=files))
+        # The bench sets the hub's priority itself, in either mode (the suite's own only applies in real time).
+        self.suite = build_suite(SuiteOptions(mode=self.mode, params_files=files, hub_priority=0))
         self.specs = {spec.name: spec for spec in child_specs(self.suite)}
         self.group = ProcessGroup(env=self.env, log_dir=self.log_dir)
-        hub = self.specs["can_hub"].command
-        if FIFO and self.hub_priority:
-            hub = ["chrt", "-f", str(self.hub_priority), *hub]
+        hub = can_hub_command(self.suite.hub.port, self.suite.hub.channel, self.hub_priority if FIFO else 0)
         self.children = {"can_hub": self.group.start("can_hub", hub)}
         wait_for_port(self.suite.hub.port, timeout=30.0)
         self.bench = bench

@@ -11,8 +11,6 @@ with --import-mode=importlib, which does not).
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -26,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ipcs_bringup.processes import can_hub_command, free_tcp_port, remote_can_channel, wait_for_port
+from ipcs_bringup.suite import fifo_allowed
 from ipcs_common import names, qos
 from ipcs_common.realtime import freeze_startup_objects
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
@@ -47,12 +46,7 @@ PROBE_PRIORITY = 10               # SCHED_FIFO of the probe's executor: a test c
 HUB_PRIORITY = 10                 # the hub stands in for the CAN wire
 
 
-def _fifo_allowed() -> bool:
-    return shutil.which("chrt") is not None and subprocess.run(["chrt", "-f", "1", "true"],
-                                                               capture_output=True).returncode == 0
-
-
-FIFO_ALLOWED = _fifo_allowed()
+FIFO_ALLOWED = fifo_allowed(max(PROBE_PRIORITY, HUB_PRIORITY))
 
 
 def installed(package: str, name: str) -> str:
@@ -105,8 +99,7 @@ class Stack:
 
     def start_hub(self):
         self.hub_starts += 1
-        command = (["chrt", "-f", str(HUB_PRIORITY)] if FIFO_ALLOWED else []) + can_hub_command(self.port,
-                                                                                                self.hub_channel)
+        command = can_hub_command(self.port, self.hub_channel, HUB_PRIORITY if FIFO_ALLOWED else 0)
         label = "can_hub" if self.hub_starts == 1 else f"can_hub_{self.hub_starts}"
         self.children["can_hub"] = self.processes.start(label, command)
         wait_for_port(self.port)

@@ -71,9 +71,12 @@ def wait_for_port(port: int, timeout: float = 10.0) -> None:
     raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout:g} s")
 
 
-def can_hub_command(port: int, channel: str = "ipcs") -> list[str]:
-    """python-can-remote's hub on loopback over a virtual bus: the 'wire' between card and PC."""
-    return [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", "127.0.0.1", "-p", str(port)]
+def can_hub_command(port: int, channel: str = "ipcs", priority: int = 0, host: str = "127.0.0.1",
+                    python: str | None = None) -> list[str]:
+    """python-can-remote's hub on loopback over a virtual bus: the 'wire' between card and PC; at
+    SCHED_FIFO `priority` through chrt if > 0 (check with ipcs_bringup.suite.fifo_allowed)."""
+    hub = [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", channel, "-H", host, "-p", str(port)]
+    return (["chrt", "-f", str(priority)] if priority else []) + hub
 
 
 def remote_can_channel(port: int) -> str:

@@ -13,14 +13,14 @@ mode the rig publishes /clock and the driver and controller use sim time.
 from __future__ import annotations
 
 import os
-import resource
 import shutil
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+
+from ipcs_common import realtime
 
 MODES = ("lockstep", "realtime")
 HUB_NAME = "can_hub"
@@ -59,19 +59,13 @@ class HubSpec:
         return f"ws://{self.host}:{self.port}/"
 
     def command(self, python: str | None = None) -> list[str]:
-        hub = [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", self.channel,
-               "-H", self.host, "-p", str(self.port)]
-        return (["chrt", "-f", str(self.priority)] if self.priority else []) + hub
+        from .processes import can_hub_command
+        return can_hub_command(self.port, self.channel, self.priority, self.host, python)
 
 
 def fifo_allowed(priority: int) -> bool:
-    """Whether chrt can give a child SCHED_FIFO at `priority` here (root, or an RLIMIT_RTPRIO that allows it)."""
-    if priority <= 0 or shutil.which("chrt") is None:
-        return False
-    if os.geteuid() == 0:
-        return True
-    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
-    return soft == resource.RLIM_INFINITY or soft >= priority
+    """Whether chrt can start a child at SCHED_FIFO `priority` here."""
+    return shutil.which("chrt") is not None and realtime.fifo_allowed(priority)
 
 
 @dataclass(frozen=True)

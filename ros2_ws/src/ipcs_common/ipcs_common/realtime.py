@@ -68,6 +68,20 @@ def set_realtime_priority(priority: int, logger, with_middleware: bool = False) 
     return True
 
 
+def fifo_allowed(priority: int = 1) -> bool:
+    """Whether this process (and so a child it starts) may take SCHED_FIFO at `priority`: tried on the
+    calling thread and put back. Root in a container without CAP_SYS_NICE is refused, as it should be."""
+    if priority <= 0:
+        return False
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):
+        return False
+    os.sched_setscheduler(0, policy, param)
+    return True
+
+
 def freeze_startup_objects() -> None:
     """Collect once, then keep every object alive now out of later collections (see the module doc)."""
     gc.collect()
