@@ -497,8 +497,9 @@ def impacts(out_dir: Path, backend: str = FULL_STACK, say=_quiet, impulse_ns: fl
     from ipcs_control.impulse_analysis import head_impulse_response
     from ipcs_model.params import load_rig_params
 
-    bounds = {axis: head_impulse_response(load_rig_params(), axis) for axis in ("x", "y")}
-    half = 0.5 * load_rig_params().hardware.table_travel_m
+    paper = load_rig_params()
+    bounds = {axis: head_impulse_response(paper, axis) for axis in ("x", "y")}
+    half = 0.5 * paper.hardware.table_travel_m
     result.rows.append(Row("largest head impulse the H-inf law absorbs within the half table, X / Y "
                            "(linear model)",
                            " / ".join(f"{bounds[a].admissible_impulse_ns(half):.3f}" for a in ("x", "y")) + " N s",

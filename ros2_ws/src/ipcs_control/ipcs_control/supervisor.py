@@ -97,7 +97,6 @@ class HybridController:
         self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
         self._sample_rate = params.hardware.sample_rate_hz
         self.force_limit = tuple(params.hardware.dac_range_v * params.cart[a].servo_gain_n_per_v for a in AXES)
-        sw = cfg["switching"]
         self._enter, self._exit = math.radians(sw["hinf_enter_deg"]), math.radians(sw["hinf_exit_deg"])
         self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
         self._timeout = su["timeout_s"]
