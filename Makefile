@@ -34,13 +34,13 @@ test: build lint
 	@$(ENV) tools/run_tests.sh $(PYTEST_ARGS)
 
 unit: build
-	@$(ENV) python -m pytest tests/unit -q $(PYTEST_ARGS)
+	@$(ENV) python -m pytest ros2_ws/src -q $(PYTEST_ARGS)
 
 integration: build
 	@$(ENV) python -m pytest tests/integration -q $(PYTEST_ARGS)
 
 demo: build
-	@$(ENV) ros2 run ipcs_bringup demo
+	@$(ENV) ros2 run ipcs_experiments demo
 
 bench: build
 	@$(ENV) python bench/run_all.py

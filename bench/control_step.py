@@ -23,7 +23,7 @@ SRC = Path(__file__).resolve().parent.parent / "ros2_ws" / "src"
 for package in ("ipcs_model", "ipcs_control", "ipcs_sim"):
     sys.path.insert(0, str(SRC / package))
 
-from ipcs_control.supervisor import HybridController, Law  # noqa: E402
+from ipcs_control.hybrid_controller import HybridController, Law  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
 from ipcs_sim.scenario import Scenario  # noqa: E402
 from ipcs_sim.simulate import simulate  # noqa: E402

@@ -53,7 +53,7 @@ from ipcs_bringup.processes import (  # noqa: E402
     wait_for_port,
 )
 from ipcs_bringup.suite import SuiteOptions, build_suite, fifo_allowed, package_config  # noqa: E402
-from ipcs_driver.card_protocol import CardProtocolConfig  # noqa: E402
+from ipcs_card.protocol import CardProtocolConfig  # noqa: E402
 from ipcs_model.actuator import force_to_volts, volts_to_code  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
 

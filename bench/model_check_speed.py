@@ -3,7 +3,7 @@
     /tmp/trial/venv/bin/python bench/model_check_speed.py [--durations 60 600] [--keep DIR]
 
 Each recording is a balancing run of the simulated rig (multisine cart setpoint, LQR balancer of
-ipcs_sim.model_check.experiments) with a 40 mV DAC offset hidden on Y, written as CSV.  The time is
+ipcs_identification.model_check.simulated_recordings) with a 40 mV DAC offset hidden on Y, written as CSV.  The time is
 the whole command, `model_check REC.csv --out DIR`, in one process: reading the CSV, the residuals,
 every candidate fitted, the held-out choice, the report and its plots (the simulation itself is not
 timed; Python's start-up and imports are, after the first recording has loaded them).  Wall and CPU
@@ -25,9 +25,9 @@ SRC = Path(__file__).resolve().parent.parent / "ros2_ws" / "src"
 for package in ("ipcs_model", "ipcs_sim"):
     sys.path.insert(0, str(SRC / package))
 
+from ipcs_identification.model_check import data, simulated_recordings  # noqa: E402
+from ipcs_identification.model_check.cli import main  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
-from ipcs_sim.model_check import data, experiments  # noqa: E402
-from ipcs_sim.model_check.cli import main  # noqa: E402
 from ipcs_sim.simulate import simulate  # noqa: E402
 
 BUDGET_S = {60.0: 20.0}
@@ -37,8 +37,9 @@ def make_csv(seconds: float, path: Path) -> None:
     nominal = load_rig_params()
     truth = nominal.with_changes(imperfections=replace(
         nominal.imperfections, y=replace(nominal.imperfections.y, dac_offset_v=0.04)))
-    result = simulate(experiments.LqrBalancer(nominal), experiments.balancing_scenario(truth, seconds, 3), seconds, 3)
-    data.write_csv(experiments.recording_from_sim(result, nominal), path)
+    scenario = simulated_recordings.balancing_scenario(truth, seconds, 3)
+    result = simulate(simulated_recordings.LqrBalancer(nominal), scenario, seconds, 3)
+    data.write_csv(simulated_recordings.recording_from_sim(result, nominal), path)
 
 
 def main_bench() -> int:

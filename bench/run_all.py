@@ -66,7 +66,7 @@ def rig_alone(seconds: float = 10.0) -> dict:
     sys.path.insert(0, str(BENCH.parent / "ros2_ws" / "src" / "ipcs_sim"))
     import sim_speed
 
-    from ipcs_driver.card_protocol import NmtCommand, PcEncoder
+    from ipcs_card.protocol import NmtCommand, PcEncoder
     from ipcs_model.actuator import force_to_code
     from ipcs_model.params import load_rig_params
     from ipcs_sim.card_emulator import CardEmulator

@@ -21,7 +21,7 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-python -m pytest tests -p no:cacheprovider --durations=20 "$@"
+python -m pytest ros2_ws/src tests -p no:cacheprovider --durations=20 "$@"
 rc=$?
 
 if [ ${#pids[@]} -gt 0 ]; then

@@ -35,7 +35,7 @@ cp "$VENV/local_setup.sh" "$VENV/setup.sh"; cp "$VENV/local_setup.bash" "$VENV/s
 
 # `ros2 run`, `ros2 topic echo|hz` and `ros2 launch` where no real ros2 CLI exists.
 if ! PATH="${PATH//$VENV\/bin:/}" command -v ros2 >/dev/null 2>&1; then
-  install -m 0755 tools/ros2 "$VENV/bin/ros2"
+  install -m 0755 ros2_ws/src/ipcs_tools/scripts/ros2 "$VENV/bin/ros2"
 fi
 rm -f "$VENV"/.ipcs-setup-*
 touch "$STAMP"

@@ -20,7 +20,7 @@ if not (INSTALL / "setup.bash").exists() or "ipcs_msgs" not in os.environ.get("A
 
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment  # noqa: E402
 
-# Helpers shared by test modules (rig_bench.py) import as plain modules: --import-mode=importlib does not put
+# Helpers shared by test modules (harness.py) import as plain modules: --import-mode=importlib does not put
 # this directory on sys.path.
 HERE = str(Path(__file__).resolve().parent)
 if HERE not in sys.path:
@@ -61,8 +61,8 @@ def require_tool(name):
 
 @pytest.fixture
 def probe(ros_env):
-    """probe(**kwargs) -> a rig_bench.Probe in this test's domain; all are closed at the end of the test."""
-    from rig_bench import Probe
+    """probe(**kwargs) -> a harness.Probe in this test's domain; all are closed at the end of the test."""
+    from harness import Probe
 
     probes = []
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from harness import TestNode, installed
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rig_bench import TestNode, installed
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos

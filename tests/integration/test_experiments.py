@@ -1,4 +1,4 @@
-"""The paper's experiments, end to end (ipcs_bringup.experiments).
+"""The paper's experiments, end to end (ipcs_experiments.experiments).
 
 Full stack (rig, driver and controller as separate processes over DDS and CAN, recorded to a
 rosbag2 and read back): swing-up, battery impacts, the 75 mm shift, the 50 g head, the inclined
@@ -19,10 +19,10 @@ import math
 
 import pytest
 
-from ipcs_bringup import experiments as ex
-from ipcs_bringup import metrics as m
-from ipcs_bringup import scenarios as sc
 from ipcs_control.design import controller_config
+from ipcs_experiments import definitions as sc
+from ipcs_experiments import experiments as ex
+from ipcs_experiments import metrics as m
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

@@ -24,14 +24,14 @@ from pathlib import Path
 import can
 import pytest
 import yaml
+from harness import DRIVER_STATUS, EXECUTABLES, RIG_STATUS, SRC, Probe, Stack, codes_of, installed, stamp_s
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
-from rig_bench import DRIVER_STATUS, EXECUTABLES, RIG_STATUS, SRC, Probe, Stack, codes_of, installed, stamp_s
 from std_srvs.srv import Trigger
 
+from ipcs_card.protocol import CardProtocolConfig
 from ipcs_common import names
 from ipcs_control.design import DEFAULT_CONFIG
-from ipcs_driver.card_protocol import CardProtocolConfig
 from ipcs_model.actuator import force_to_code, volts_to_code
 from ipcs_model.params import load_rig_params
 from ipcs_msgs.msg import PendulumState
@@ -257,7 +257,8 @@ def test_five_percent_of_commands_dropped_the_pendulum_stays_balanced(processes,
     assert (controller["law_x"], controller["law_y"]) == ("hinf", "hinf"), controller
 
 
-# -- fuzzed frames: what each decoder must make of them (docs/card_protocol.md, "Checks and rejection reasons")
+# -- fuzzed frames: what each decoder must make of them
+# (ros2_ws/src/ipcs_card/docs/card_protocol.md, "Checks and rejection reasons")
 
 PC_IDS = {PROTOCOL.sample_xy_id: 8, PROTOCOL.sample_angles_id: 8, PROTOCOL.heartbeat_id: 1, PROTOCOL.fault_id: 8}
 CARD_IDS = {PROTOCOL.command_id: 6, PROTOCOL.nmt_id: 2}
@@ -544,7 +545,7 @@ def bad_parameter_cases(tmp_path: Path) -> list[tuple[str, list[str], str, list[
         cases.append((f"{node}: rig file non-physical", [exe, "--ros-args", "-p", f"rig_params_file:={negative}"],
                       f"{program}: error: ", ["pendulum.head_mass_kg", "-0.25"]))
     launch = installed("ipcs_bringup", "launch")
-    record = installed("ipcs_bringup", "record")
+    record = installed("ipcs_tools", "record")
     cases += [
         ("launcher: unknown mode", [launch, "mode:=fast", "--dry-run"], "launch: error: ", ["mode", "fast"]),
         ("launcher: missing parameter file", [launch, "rig_params_files:=/nonexistent/rig.yaml", "--dry-run"],

@@ -1,4 +1,4 @@
-"""`ros2 run ipcs_bringup record` against numbered 500 Hz publishers in another process.
+"""`ros2 run ipcs_tools record` against numbered 500 Hz publishers in another process.
 
 The bags are read back with rosbags' Reader: valid, closed (metadata written), every message there in
 order up to the stop signal, type hashes as rosidl generated them.
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from ipcs_bringup.recorder import ipcs_typestore
+from ipcs_tools.recorder import ipcs_typestore
 
 pytestmark = pytest.mark.integration
 
@@ -74,7 +74,7 @@ time.sleep(1.0)   # stay matched until the last samples are delivered
 
 
 def start_recorder(processes, bag: Path, *arguments):
-    return processes.start("recorder", ["ros2", "run", "ipcs_bringup", "record", "-o", str(bag), *arguments])
+    return processes.start("recorder", ["ros2", "run", "ipcs_tools", "record", "-o", str(bag), *arguments])
 
 
 def start_publisher(processes, count, rate, mark, ntopics):
@@ -181,7 +181,7 @@ def test_four_topics_at_500_hz_for_10_s_without_a_drop(processes, tmp_path):
     (["/ipcs/state", "--duration", "-1"], "record: error: --duration -1: must be >= 0"),
 ])
 def test_bad_arguments_give_one_line_and_exit_2(tmp_path, ros_env, arguments, message):
-    result = subprocess.run(["ros2", "run", "ipcs_bringup", "record", "-o", str(tmp_path / "bag"), *arguments],
+    result = subprocess.run(["ros2", "run", "ipcs_tools", "record", "-o", str(tmp_path / "bag"), *arguments],
                             env=ros_env, capture_output=True, text=True, timeout=20)
     assert (result.returncode, result.stderr.strip().splitlines()) == (2, [message])
     assert not (tmp_path / "bag").exists()
@@ -189,7 +189,7 @@ def test_bad_arguments_give_one_line_and_exit_2(tmp_path, ros_env, arguments, me
 
 def test_an_existing_bag_is_never_overwritten(tmp_path, ros_env):
     (tmp_path / "bag").mkdir()
-    result = subprocess.run(["ros2", "run", "ipcs_bringup", "record", "-o", str(tmp_path / "bag"), "/ipcs/state"],
+    result = subprocess.run(["ros2", "run", "ipcs_tools", "record", "-o", str(tmp_path / "bag"), "/ipcs/state"],
                             env=ros_env, capture_output=True, text=True, timeout=20)
     assert (result.returncode, result.stderr.strip()) == (
         2, f"record: error: '{tmp_path / 'bag'}' exists already; a bag is never overwritten")

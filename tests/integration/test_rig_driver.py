@@ -12,8 +12,8 @@ import time
 
 import can
 import pytest
+from harness import DRIVER_STATUS, RIG_STATUS, Probe, Stack, installed, ros_args
 from lifecycle_msgs.msg import Transition
-from rig_bench import DRIVER_STATUS, RIG_STATUS, Probe, Stack, installed, ros_args
 from std_srvs.srv import Trigger
 
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
@@ -32,7 +32,7 @@ STOP = math.radians(18.0)
 
 
 class Bench(Stack):
-    """The hub, the rig and the driver (rig_bench.Stack)."""
+    """The hub, the rig and the driver (harness.Stack)."""
 
     def __init__(self, processes, rig: dict | None = None, driver: dict | None = None, start_driver: bool = True):
         super().__init__(processes, hub_channel="rigtest")

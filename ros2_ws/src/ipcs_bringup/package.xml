@@ -3,7 +3,7 @@
 <package format="3">
   <name>ipcs_bringup</name>
   <version>0.1.0</version>
-  <description>Launcher, recorder, topic echo and the paper's experiments for the ipcs suite.</description>
+  <description>Starting the ipcs suite: launch file, configs and the launcher fallback.</description>
   <maintainer email="developers@ipcs-lab.org">ipcs developers</maintainer>
   <license>Apache-2.0</license>
 

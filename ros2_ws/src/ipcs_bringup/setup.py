@@ -19,13 +19,7 @@ setup(
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
-    description="Launcher, recorder, topic echo and the paper's experiments for the ipcs suite.",
+    description="Starting the ipcs suite: launch file, configs and the launcher fallback.",
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "launch = ipcs_bringup.launcher:main",
-        "record = ipcs_bringup.recorder:main",
-        "echo = ipcs_bringup.echo:main",
-        "experiments = ipcs_bringup.experiments:main",
-        "demo = ipcs_bringup.demo:main",
-    ]},
+    entry_points={"console_scripts": ["launch = ipcs_bringup.launcher:main"]},
 )

@@ -11,6 +11,7 @@
   <exec_depend>ipcs_common</exec_depend>
   <exec_depend>ipcs_msgs</exec_depend>
   <exec_depend>ipcs_model</exec_depend>
+  <exec_depend>ipcs_card</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ipcs_sim</name>
   <version>0.1.0</version>
-  <description>Simulated rig (stand-in card and plant on the CAN bus) and the model-check tools.</description>
+  <description>Simulated rig: stand-in card and plant on the CAN bus, and the ROS-free simulate().</description>
   <maintainer email="developers@ipcs-lab.org">ipcs developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,7 +11,7 @@
   <exec_depend>ipcs_common</exec_depend>
   <exec_depend>ipcs_msgs</exec_depend>
   <exec_depend>ipcs_model</exec_depend>
-  <exec_depend>ipcs_driver</exec_depend>
+  <exec_depend>ipcs_card</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -19,7 +19,7 @@ setup(
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
-    description="Simulated rig (stand-in card and plant on the CAN bus) and the model-check tools.",
+    description="Simulated rig: stand-in card and plant on the CAN bus, and the ROS-free simulate().",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["rig = ipcs_sim.rig_node:main", "model_check = ipcs_sim.model_check.cli:main"]},
+    entry_points={"console_scripts": ["rig = ipcs_sim.rig_node:main"]},
 )

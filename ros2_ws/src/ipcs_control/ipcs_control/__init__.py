@@ -7,8 +7,8 @@
 """
 
 from .design import DEFAULT_CONFIG, ControllerConfigError, controller_config, design_hinf
+from .hybrid_controller import HybridController, Law, StepRecord
 from .strategies import STRATEGIES, TABLE_VI, Strategy, get_strategy
-from .supervisor import HybridController, Law, StepRecord
 
 __all__ = ["DEFAULT_CONFIG", "STRATEGIES", "TABLE_VI", "ControllerConfigError", "HybridController", "Law",
            "StepRecord", "Strategy", "controller_config", "design_hinf", "get_strategy"]

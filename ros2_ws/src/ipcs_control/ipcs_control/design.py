@@ -26,7 +26,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "friction_compensation": {"zero_band_counts_per_sample": 1.0},
     # velocity: "position_difference" (backward difference of the position estimate) or
     # "rate_estimate" (the state's rate); see docs/control.md for why the default is the first.
-    # The samples between a command's sample and the tick the card applies it (docs/card_protocol.md:
+    # The samples between a command's sample and the tick the card applies it (ipcs_card/docs/card_protocol.md:
     # 1). The DOB compares each velocity with the command that caused it; the H-inf handover models it.
     "timing": {"command_delay_samples": 1},
     "dob": {"cutoff_hz": 100.0, "velocity": "position_difference"},

@@ -29,12 +29,7 @@ from dataclasses import dataclass
 
 import can
 
-from ipcs_model.actuator import code_to_volts
-from ipcs_model.estimation import StateEstimator
-from ipcs_model.params import RigParams
-from ipcs_model.sensors import resolutions
-
-from .card_protocol import (
+from ipcs_card.protocol import (
     CardProtocolConfig,
     CardState,
     EncoderSample,
@@ -45,6 +40,11 @@ from .card_protocol import (
     PcEncoder,
     SampleStatus,
 )
+from ipcs_model.actuator import code_to_volts
+from ipcs_model.estimation import StateEstimator
+from ipcs_model.params import RigParams
+from ipcs_model.sensors import resolutions
+
 from .safety import SafetyConfig, SafetyState, SafetySupervisor
 
 AUTO_ARM_STEADY_SAMPLES = 50     # auto_arm waits for 50 samples without a gap of half the sample timeout

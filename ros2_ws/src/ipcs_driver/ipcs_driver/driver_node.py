@@ -24,6 +24,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from ipcs_card.node_params import (
+    bus_specs,
+    card_protocol_from,
+    card_protocol_specs,
+    load_params_file,
+    open_bus,
+)
+from ipcs_card.protocol import CardState, NmtCommand
 from ipcs_common import names, qos
 from ipcs_common.histogram import Histogram
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
@@ -32,15 +40,7 @@ from ipcs_common.runner import StartupError, run_node
 from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
 
-from .card_protocol import CardState, NmtCommand
 from .driver_core import DriverCore
-from .node_params import (
-    bus_specs,
-    card_protocol_from,
-    card_protocol_specs,
-    load_params_file,
-    open_bus,
-)
 from .safety import SafetyConfig, SafetyConfigError, SafetyState
 
 PROGRAM = "ipcs_driver"

@@ -28,7 +28,7 @@ The soft limit only zeroes the drive, it does not brake: in torque mode the cart
 against its friction (m/c = 0.28 s on X, 0.24 s on Y at the paper's values): 15 / 13 mm
 from 0.1 m/s, 62 / 53 mm from 0.3 m/s. The 10 mm between the default 0.15 m limit and the
 table's 0.16 m half travel are used up from 0.077 / 0.083 m/s. The table's end stops or the
-card's limit switches stay the last line (see docs/card_protocol.md).
+card's limit switches stay the last line (see ros2_ws/src/ipcs_card/docs/card_protocol.md).
 
 The stop: the universal joint stops the rod at +-stop_angle, and swing-up starts
 from rest there, so an angle AT the stop is normal and arming is allowed there.

@@ -12,7 +12,7 @@ Choice of alpha and beta (all four channels alike):
     so w = 20 / tan(5 deg) = 228.6 rad/s.  At T = 2 ms: alpha = 0.5992, beta = 0.1347.
   (Position follows through (2ws + w^2)/(s + w)^2, a negligible lag at 20 rad/s.)
 
-Measured with the default gains at 500 Hz (tests/unit/test_estimation.py checks each against theory):
+Measured with the default gains at 500 Hz (ros2_ws/src/ipcs_model/test/test_estimation.py checks each against theory):
   * step of 1 count: position 0.599 on the 1st sample, overshoot 8.5 % (5th sample), then a
     monotonic return, within 2 % from the 11th sample (22 ms); the rate rises to 0.170 step/T
     (2nd sample) and decays with no sign change;

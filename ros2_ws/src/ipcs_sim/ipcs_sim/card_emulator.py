@@ -1,6 +1,6 @@
 """The stand-in motion card: CAN frames in and out, the plant behind it. No ROS, no bus, no clock.
 
-It implements the card's side of docs/card_protocol.md. One sample tick is two calls:
+It implements the card's side of ros2_ws/src/ipcs_card/docs/card_protocol.md. One sample tick is two calls:
 
 * `begin_sample()` latches the newest valid command (zero-order hold from this tick to the next),
   runs the card's own checks (command watchdog, limit switches) and returns the frames to send now:
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import can
 
-from ipcs_driver.card_protocol import (
+from ipcs_card.protocol import (
     CardDecoder,
     CardEncoder,
     CardProtocolConfig,

@@ -27,20 +27,20 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ipcs_common import names, qos
-from ipcs_common.histogram import Histogram
-from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
-from ipcs_common.realtime import set_realtime_priority
-from ipcs_common.runner import run_node
-from ipcs_common.stamps import set_stamp as _stamp
-from ipcs_driver.card_protocol import DacCommand, SyncTick
-from ipcs_driver.node_params import (
+from ipcs_card.node_params import (
     bus_specs,
     card_protocol_from,
     card_protocol_specs,
     load_params_file,
     open_bus,
 )
+from ipcs_card.protocol import DacCommand, SyncTick
+from ipcs_common import names, qos
+from ipcs_common.histogram import Histogram
+from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.realtime import set_realtime_priority
+from ipcs_common.runner import run_node
+from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_model.actuator import code_to_volts
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
 from ipcs_msgs.srv import ApplyDisturbance

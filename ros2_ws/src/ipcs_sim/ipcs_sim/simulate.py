@@ -1,7 +1,7 @@
 """Closed-loop runs without ROS: plant -> counts -> alpha-beta estimate -> controller -> volts -> DAC codes -> plant.
 
 `command_delay_samples` is the card's timing: 0 applies the answer to sample k from t[k] (an ideal card),
-1 from t[k+1], as the rig's card does (ipcs_driver.card_protocol.COMMAND_DELAY_SAMPLES); the default is 0 so
+1 from t[k+1], as the rig's card does (ipcs_card.protocol.COMMAND_DELAY_SAMPLES); the default is 0 so
 that recordings for the model tools keep their codes aligned with the counts they caused.
 
 The controller is any object with `step(t, estimated_state8, setpoint_xy) -> forces_xy (2,)`.  If after a

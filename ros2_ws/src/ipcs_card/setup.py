@@ -1,0 +1,26 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "ipcs_card"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["config/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob(f"{PACKAGE}/config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="ipcs developers",
+    maintainer_email="developers@ipcs-lab.org",
+    description=("The rig's 4-axis motion card on CAN: the ROS-free frame protocol, its parameters and "
+                 "the python-can bus."),
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)

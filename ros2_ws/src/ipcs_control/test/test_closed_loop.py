@@ -1,0 +1,114 @@
+"""Done-when of issue 4: on the simulated rig with the paper's friction, the hybrid controller swings
+the pendulum up from the 18 deg rest and balances it for 60 s; and every Table VI strategy balances.
+Every run has the card's timing: the answer to sample k acts from tick k + 1.
+
+The swing-up of eq. (21) needs about 0.33 m of table (docs/control.md), so the cart starts at the
+end of the table on the side the rod leans to, as it would on the 320 mm rig.
+"""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
+from ipcs_control.hybrid_controller import HybridController, Law
+from ipcs_control.strategies import STRATEGIES
+from ipcs_model.params import load_rig_params
+
+simulate_module = pytest.importorskip("ipcs_sim.simulate")
+from ipcs_sim.scenario import Scenario  # noqa: E402
+
+P = load_rig_params()
+HALF_TABLE = 0.5 * P.hardware.table_travel_m
+START = 0.15   # 1 cm from the table's end
+
+
+def run(initial, seconds, strategy="hybrid", config=None, plant=P):
+    controller = HybridController(P, config, strategy=strategy)
+    result = simulate_module.simulate(controller, Scenario(params=plant, initial_state=tuple(initial)), seconds,
+                                      command_delay_samples=COMMAND_DELAY_SAMPLES)
+    return controller, result
+
+
+TWO_DEGREES = [0.0, 0.0, math.radians(2.0), math.radians(-1.5), 0, 0, 0, 0]
+
+
+def rest_on_the_stop(lean):
+    return [math.copysign(START, lean[0]) if lean[0] else 0.0, math.copysign(START, lean[1]) if lean[1] else 0.0,
+            math.radians(lean[0]), math.radians(lean[1]), 0.0, 0.0, 0.0, 0.0]
+
+
+def test_swing_up_on_x_reaches_hinf_quickly():
+    controller, r = run(rest_on_the_stop((18.0, 0.0)), 4.0)
+    assert r.info["law_x"][0] == Law.SWING_UP
+    assert np.all(r.info["law_x"][r.t >= 2.0] == Law.HINF)
+    assert np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
+    assert abs(math.degrees(r.true_state[-1, 2])) < 1.0
+
+
+@pytest.mark.slow
+# Both axes at once (the issue's "done when"), and one axis leaning the other way; the single-axis
+# starts add a minute of CI time and nothing the two-axis run does not already check.
+@pytest.mark.parametrize("lean", [(18.0, 18.0), (-18.0, 0.0)], ids=["both", "x-negative"])
+def test_swing_up_from_rest_and_balance_for_60_s(lean):
+    controller, r = run(rest_on_the_stop(lean), 62.0)
+    laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
+    swung = [i for i in (0, 1) if lean[i]]
+    for i in swung:
+        assert laws[0, i] == Law.SWING_UP
+    assert not np.any(laws == Law.FAULT)
+    assert np.max(np.abs(r.true_state[:, :2])) < HALF_TABLE - 0.004     # never on the table's end stops
+    balanced = r.t >= 2.0
+    assert np.all(laws[balanced] == Law.HINF)                           # 60 s in the H-inf region
+    assert np.max(np.abs(np.degrees(r.true_state[balanced][:, 2:4]))) < 3.0
+    late = r.t >= 12.0
+    assert np.max(np.abs(np.degrees(r.true_state[late][:, 2:4]))) < 0.5
+    assert np.max(np.abs(r.true_state[late][:, :2])) < 0.02              # back at the setpoint (0, 0)
+
+
+@pytest.mark.parametrize("strategy", sorted(STRATEGIES))
+def test_every_strategy_balances_from_two_degrees(strategy):
+    controller, r = run(TWO_DEGREES, 3.0, strategy)
+    assert controller.last.law == (Law.HINF, Law.HINF)
+    late = r.t >= 1.5
+    assert np.max(np.abs(np.degrees(r.true_state[late][:, 2:4]))) < 1.0
+    assert np.max(np.abs(r.true_state[:, :2])) < 0.1
+
+
+def test_the_dob_knows_the_card_delay_and_does_not_chatter():
+    """With the DOB's Q path delayed like the card (default), balancing needs newtons; told there is
+    no delay, the DOB drives both axes into a limit cycle near the DAC's limit (23 N on X)."""
+    _, told = run(TWO_DEGREES, 10.0)
+    _, untold = run(TWO_DEGREES, 10.0, config={"timing": {"command_delay_samples": 0}})
+    late = told.t >= 5.0
+    median_told = np.median(np.abs(told.forces[late]), axis=0)
+    median_untold = np.median(np.abs(untold.forces[late]), axis=0)
+    assert median_told[0] < 2.0 and median_told[1] < 8.0, median_told
+    assert median_untold[0] > 10.0 and median_untold[1] > 40.0, median_untold
+
+
+def test_the_balancing_limit_cycle_comes_from_the_joint_coulomb_friction():
+    """The named cause of the Table VI gap (docs/control.md): remove the joint's Coulomb term of eq. (8)
+    from the simulated rig and the cart's limit cycle shrinks to a third or less."""
+    frictionless_joint = P.with_changes(pendulum=replace(P.pendulum, joint_coulomb_n={"theta": 0.0, "phi": 0.0}))
+    amplitude = {}
+    for name, plant in (("paper", P), ("no joint coulomb", frictionless_joint)):
+        _, r = run(TWO_DEGREES, 20.0, plant=plant)
+        late = r.t >= 10.0
+        amplitude[name] = np.max(np.abs(r.true_state[late][:, :2]), axis=0)
+    assert np.all(amplitude["paper"] > 5e-3), amplitude
+    assert np.all(amplitude["no joint coulomb"] < amplitude["paper"] / 3.0), amplitude
+
+
+@pytest.mark.parametrize("start, recovers", [("cost_to_go", True), ("least_norm", False)])
+def test_a_release_at_six_degrees_needs_the_cost_to_go_handover(start, recovers):
+    """Let go at rest at 6 deg on X: FL catches the rod at the DAC limit and hands over at 3 deg; from
+    the cost-to-go state the H-inf law stops the cart on the table, from the least-norm one it does not."""
+    initial = [0.0, 0.0, math.radians(6.0), 0.0, 0.0, 0.0, 0.0, 0.0]
+    controller, r = run(initial, 5.0, config={"switching": {"hinf_start": start}})
+    laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
+    on_table = np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
+    balanced = not np.any(laws == Law.FAULT) and abs(math.degrees(r.true_state[-1, 2])) < 1.0
+    assert (on_table and balanced) == recovers, (np.max(np.abs(r.true_state[:, 0])), r.true_state[-1, 2])

@@ -1,0 +1,253 @@
+"""Recordings that excite the rig enough for a model check, made with the lockstep simulator.
+
+* `balancing_scenario`: the pendulum balanced while the cart setpoint follows a multisine
+  (several incommensurate sines per axis, a few centimetres), so every term of the model moves.
+* `friction_experiment`: the paper's Figure 4, a velocity loop on each cart with the pendulum
+  resting on its stops, stepping through speeds in both directions (cart-only data).
+* `plant_effect`: a rig with one hidden effect of a random, realistic size, for the tests.
+
+`recording_from_sim` turns a `SimResult` into the model check's `Recording` (the counts the
+card read, in SI, and the volts it held), i.e. exactly what the CSV or a bag would carry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+from scipy.signal import cont2discrete
+
+from ipcs_model import friction, linear, sensors
+from ipcs_model.params import ANGLES, AXES, RigParams
+from ipcs_sim.scenario import Scenario
+
+from .data import Recording
+
+SETPOINT_STEP_S = 0.02
+
+
+def multisine_setpoints(seconds: float, seed: int, amplitude_m: float = 0.03,
+                        band_hz: tuple[float, float] = (0.1, 1.2), sines: int = 5):
+    """A piecewise-constant schedule [(t, (x, y)), ...] of a random-phase multisine per axis."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, seconds, SETPOINT_STEP_S)
+    xy = []
+    for _ in AXES:
+        f = rng.uniform(*band_hz, sines)
+        phase = rng.uniform(0.0, 2.0 * math.pi, sines)
+        wave = np.sum(np.sin(2.0 * math.pi * f[:, None] * t[None, :] + phase[:, None]), axis=0)
+        xy.append(amplitude_m * wave / np.max(np.abs(wave)))
+    return tuple((float(ti), (float(a), float(b))) for ti, a, b in zip(t, *xy))
+
+
+def balancing_scenario(params: RigParams, seconds: float, seed: int, amplitude_m: float = 0.03) -> Scenario:
+    rng = np.random.default_rng(seed + 1)
+    start = (0.0, 0.0, *rng.uniform(-0.01, 0.01, 2), 0.0, 0.0, 0.0, 0.0)
+    return Scenario(params=params, initial_state=start, setpoints=multisine_setpoints(seconds, seed, amplitude_m),
+                    name="balancing-multisine")
+
+
+class LqrBalancer:
+    """A plain discrete LQR per axis on the linear model of eq. (13), with Tustin friction
+    compensation: an excitation controller independent of the suite's hybrid controller."""
+
+    def __init__(self, params: RigParams, q_diag=(3000.0, 1.0, 50.0, 1.0), r: float = 0.05):
+        dt = params.sample_time_s
+        self.params = params
+        self.gains = {}
+        for axis in AXES:
+            lm = linear.linear_axis_model(params, axis)
+            ad, bd, *_ = cont2discrete((lm.A, lm.B, lm.C, np.zeros((2, 1))), dt)
+            p = solve_discrete_are(ad, bd, np.diag(q_diag), np.array([[r]]))
+            self.gains[axis] = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)[0]
+        self.band = 2.0 * sensors.cart_metres_per_count(params) / dt
+
+    def _compensation(self, axis: str, v: float) -> float:
+        f = friction.cart_friction(self.params, axis, v)
+        return f * min(1.0, abs(v) / self.band)
+
+    def step(self, t, state, setpoint):
+        out = []
+        for i, axis in enumerate(AXES):
+            err = np.array([state[i] - setpoint[i], state[4 + i], state[2 + i], state[6 + i]])
+            out.append(-float(self.gains[axis] @ err) + self._compensation(axis, state[4 + i]))
+        return out
+
+
+class VelocityLoop:
+    """Figure 4: a velocity loop per axis, F = Kv (v_cmd - v) (Kv = k0 / time constant), with the
+    nominal eq. (7) friction at v_cmd as feed-forward and a clamped integral term, so that slow
+    commands still break the cart away when the real stiction is higher than the nominal."""
+
+    def __init__(self, params: RigParams, schedule, time_constant_s: float = 0.05, integral_time_s: float = 0.3):
+        self.params, self.schedule = params, tuple(schedule)
+        self._times = [s[0] for s in self.schedule]
+        self.kv = [params.k0(a) / time_constant_s for a in AXES]
+        self.integral_time_s = integral_time_s
+        self.limit = [3.0 * max(b.stiction_n for b in (params.cart[a].friction.positive,
+                                                        params.cart[a].friction.negative)) for a in AXES]
+        self._integral = [0.0, 0.0]
+        self._dt = params.sample_time_s
+
+    def command(self, t: float) -> tuple[float, float]:
+        i = max(int(np.searchsorted(self._times, t, side="right")) - 1, 0)
+        return self.schedule[i][1]
+
+    def step(self, t, state, setpoint):
+        v_cmd = self.command(t)
+        out = []
+        for i, a in enumerate(AXES):
+            error = v_cmd[i] - state[4 + i]
+            self._integral[i] = float(np.clip(self._integral[i] + self.kv[i] * error * self._dt / self.integral_time_s,
+                                              -self.limit[i], self.limit[i]))
+            out.append(self.kv[i] * error + self._integral[i] + friction.cart_friction(self.params, a, v_cmd[i]))
+        return out
+
+
+def speed_schedule(seed: int, speeds_m_s=(0.001, 0.002, 0.004, 0.008, 0.016, 0.03, 0.06), travel_m: float = 0.04,
+                   ramp_m_s2: float = 0.5, min_hold_s: float = 0.6):
+    """Back-and-forth runs at each speed (both directions), ramped at `ramp_m_s2`; per axis in a
+    different random order.  Returns (schedule, seconds)."""
+    rng = np.random.default_rng(seed)
+    profiles = []
+    for _ in AXES:
+        order = rng.permutation(len(speeds_m_s))
+        t, pts = 0.0, []
+        v_prev = 0.0
+        for i in order:
+            v = speeds_m_s[i]
+            hold = max(min_hold_s, travel_m / v) if v * min_hold_s <= 2 * travel_m else min_hold_s
+            hold = min(hold, 4.0)
+            for target in (v, -v):
+                # ramp from v_prev to target in SETPOINT_STEP_S steps
+                n = max(1, int(math.ceil(abs(target - v_prev) / ramp_m_s2 / SETPOINT_STEP_S)))
+                for k in range(1, n + 1):
+                    pts.append((t, v_prev + (target - v_prev) * k / n))
+                    t += SETPOINT_STEP_S
+                pts.append((t, target))
+                t += hold
+                v_prev = target
+        pts.append((t, 0.0))
+        profiles.append(pts)
+    seconds = max(p[-1][0] for p in profiles) + 1.0
+    times = sorted({round(tp, 6) for p in profiles for tp, _ in p})
+
+    def value(profile, t):
+        ts = [tp for tp, _ in profile]
+        i = max(int(np.searchsorted(ts, t + 1e-9, side="right")) - 1, 0)
+        return profile[i][1]
+
+    schedule = tuple((t, (value(profiles[0], t), value(profiles[1], t))) for t in times)
+    return schedule, seconds
+
+
+def friction_experiment(plant_params: RigParams, seed: int, controller_params: RigParams | None = None):
+    """Cart-only run: (scenario, controller, seconds).  The rod rests against both stops; the
+    controller knows only `controller_params` (default: the plant's)."""
+    schedule, seconds = speed_schedule(seed)
+    stop = math.radians(plant_params.pendulum.stop_angle_deg)
+    scenario = Scenario(params=plant_params, initial_state=(0.0, 0.0, stop, stop, 0.0, 0.0, 0.0, 0.0),
+                        name="figure-4-velocity-loop")
+    return scenario, VelocityLoop(controller_params or plant_params, schedule), seconds
+
+
+def recording_from_sim(result, params: RigParams, cart_only: bool = False, source: str = "simulation") -> Recording:
+    """The measured side of a run: counts in SI and the held DAC volts."""
+    si = np.array([sensors.counts_to_si(params, [int(c) for c in row]) for row in result.counts])
+    return Recording(t=np.asarray(result.t, float), x=si[:, 0], y=si[:, 1],
+                     theta=None if cart_only else si[:, 2], phi=None if cart_only else si[:, 3],
+                     u_x=result.volts[:, 0].astype(float), u_y=result.volts[:, 1].astype(float), source=source)
+
+
+# ---------------------------------------------------------------------------- hidden effects
+
+def _imperfection(params: RigParams, axis: str, **changes) -> RigParams:
+    imp = params.imperfections
+    return params.with_changes(imperfections=replace(imp, **{axis: replace(getattr(imp, axis), **changes)}))
+
+
+def _branches(params: RigParams, axis: str, **changes) -> RigParams:
+    cart = dict(params.cart)
+    fr = cart[axis].friction
+    cart[axis] = replace(cart[axis], friction=replace(fr, positive=changes.get("positive", fr.positive),
+                                                      negative=changes.get("negative", fr.negative)))
+    return params.with_changes(cart=cart)
+
+
+def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str, dict[str, float]]:
+    """A rig with `cause` hidden in it: (true params, axis, true values of the report's parameters)."""
+    rng = np.random.default_rng(seed)
+    axis = AXES[int(rng.integers(2))]
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    fr = params.cart[axis].friction
+    pos, neg = fr.positive, fr.negative
+    if cause == "none":
+        return params, None, {}
+    if cause == "input_delay":
+        d = float(rng.uniform(0.002, 0.010))
+        return params.with_changes(imperfections=replace(params.imperfections, input_delay_s=d)), "both", \
+            {"delay_s": d}
+    if cause == "encoder_offset":
+        angle = ANGLES[AXES.index(axis)]
+        off = sign * math.radians(rng.uniform(0.3, 1.0))
+        offsets = {"theta": 0.0, "phi": 0.0, angle: off}
+        return params.with_changes(imperfections=replace(params.imperfections, encoder_offset_rad=offsets)), angle, \
+            {f"{angle}_offset_rad": off}
+    if cause == "joint_friction":
+        angle = ANGLES[AXES.index(axis)]
+        factor = float(rng.uniform(3.0, 6.0))
+        pend = params.pendulum
+        jc, jd = pend.joint_coulomb_n[angle] * factor, pend.joint_viscous_kg_per_s[angle]
+        changed = replace(pend, joint_coulomb_n={**pend.joint_coulomb_n, angle: jc},
+                          joint_viscous_kg_per_s={**pend.joint_viscous_kg_per_s, angle: jd})
+        return params.with_changes(pendulum=changed), angle, {"jc_n": jc, "jd_kg_per_s": jd}
+    if cause == "stribeck":
+        nominal = 0.5 * ((pos.stiction_n - pos.coulomb_n) + (neg.stiction_n - neg.coulomb_n))
+        level = nominal * float(rng.uniform(3.0, 6.0))
+        vs = 0.5 * (pos.stribeck_velocity_m_s + neg.stribeck_velocity_m_s) * float(rng.uniform(1.5, 3.0))
+        true = _branches(params, axis,
+                         positive=replace(pos, stiction_n=pos.coulomb_n + level, stribeck_velocity_m_s=vs),
+                         negative=replace(neg, stiction_n=neg.coulomb_n + level, stribeck_velocity_m_s=vs))
+        return true, axis, {"stribeck_level_n": level, "stribeck_velocity_m_s": vs}
+    if cause == "coulomb_asymmetry":
+        factor = float(rng.uniform(1.6, 2.5))
+        branch = "positive" if sign > 0 else "negative"
+        b = pos if sign > 0 else neg
+        tc = b.coulomb_n * factor
+        changed = replace(b, coulomb_n=tc, stiction_n=b.stiction_n + tc - b.coulomb_n)
+        true = _branches(params, axis, **{branch: changed})
+        values = {"tc_pos_n": tc if sign > 0 else pos.coulomb_n, "tc_neg_n": tc if sign < 0 else neg.coulomb_n}
+        return true, axis, values
+    if cause == "viscous":
+        factor = float(rng.uniform(1.6, 2.5)) if sign > 0 else float(rng.uniform(0.3, 0.6))
+        true = _branches(params, axis, positive=replace(pos, viscous_n_s_per_m=factor * pos.viscous_n_s_per_m),
+                         negative=replace(neg, viscous_n_s_per_m=factor * neg.viscous_n_s_per_m))
+        return true, axis, {"td_n_s_per_m": factor * params.nominal_viscous(axis)}
+    if cause == "dac_offset":
+        off = sign * float(rng.uniform(0.03, 0.1))
+        return _imperfection(params, axis, dac_offset_v=off), axis, {"offset_v": off}
+    if cause == "dac_deadzone":
+        w = float(rng.uniform(0.03, 0.15))
+        return _imperfection(params, axis, dac_deadzone_v=w), axis, {"width_v": w}
+    if cause == "servo_gain":
+        ratio = float(rng.uniform(1.15, 1.35)) if sign > 0 else float(rng.uniform(0.7, 0.87))
+        return _imperfection(params, axis, servo_gain_ratio=ratio), axis, {"gain_ratio": ratio}
+    if cause == "cart_mass":
+        m = params.cart[axis].mass_kg * (float(rng.uniform(1.2, 1.5)) if sign > 0 else float(rng.uniform(0.7, 0.85)))
+        cart = dict(params.cart)
+        cart[axis] = replace(cart[axis], mass_kg=m)
+        return params.with_changes(cart=cart), axis, {"mass_kg": m}
+    if cause == "cable_spring":
+        k = float(rng.uniform(5.0, 20.0)) * params.k0(axis) / params.k0("x")
+        return _imperfection(params, axis, cable_spring_n_per_m=k), axis, {"k_n_per_m": k}
+    if cause == "cogging":
+        amp = float(rng.uniform(0.1, 0.3)) * params.cart[axis].servo_gain_n_per_v / params.cart["x"].servo_gain_n_per_v
+        period = float(rng.uniform(0.002, 0.01))
+        return _imperfection(params, axis, cogging_amplitude_n=amp, cogging_period_m=period), axis, \
+            {"amplitude_n": amp, "period_m": period}
+    if cause == "backlash":
+        w = float(rng.uniform(10e-6, 50e-6))
+        return _imperfection(params, axis, backlash_m=w), axis, {"width_m": w}
+    raise ValueError(f"plant_effect: unknown cause {cause!r}")
