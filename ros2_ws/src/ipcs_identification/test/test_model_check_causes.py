@@ -45,7 +45,15 @@ def test_fitted_residual_is_the_extended_models(fitted):
         source = c.ee or EquationError(ee.rec, c.params)
         if c.ee is None:
             source.__dict__.update(qd=ee.qd, stuck=ee.stuck)
-        exact = source.residual(c.params)
+        if c.cause == "cogging":
+            # The parameter file has no phase: evaluate the fitted law, with its phase, as an extra force.
+            x = ee.q[:, "xy".index(c.axis)]
+            law = -c.values["amplitude_n"] * np.sin(2 * np.pi * x / c.values["period_m"] + c.values["phase_rad"])
+            without = c.params.with_changes(imperfections=replace(c.params.imperfections, **{c.axis: replace(
+                getattr(c.params.imperfections, c.axis), cogging_amplitude_n=0.0)}))
+            exact = source.residual(without, extra={c.axis: law})
+        else:
+            exact = source.residual(c.params)
         rms = np.sqrt(np.mean(c.residual ** 2, axis=0))
         # static friction balances a held force but a sampled one only to half a sample: a few % at most,
         # at the few samples where a cart sticks or breaks away

@@ -16,7 +16,8 @@ from ipcs_sim.simulate import simulate
 
 P = load_rig_params()
 FULL = ["t", "x", "y", "theta", "phi", "u_x", "u_y"]
-REAL = Path("/work/shared/data/rack-pinion-friction")
+# The rack-and-pinion data set travels with the package (data/rack_pinion_friction).
+REAL = Path(__file__).resolve().parents[1] / "data" / "rack_pinion_friction"
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ import pytest
 from ipcs_identification.model_check import friction_map as fm
 from ipcs_identification.model_check.data import ModelCheckInputError
 
-REAL = Path("/work/shared/data/rack-pinion-friction")
+# The rack-and-pinion data set travels with the package (data/rack_pinion_friction).
+REAL = Path(__file__).resolve().parents[1] / "data" / "rack_pinion_friction"
 
 
 def synthetic(tmp_path, level, vs=0.01, tc=5.0, td=20.0, noise=0.3, seed=0, mass=0.0):

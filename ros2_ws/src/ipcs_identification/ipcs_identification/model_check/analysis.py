@@ -23,10 +23,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import t as student_t
 
-from ipcs_model.params import RigParams
+from ipcs_model.actuator import volts_per_code
+from ipcs_model.params import AXES, RigParams
 
-from .causes import Candidate, Fitter, fit_candidates
+from .causes import Candidate, Fitter, fit_candidates, judged_parameters, nominal_values, refit
 from .data import ModelCheckInputError, Recording
 from .residuals import EquationError
 
@@ -71,6 +73,11 @@ def split_blocks(t: np.ndarray, guard_s: float) -> Split:
     return Split(train, held, block, sorted({int(b) for b in block[held]}))
 
 
+CONFIDENCE = 0.95
+# A second cause is looked for on top of the first; more than two are not searched.
+MAX_CAUSES = 2
+
+
 @dataclass
 class CheckResult:
     ee: EquationError
@@ -80,10 +87,25 @@ class CheckResult:
     chosen: Candidate | None
     close: list[Candidate] = field(default_factory=list)
     baseline_rms: dict[str, float] = field(default_factory=dict)
+    # A further cause fitted on top of the chosen one (its check against chosen.params), if any.
+    further: CheckResult | None = None
 
     @property
     def cause(self) -> str:
         return self.chosen.cause if self.chosen else "none"
+
+    @property
+    def named(self) -> list[Candidate]:
+        """Every cause named, the strongest first (the chosen one, then those found on top of it)."""
+        out = [self.chosen] if self.chosen else []
+        return out + (self.further.named if self.further else [])
+
+    @property
+    def final_params(self) -> RigParams:
+        """The extended model with every named cause."""
+        if self.further is not None and self.further.chosen is not None:
+            return self.further.final_params
+        return self.chosen.params if self.chosen else self.ee.params
 
 
 def residual_weights(ee: EquationError, train: np.ndarray) -> np.ndarray:
@@ -127,7 +149,10 @@ def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, n
     c.held_cost = held_cost(c.residual, split, weights, norm)
     c.score = 1.0 - c.held_cost / base_cost - 2.0 * c.n_params / n_eff
     before = own_rms(ee, ee.baseline, weights, split.held, c.channels)
-    c.own_reduction = 1.0 - own_rms(ee, c.residual, weights, split.held, c.channels) / before
+    after = own_rms(ee, c.residual, weights, split.held, c.channels)
+    c.own_reduction = 1.0 - after / before
+    c.own_drop_n = before - after
+    c.resolution_n = force_resolution_n(ee.params, c.channels)
     cols = [ee.channels.index(ch) for ch in c.channels]
     # Blocks vote with the nominal error they hold; blocks where the candidate changes nothing
     # (an idle axis) do not vote.  A cause needs two improved blocks at least.
@@ -145,7 +170,56 @@ def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, n
 
 
 def significant(c: Candidate) -> bool:
-    return c.score >= MIN_SCORE and c.own_reduction >= MIN_OWN_REDUCTION and c.block_wins >= MIN_BLOCK_WINS
+    return (c.score >= MIN_SCORE and c.own_reduction >= MIN_OWN_REDUCTION and c.block_wins >= MIN_BLOCK_WINS
+            and c.own_drop_n >= c.resolution_n)
+
+
+def force_resolution_n(params: RigParams, channels) -> float:
+    """RMS over the cart channels among `channels` of one DAC step's force (Ka x volts per code);
+    0 for angle channels, whose measurement resolution enters through the residual's floor."""
+    steps = [params.cart[c].servo_gain_n_per_v * volts_per_code(params) for c in channels if c in AXES]
+    return float(np.sqrt(np.mean(np.square(steps)))) if steps else 0.0
+
+
+def parameter_intervals(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray,
+                        norm: np.ndarray) -> None:
+    """Interval of each judged parameter, and whether it excludes the nominal value (`c.moved`).
+
+    The candidate is fitted again on every block alone (training and held-out); the spread of the
+    block estimates, scaled to the training half the reported value is fitted on, gives a Student
+    t interval.  It is widened by the parameter's resolution: the change of the parameter whose
+    predicted force correction is one DAC step RMS on the cause's cart channels (a correction
+    smaller than the actuator's resolution names nothing).
+
+    Parameters
+    ----------
+    c : the fitted candidate (its `intervals` and `moved` are set).
+    ee, split, weights, norm : the check's residual, blocks, sample weights and channel norms.
+    """
+    nominal = nominal_values(c.cause, c.axis, ee.params)
+    names = judged_parameters(c.cause, c.axis)
+    blocks = sorted({int(b) for b in split.block if b >= 0})
+    estimates = {n: [] for n in names}
+    for b in blocks:
+        fit = refit(Fitter(ee, split.block == b, weights / norm), c)
+        for n in names:
+            estimates[n].append(fit.values[n])
+    cols = [ee.channels.index(ch) for ch in c.channels]
+    correction = ee.baseline - c.residual
+    correction_rms = float(np.sqrt(np.mean(weighted_ms(correction, weights, split.held)[cols] *
+                                           ee.force_scale[cols] ** 2)))
+    f_res = force_resolution_n(ee.params, c.channels)
+    t_factor = float(student_t.ppf(0.5 + CONFIDENCE / 2, len(blocks) - 1))
+    c.intervals, c.moved = {}, False
+    for n in names:
+        value, p0 = float(c.values[n]), float(nominal[n])
+        spread = float(np.std(estimates[n], ddof=1)) / np.sqrt(len(blocks) / 2)
+        resolution = abs(value - p0) * f_res / correction_rms if correction_rms > 0 else np.inf
+        half = t_factor * spread + resolution
+        excludes = bool(abs(value - p0) > half)
+        c.intervals[n] = {"value": value, "low": value - half, "high": value + half, "nominal": p0,
+                          "block_spread": spread, "resolution": resolution, "excludes_nominal": excludes}
+        c.moved = c.moved or excludes
 
 
 MAX_ON_STOP = 0.8
@@ -163,10 +237,26 @@ def check_usable(rec: Recording, params: RigParams) -> None:
             "the model check needs the pendulum balancing (or a cart-only recording without angles)")
 
 
-def check(rec: Recording, params: RigParams, progress: Callable[[str], None] = lambda s: None) -> CheckResult:
-    """Run the whole model check on one recording against `params` (the model to test)."""
+def check(rec: Recording, params: RigParams, progress: Callable[[str], None] = lambda s: None,
+          max_causes: int = MAX_CAUSES, previous: EquationError | None = None) -> CheckResult:
+    """Run the whole model check on one recording against `params` (the model to test).
+
+    Parameters
+    ----------
+    rec : the recording.
+    params : the model to check.
+    progress : called with one line per step.
+    max_causes : how many causes to look for, each on top of the ones before.
+    previous : the residual of an earlier pass on the same recording (its per-sample terms are reused).
+
+    Returns
+    -------
+    CheckResult
+        The first cause in `chosen`, a further one (checked against the first's extended model) in
+        `further`.
+    """
     check_usable(rec, params)
-    ee = EquationError(rec, params)
+    ee = EquationError(rec, params) if previous is None else previous.with_params(params)
     guard = max(k.h for k in ee.kernels.values())
     split = split_blocks(ee.t, guard)
     on_stop = float(np.mean(ee.on_stop))
@@ -188,10 +278,24 @@ def check(rec: Recording, params: RigParams, progress: Callable[[str], None] = l
     for c in candidates:
         _score(c, ee, split, weights, norm, base_cost, n_eff)
     candidates.sort(key=lambda c: -c.score)
-    passing = [c for c in candidates if significant(c)]
-    chosen = passing[0] if passing else None
+    chosen = None
+    for c in candidates:
+        if not significant(c):
+            continue
+        parameter_intervals(c, ee, split, weights, norm)
+        if c.moved:
+            chosen = c
+            break
+        progress(f"{c.label}: gain {100 * c.own_reduction:.0f} % but its parameter stays within its interval "
+                 "of nominal: not named")
     close = []
     if chosen is not None:
         close = [c for c in candidates if c is not chosen and c.score >= (1.0 - TIE_FRACTION) * chosen.score]
     baseline_rms = {ch: own_rms(ee, r0, weights, split.held, (ch,)) for ch in ee.channels}
-    return CheckResult(ee, split, weights, candidates, chosen, close, baseline_rms)
+    result = CheckResult(ee, split, weights, candidates, chosen, close, baseline_rms)
+    if chosen is not None and max_causes > 1:
+        progress(f"{chosen.label} named; looking for a further cause on top of it")
+        further = check(rec, chosen.params, progress, max_causes - 1, previous=ee)
+        if further.chosen is not None and further.chosen.label != chosen.label:
+            result.further = further
+    return result

@@ -39,6 +39,7 @@ MAIN_PARAMETER = {
 DEADZONE_MAX_V = 1.0
 STRIBECK_VELOCITY_RANGE_M_S = (5e-5, 0.05)
 COGGING_PERIOD_RANGE_M = (0.001, 0.025)
+COGGING_SEARCH_STRIDE = 3
 BACKLASH_MAX_M = 5e-4
 ENCODER_STEP_RAD = 1e-3
 # Searches over a nonlinear parameter of a cart cause look at the cart channels only.
@@ -62,6 +63,11 @@ class Candidate:
     held_cost: float = float("nan")
     own_reduction: float = float("nan")
     block_wins: float = float("nan")
+    own_drop_n: float = float("nan")          # held-out RMS on its channels, nominal minus extended (N, N m)
+    resolution_n: float = 0.0                 # one DAC step's force on its cart channels (N)
+    # name -> {"low", "high", "nominal", "excludes_nominal"}: filled for the candidates judged (analysis)
+    intervals: dict[str, dict[str, float]] = field(default_factory=dict)
+    moved: bool | None = None                 # a judged parameter's interval excludes its nominal value
 
     @property
     def label(self) -> str:
@@ -160,7 +166,8 @@ def _candidate(cause, axis, values, n, params, ee, channels, residual=None, own_
 
 # ---------------------------------------------------------------------------- global
 
-def fit_input_delay(f: Fitter) -> Candidate:
+def fit_input_delay(f: Fitter, near: float | None = None) -> Candidate:
+    """`near`: search only [0, 2 near + 1 ms] on a coarser grid (the intervals' per-block refits)."""
     ee, p = f.ee, f.ee.params
     drive = np.vstack([ee.drive_force_samples(p, a) for a in AXES])
     at_zero = ee.response(held=drive, groups=CART_GROUP)
@@ -168,7 +175,8 @@ def fit_input_delay(f: Fitter) -> Candidate:
     def residual(d):       # the search looks at the carts only: they carry nearly all the information
         return f.r0 - (ee.response(held=drive, delay_s=d, groups=CART_GROUP) - at_zero)
 
-    d = f.scalar(lambda d: f.cost(residual(d), CART_COLS), 0.0, MAX_DELAY_S, grid=31)
+    top, grid = (MAX_DELAY_S, 31) if near is None else (min(MAX_DELAY_S, 2.0 * near + 1e-3), 9)
+    d = f.scalar(lambda d: f.cost(residual(d), CART_COLS), 0.0, top, grid=grid)
     params = p.with_changes(imperfections=replace(p.imperfections, input_delay_s=d))
     return _candidate("input_delay", "both", {"delay_s": d}, 1, params, ee, ("x", "y"))
 
@@ -224,7 +232,8 @@ def _friction_response(ee: EquationError, axis: str, values: np.ndarray, groups=
     return -ee.response(sampled=_cart_force(ee, axis, values), groups=groups)
 
 
-def fit_stribeck(f: Fitter, axis: str) -> Candidate:
+def fit_stribeck(f: Fitter, axis: str, velocity_m_s: float | None = None) -> Candidate:
+    """`velocity_m_s`: keep the Stribeck velocity there, fit the level only."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     fr = p.cart[axis].friction
@@ -241,8 +250,8 @@ def fit_stribeck(f: Fitter, axis: str) -> Candidate:
         level = f.linear(r_without, [g], lower=[0.0], cols=[AXES.index(axis)] if groups else None)[0]
         return level, r_without - level * g
 
-    vs = f.scalar(lambda s: f.cost(fit(s, CART_GROUP)[1], [AXES.index(axis)]), *STRIBECK_VELOCITY_RANGE_M_S, grid=24,
-                  log=True)
+    vs = velocity_m_s or f.scalar(lambda s: f.cost(fit(s, CART_GROUP)[1], [AXES.index(axis)]),
+                                  *STRIBECK_VELOCITY_RANGE_M_S, grid=24, log=True)
     level, residual = fit(vs)
     level = float(level)
     params = _with_branches(p, axis, replace(pos, stiction_n=pos.coulomb_n + level, stribeck_velocity_m_s=vs),
@@ -298,7 +307,8 @@ def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
                       residual=exact)
 
 
-def fit_dac_deadzone(f: Fitter, axis: str) -> Candidate:
+def fit_dac_deadzone(f: Fitter, axis: str, near: float | None = None) -> Candidate:
+    """`near`: search only [0, 2 near + 10 mV] on a coarser grid (the intervals' per-block refits)."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     imp = getattr(p.imperfections, axis)
@@ -312,7 +322,8 @@ def fit_dac_deadzone(f: Fitter, axis: str) -> Candidate:
         return f.r0 - ee.response(held=_held_force(axis, gain * (with_zone - nominal)), delay_s=delay,
                                   groups=groups)
 
-    width = f.scalar(lambda w: f.cost(residual(w), [AXES.index(axis)]), 0.0, DEADZONE_MAX_V, grid=41)
+    top, grid = (DEADZONE_MAX_V, 41) if near is None else (min(DEADZONE_MAX_V, 2.0 * near + 0.01), 11)
+    width = f.scalar(lambda w: f.cost(residual(w), [AXES.index(axis)]), 0.0, top, grid=grid)
     params = _with_imperfection(p, axis, dac_deadzone_v=width)
     return _candidate("dac_deadzone", axis, {"width_v": width}, 1, params, ee, (axis,),
                       residual=residual(width, None))
@@ -361,33 +372,48 @@ def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
     return _candidate("cable_spring", axis, {"k_n_per_m": k0 + dk}, 1, params, ee, (axis,), residual=f.r0 - dk * g)
 
 
-def fit_cogging(f: Fitter, axis: str) -> Candidate:
+def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidate:
+    """A force periodic in the cart position, F = -A sin(2 pi x / P + phase): the period from a
+    search over the position-domain spectrum of the residual (one projection on the sine and
+    cosine per trial period), amplitude and phase from a linear fit.  The phase is free because a
+    rig's magnets sit wherever they sit relative to the encoder's zero.  `period_m`: keep the
+    period there, fit amplitude and phase only."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
     x = ee.q[:, i]
     moving = ee.moving(axis)
-    # The period search uses the cart's own channel only: one smoothing per trial period.
-    train = np.flatnonzero(f.train)
+    # The period search uses the cart's own channel only, on every third training sample (the
+    # smoothed residual is far slower than the sampling): one windowed sum per trial period.
+    train = np.flatnonzero(f.train)[::COGGING_SEARCH_STRIDE]
     w = np.sqrt(f.weights[train, i])
     gain = ee.inverse_mass_out[train, i, i] * w
     target = f.r0[train, i] * w
+    kernel = ee.kernels["cart"]
+    start = ee.out[train] - kernel.n
 
     def search_cost(period):
-        g = gain * ee.smooth(-np.sin(2.0 * np.pi * x / period) * moving)[train]
-        amp = max(0.0, float(g @ target) / max(float(g @ g), 1e-300))
-        return float(np.sum((target - amp * g) ** 2))
+        arg = 2.0 * np.pi * x / period
+        forces = np.stack([-np.sin(arg) * moving, -np.cos(arg) * moving])
+        windows = np.lib.stride_tricks.sliding_window_view(forces, len(kernel.k), axis=1)[:, start]
+        g = (windows @ kernel.k).T * gain[:, None]
+        coef = np.linalg.lstsq(g, target, rcond=None)[0]
+        return float(np.sum((target - g @ coef) ** 2))
 
     lo, hi = COGGING_PERIOD_RANGE_M
     travel = float(np.ptp(x))
     # The cost oscillates in the period with a spacing of about P^2 / travel: grid finer than that.
     grid = int(np.clip(4.0 * travel * (1.0 / lo - 1.0 / hi), 24, 400))
-    period = f.scalar(search_cost, lo, hi, grid=grid, log=True)
-    g = ee.response(sampled=_cart_force(ee, axis, -np.sin(2.0 * np.pi * x / period)))
-    amp = float(f.linear(f.r0, [g], lower=[0.0])[0])
+    period = period_m or f.scalar(search_cost, lo, hi, grid=grid, log=True)
+    arg = 2.0 * np.pi * x / period
+    g_sin = ee.response(sampled=_cart_force(ee, axis, -np.sin(arg)))
+    g_cos = ee.response(sampled=_cart_force(ee, axis, -np.cos(arg)))
+    a_sin, a_cos = (float(v) for v in f.linear(f.r0, [g_sin, g_cos]))
+    amp, phase = float(np.hypot(a_sin, a_cos)), float(np.arctan2(a_cos, a_sin))
+    # The parameter file has no phase: it gets the amplitude and period (exact when the phase is 0).
     params = _with_imperfection(p, axis, cogging_amplitude_n=amp, cogging_period_m=period)
-    return _candidate("cogging", axis, {"amplitude_n": amp, "period_m": period}, 2, params, ee, (axis,),
-                      residual=f.r0 - amp * g)
+    return _candidate("cogging", axis, {"amplitude_n": amp, "period_m": period, "phase_rad": phase}, 3, params,
+                      ee, (axis,), residual=f.r0 - a_sin * g_sin - a_cos * g_cos)
 
 
 def fit_backlash(f: Fitter, axis: str) -> Candidate:
@@ -445,3 +471,68 @@ def fit_candidates(f: Fitter, progress: Callable[[str], None] = lambda s: None) 
             progress(f"{cause}/{axis}")
             out.append(fitter(f, axis))
     return out
+
+
+def refit(f: Fitter, like: Candidate) -> Candidate:
+    """Fit the cause of `like` again on the samples `f` selects (the intervals' per-block fits):
+    a secondary nonlinear parameter (Stribeck velocity, cogging period) is kept at `like`'s value,
+    a main nonlinear one (delay, dead zone) is searched near it."""
+    cause, axis, values = like.cause, like.axis, like.values
+    if cause == "input_delay":
+        return fit_input_delay(f, near=values["delay_s"])
+    if cause == "encoder_offset":
+        return next(c for c in fit_encoder_offsets(f) if c.axis == axis)
+    if cause == "joint_friction":
+        return fit_joint_friction(f, axis)
+    if cause == "stribeck":
+        return fit_stribeck(f, axis, velocity_m_s=values["stribeck_velocity_m_s"])
+    if cause == "cogging":
+        return fit_cogging(f, axis, period_m=values["period_m"])
+    if cause == "dac_deadzone":
+        return fit_dac_deadzone(f, axis, near=values["width_v"])
+    return CART_FITTERS[cause](f, axis)
+
+
+def judged_parameters(cause: str, axis: str | None) -> tuple[str, ...]:
+    """The physical parameters whose move away from nominal names the cause."""
+    if cause == "encoder_offset":
+        return {"theta": ("theta_offset_rad",), "phi": ("phi_offset_rad",)}.get(axis, ("theta_offset_rad",
+                                                                                      "phi_offset_rad"))
+    if cause == "coulomb_asymmetry":
+        return ("tc_pos_n", "tc_neg_n")
+    return (MAIN_PARAMETER[cause],)
+
+
+def nominal_values(cause: str, axis: str | None, params: RigParams) -> dict[str, float]:
+    """The value each judged parameter has in `params` (the model being checked).
+
+    Parameters
+    ----------
+    cause, axis : the candidate's cause and axis.
+    params : the model the candidate extends.
+
+    Returns
+    -------
+    dict
+        parameter name -> its nominal value, for the names of `judged_parameters`.
+    """
+    imp = params.imperfections
+    if cause == "input_delay":
+        return {"delay_s": imp.input_delay_s}
+    if cause == "encoder_offset":
+        return {f"{a}_offset_rad": imp.encoder_offset_rad.get(a, 0.0) for a in ANGLES}
+    if cause == "joint_friction":
+        return {"jc_n": params.pendulum.joint_coulomb_n[axis]}
+    fr = params.cart[axis].friction
+    ax = getattr(imp, axis)
+    return {"stribeck": lambda: {"stribeck_level_n": 0.5 * (fr.positive.stiction_n - fr.positive.coulomb_n
+                                                              + fr.negative.stiction_n - fr.negative.coulomb_n)},
+            "coulomb_asymmetry": lambda: {"tc_pos_n": fr.positive.coulomb_n, "tc_neg_n": fr.negative.coulomb_n},
+            "viscous": lambda: {"td_n_s_per_m": params.nominal_viscous(axis)},
+            "dac_offset": lambda: {"offset_v": ax.dac_offset_v},
+            "dac_deadzone": lambda: {"width_v": ax.dac_deadzone_v},
+            "servo_gain": lambda: {"gain_ratio": ax.servo_gain_ratio},
+            "cart_mass": lambda: {"mass_kg": params.cart[axis].mass_kg},
+            "cable_spring": lambda: {"k_n_per_m": ax.cable_spring_n_per_m},
+            "cogging": lambda: {"amplitude_n": ax.cogging_amplitude_n},
+            "backlash": lambda: {"width_m": ax.backlash_m}}[cause]()

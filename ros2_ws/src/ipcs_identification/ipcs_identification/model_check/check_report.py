@@ -49,6 +49,19 @@ def gain_of(result: CheckResult, c: Candidate | None) -> dict:
             "reduction": 1.0 - after / before if before > 0 else 0.0}
 
 
+def named_causes(result: CheckResult) -> list[dict]:
+    """Every named cause, ranked by its held-out gain: each one's parameters, intervals and gain
+    (the second one's gain measured against the model extended by the first)."""
+    out, step = [], result
+    while step is not None and step.chosen is not None:
+        c = step.chosen
+        out.append({"cause": c.cause, "axis": c.axis, "parameters": dict(c.values),
+                    "parameters_ci": c.intervals, "main_parameter": MAIN_PARAMETER.get(c.cause),
+                    "gain": gain_of(step, c)})
+        step = step.further
+    return sorted(out, key=lambda d: -d["gain"]["before"] * d["gain"]["reduction"])
+
+
 def report_dict(result: CheckResult, source: str) -> dict:
     chosen = result.chosen
     rec = result.ee.rec
@@ -57,10 +70,14 @@ def report_dict(result: CheckResult, source: str) -> dict:
         "cause": result.cause,
         "axis": chosen.axis if chosen else None,
         "parameters": dict(chosen.values) if chosen else {},
+        "parameters_ci": chosen.intervals if chosen else {},
         "gain": gain_of(result, chosen),
+        "causes": named_causes(result),
         "candidates": [{"cause": c.cause, "axis": c.axis, "score": c.score, "parameters": c.values,
                         "held_out_reduction": c.own_reduction, "blocks_improved": c.block_wins,
                         "n_parameters": c.n_params, "significant": significant(c),
+                        "held_out_drop": c.own_drop_n, "resolution": c.resolution_n,
+                        "parameters_ci": c.intervals or None, "moved": c.moved,
                         "near_equivalent_to_chosen": any(c is o for o in result.close)}
                        for c in result.candidates],
         "near_equivalent": [{"cause": c.cause, "axis": c.axis, "score": c.score} for c in result.close],
@@ -94,8 +111,18 @@ def report_markdown(d: dict) -> str:
                   "the nominal model explains this recording.", ""]
     else:
         where = f" on axis {d['axis']}" if d["axis"] else ""
-        lines += [f"## Result: {d['cause']}{where}", "", "| parameter | fitted value |", "|---|---|"]
-        lines += [f"| {k} | {_fmt(v)} |" for k, v in d["parameters"].items()]
+        lines += [f"## Result: {d['cause']}{where}", "", "| parameter | fitted value | 95 % interval | nominal |",
+                  "|---|---|---|---|"]
+        ci = d.get("parameters_ci") or {}
+        lines += [f"| {k} | {_fmt(v)} | " + (f"{_fmt(ci[k]['low'])} – {_fmt(ci[k]['high'])} | {_fmt(ci[k]['nominal'])}"
+                                              if k in ci else "– | –") + " |" for k, v in d["parameters"].items()]
+        if len(d.get("causes", [])) > 1:
+            lines += ["", "**Causes named** (ranked by held-out gain; each later one fitted on top of the ones "
+                      "before, all in the extended model):", ""]
+            lines += [f"{i + 1}. {c['cause']}{' on ' + c['axis'] if c['axis'] else ''}: "
+                      + ", ".join(f"{k}={_fmt(v)}" for k, v in c["parameters"].items())
+                      + f"; held-out {c['gain']['before']:.4g} → {c['gain']['after']:.4g}"
+                      for i, c in enumerate(d["causes"])]
         lines += ["", f"Gain ({g['metric']}): {g['before']:.4g} → {g['after']:.4g}, "
                   f"a reduction of {100 * g['reduction']:.1f} %.", "",
                   f"The extended model is `{d['extended_params']}`: pass it to the simulator (or to this tool "
@@ -247,8 +274,7 @@ def plot_evidence(result: CheckResult, path: Path) -> None:
 def write_report(result: CheckResult, out_dir: Path, source: str) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     d = report_dict(result, source)
-    params = result.chosen.params if result.chosen else result.ee.params
-    dump_rig_params(params, out_dir / EXTENDED_PARAMS)
+    dump_rig_params(result.final_params, out_dir / EXTENDED_PARAMS)
     load_rig_params(out_dir / EXTENDED_PARAMS)         # the simulator must accept what we wrote
     (out_dir / "report.json").write_text(json.dumps(d, indent=2) + "\n")
     (out_dir / "report.md").write_text(report_markdown(d))
@@ -259,6 +285,10 @@ def write_report(result: CheckResult, out_dir: Path, source: str) -> dict:
 
 
 # ---------------------------------------------------------------------------- friction-map mode
+
+def _gap(v) -> str:
+    return "–" if v is None else f"{v:+.2f}"
+
 
 def friction_markdown(d: dict) -> str:
     lines = ["# Friction-velocity map", "", f"Data: `{d['source']}`.", ""]
@@ -295,6 +325,21 @@ def friction_markdown(d: dict) -> str:
                   for r in d["clock_offset_scan"]]
         lines += ["", f"Calibration offset used: {1000 * d['clock_offset_used_s']:.0f} ms; best fitting: "
                   f"{1000 * d['best_clock_offset_s']:.0f} ms.", ""]
+    dm = d.get("dynamic_models")
+    if dm:
+        pub, inert, lag = dm["published_fit"], dm["inertia_error"], dm["load_cell_lag"]
+        gap = dm["accelerating_minus_decelerating_residual_n"]
+        lines += ["## Against the original authors' fit, and the speeding-up / slowing-down difference", "",
+                  "| model | parameters | RMS (N) | speeding up minus slowing down, residual (N) |",
+                  "|---|---|---|---|",
+                  f"| published fit (not refitted) | Tc {pub['tc_n']:.3g} N, Td {pub['td_n_s_per_m']:.3g} N s/m, "
+                  f"F_max {pub['f_max_n']:.3g} N, vs {1000 * pub['stribeck_velocity_m_s']:.3g} mm/s | "
+                  f"{pub['rms_n']:.3g} (in-sample) | – |",
+                  f"| Coulomb + viscous | above | {d['gain']['before']:.3g} (CV) | {_gap(gap['coulomb_viscous'])} |",
+                  f"| + moving-mass error dm a | dm {inert['dm_kg']:+.3g} kg | {inert['cv_rms_n']:.3g} (CV) | "
+                  f"{_gap(gap['inertia_error'])} |",
+                  f"| seen through a load-cell lag | lag {1000 * lag['lag_s']:.3g} ms | {lag['cv_rms_n']:.3g} (CV) | "
+                  f"{_gap(gap['load_cell_lag'])} |", ""]
     lines += ["Plot: `friction_velocity_map.png`."]
     return "\n".join(lines) + "\n"
 

@@ -78,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
         params_txt = ", ".join(f"{k}={v:.4g}" for k, v in d["parameters"].items())
         progress(f"verdict: {d['cause']} on {d['axis']} ({params_txt}); held-out residual "
                  f"{g['before']:.3g} -> {g['after']:.3g} ({100 * g['reduction']:.0f} % less); report in {out}/")
+        for more in d["causes"][1:]:
+            progress(f"also: {more['cause']} on {more['axis']} ("
+                     + ", ".join(f"{k}={v:.4g}" for k, v in more["parameters"].items()) + ")")
     return 0
 
 

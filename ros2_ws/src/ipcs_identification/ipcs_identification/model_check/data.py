@@ -7,6 +7,7 @@ message that names the problem; the CLI turns it into exit code 2.
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import os
 from dataclasses import dataclass
@@ -110,11 +111,15 @@ def validate(rec: Recording) -> Recording:
 # CSV
 
 def read_csv(path: str | Path) -> Recording:
-    """A CSV with header `t,x,y,theta,phi,u_x,u_y` (theta, phi optional)."""
+    """A CSV with header `t,x,y,theta,phi,u_x,u_y` (theta, phi optional), gzip-compressed if it ends in .gz."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt", encoding="utf-8") as fh:
+                text = fh.read()
+        else:
+            text = path.read_text()
+    except (OSError, EOFError, UnicodeDecodeError) as exc:
         raise ModelCheckInputError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
     lines = text.lstrip("\ufeff").splitlines()
     if not lines or not lines[0].strip():

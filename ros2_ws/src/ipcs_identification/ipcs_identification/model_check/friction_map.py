@@ -45,6 +45,8 @@ class FrictionSamples:
     # recorders (None when both come from one clock).
     retime: Callable[[float], FrictionSamples] | None = field(default=None, repr=False, compare=False)
     clock_offset_s: float | None = None
+    # The inertia force m dv/dt subtracted from the measured force (zero when no mass was given).
+    inertia_n: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,8 @@ def load_rack_pinion(force_csv: Path, speed_csv: Path, cal: RackPinionCalibratio
     t = t_speed[inside]
     friction = np.interp(t, t_force, force) - cal.moving_mass_kg * accel[inside]
     return FrictionSamples(t=t, v=velocity[inside], f=friction, source=f"{force_csv.name} + {speed_csv.name}",
-                           retime=lambda s: load_rack_pinion(force_csv, speed_csv, cal, s), clock_offset_s=offset)
+                           retime=lambda s: load_rack_pinion(force_csv, speed_csv, cal, s), clock_offset_s=offset,
+                           inertia_n=cal.moving_mass_kg * accel[inside])
 
 
 def load_generic(path: Path, mass_kg: float = 0.0) -> FrictionSamples:
@@ -113,7 +116,7 @@ def load_generic(path: Path, mass_kg: float = 0.0) -> FrictionSamples:
     if np.any(np.diff(t) <= 0):
         raise ModelCheckInputError(f"{path}: time is not increasing")
     accel = np.gradient(v, t) if mass_kg else np.zeros_like(v)
-    return FrictionSamples(t=t, v=v, f=force - mass_kg * accel, source=path.name)
+    return FrictionSamples(t=t, v=v, f=force - mass_kg * accel, source=path.name, inertia_n=mass_kg * accel)
 
 
 def load_friction_data(paths: list[str | Path], mass_kg: float = 0.0) -> FrictionSamples:
@@ -282,6 +285,7 @@ class FrictionMapResult:
     samples: FrictionSamples
     directions: list[DirectionResult]
     clock_scan: list[tuple[float, float, float]]   # (offset s, cv rms C+V, cv rms Stribeck)
+    dynamics: DynamicModels | None = None
 
     @property
     def main(self) -> DirectionResult:
@@ -314,7 +318,9 @@ def analyse_friction_map(samples: FrictionSamples, scan_clock: bool = True) -> F
     if scan_clock and samples.retime is not None and samples.clock_offset_s is not None:
         offsets = samples.clock_offset_s + np.arange(-4, 5) * 0.001
         scan = clock_offset_scan(samples, offsets)
-    return FrictionMapResult(samples=samples, directions=directions, clock_scan=scan)
+    main = max(directions, key=lambda d: d.n_samples)
+    dynamics = analyse_dynamics(samples, 1 if main.direction == "positive" else -1)
+    return FrictionMapResult(samples=samples, directions=directions, clock_scan=scan, dynamics=dynamics)
 
 
 def result_to_json(result: FrictionMapResult) -> dict:
@@ -355,7 +361,118 @@ def result_to_json(result: FrictionMapResult) -> dict:
                               for s, a, b in result.clock_scan],
         "best_clock_offset_s": best_clock[0] if best_clock else None,
         "clock_offset_used_s": result.samples.clock_offset_s,
+        "dynamic_models": None if result.dynamics is None else {
+            "published_fit": {"tc_n": PUBLISHED_FIT.coulomb_n, "td_n_s_per_m": PUBLISHED_FIT.viscous_n_s_per_m,
+                              "f_max_n": PUBLISHED_FIT.coulomb_n + PUBLISHED_FIT.stribeck_level_n,
+                              "stribeck_velocity_m_s": PUBLISHED_FIT.stribeck_velocity_m_s,
+                              "rms_n": result.dynamics.published_rms_n,
+                              "rms_n_gaussian_stribeck": result.dynamics.published_gauss_rms_n},
+            "inertia_error": {"dm_kg": result.dynamics.inertia_dm_kg, "cv_rms_n": result.dynamics.inertia_rms_n},
+            "load_cell_lag": {"lag_s": result.dynamics.lag_s, "tc_n": result.dynamics.lag_fit.coulomb_n,
+                              "td_n_s_per_m": result.dynamics.lag_fit.viscous_n_s_per_m,
+                              "cv_rms_n": result.dynamics.lag_rms_n},
+            "accelerating_minus_decelerating_residual_n": {"coulomb_viscous": result.dynamics.gap_cv_n,
+                                                            "load_cell_lag": result.dynamics.gap_lag_n,
+                                                            "inertia_error": result.dynamics.gap_inertia_n}},
     }
+
+
+# ----------------------------------------------------------------------------
+# The original authors' published fit, and two models with a speeding-up / slowing-down difference
+
+# KonradMnich/friction-identification, the fit published for this run: dry friction, viscous
+# coefficient, breakaway force F_max and Stribeck velocity of eq. (2).
+PUBLISHED_FIT = MapFit(coulomb_n=10.0, viscous_n_s_per_m=67.4, stribeck_level_n=29.6 - 10.0,
+                       stribeck_velocity_m_s=0.0135)
+LAG_GRID_S = np.arange(0.0, 0.0301, 0.0005)
+
+
+@dataclass(frozen=True)
+class DynamicModels:
+    """Models scored on the main direction's moving samples, cross-validated like the maps."""
+
+    published_rms_n: float                    # the published fit, not refitted
+    inertia_rms_n: float                      # Tc + Td v + dm dv/dt (a moving-mass error)
+    inertia_dm_kg: float
+    lag_rms_n: float                          # Coulomb + viscous seen through a first-order load-cell lag
+    lag_s: float
+    lag_fit: MapFit
+    gap_cv_n: float | None                    # accelerating minus decelerating residual, Coulomb + viscous
+    gap_lag_n: float | None                   # the same for the lag model
+    gap_inertia_n: float | None               # the same for the moving-mass error
+    published_gauss_rms_n: float              # the published fit with exp(-(v/vs)^2) instead
+
+
+def _first_order_lag(x: np.ndarray, t: np.ndarray, tau_s: float) -> np.ndarray:
+    """y' = (x - y) / tau, exact for x held over each sample step (y starts at x[0])."""
+    if tau_s <= 0:
+        return x.copy()
+    decay = np.exp(-np.diff(t) / tau_s)
+    y = np.empty_like(x)
+    y[0] = x[0]
+    for k in range(1, len(x)):
+        y[k] = decay[k - 1] * y[k - 1] + (1.0 - decay[k - 1]) * x[k - 1]
+    return y
+
+
+def _lag_regressors(samples: FrictionSamples, sign: int, tau_s: float):
+    """For a lag tau on the force path: measured friction = Tc L[s] + Td L[v] + (L[m a] - m a)."""
+    v = sign * samples.v
+    direction = (v > moving_threshold(samples)).astype(float)
+    inertia = sign * (samples.inertia_n if samples.inertia_n is not None else np.zeros_like(v))
+    lag = lambda x: _first_order_lag(x, samples.t, tau_s)  # noqa: E731
+    return lag(direction), lag(np.maximum(v, 0.0) * direction), lag(inertia) - inertia
+
+
+def analyse_dynamics(samples: FrictionSamples, sign: int, folds: int = CV_FOLDS,
+                     block_s: float = CV_BLOCK_S) -> DynamicModels:
+    """Score the published fit and fit two models that tell speeding up from slowing down.
+
+    Parameters
+    ----------
+    samples : the friction samples (all of them: the lag runs over the whole time series).
+    sign : the direction analysed (+1 or -1).
+    folds, block_s : the cross-validation's folds of time blocks (as for the maps).
+
+    Returns
+    -------
+    DynamicModels
+    """
+    sel = sign * samples.v > moving_threshold(samples)
+    t, speed, f = samples.t[sel], np.abs(samples.v[sel]), sign * samples.f[sel]
+    accel = np.gradient(speed, t)
+    published = f - PUBLISHED_FIT.predict(speed)
+    p = PUBLISHED_FIT
+    published_gauss = f - (p.coulomb_n + p.viscous_n_s_per_m * speed +
+                           p.stribeck_level_n * np.exp(-(speed / p.stribeck_velocity_m_s) ** 2))
+    fold = _folds(t, folds, block_s)
+    a_inertia = np.column_stack([np.ones_like(speed), speed, accel])
+    res_inertia = np.empty_like(f)
+    lag_table = {}
+    for tau in LAG_GRID_S:
+        d, vv, known = _lag_regressors(samples, sign, float(tau))
+        lag_table[float(tau)] = (np.column_stack([d[sel], vv[sel]]), f - known[sel])
+    res_lag = np.empty_like(f)
+    for k in range(folds):
+        train, test = fold != k, fold == k
+        if not test.any():
+            continue
+        coef = np.linalg.lstsq(a_inertia[train], f[train], rcond=None)[0]
+        res_inertia[test] = f[test] - a_inertia[test] @ coef
+        best = min(lag_table, key=lambda tau: float(np.sum((lag_table[tau][1][train] - lag_table[tau][0][train] @
+                                                            nnls(lag_table[tau][0][train],
+                                                                 lag_table[tau][1][train])[0]) ** 2)))
+        a, b = lag_table[best]
+        res_lag[test] = b[test] - a[test] @ nnls(a[train], b[train])[0]
+    dm = float(np.linalg.lstsq(a_inertia, f, rcond=None)[0][2])
+    tau = min(lag_table, key=lambda tau: nnls(*lag_table[tau])[1])
+    (tc, td), _ = nnls(*lag_table[tau])
+    up = accel > 0
+    return DynamicModels(published_rms_n=_rms(published), inertia_rms_n=_rms(res_inertia), inertia_dm_kg=dm,
+                         lag_rms_n=_rms(res_lag), lag_s=tau, lag_fit=MapFit(float(tc), float(td)),
+                         gap_cv_n=_phase_gap(speed, f - fit_coulomb_viscous(speed, f).predict(speed), up),
+                         gap_lag_n=_phase_gap(speed, res_lag, up), gap_inertia_n=_phase_gap(speed, res_inertia, up),
+                         published_gauss_rms_n=_rms(published_gauss))
 
 
 def with_source(samples: FrictionSamples, source: str) -> FrictionSamples:

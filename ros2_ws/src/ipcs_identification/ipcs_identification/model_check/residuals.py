@@ -199,6 +199,26 @@ class EquationError:
         other.__dict__.update(q=q, mass_terms=self.mass_terms)
         return other
 
+    def with_params(self, params: RigParams) -> EquationError:
+        """The same recording against other parameters, sharing the per-sample mass terms when the
+        masses and geometry are the same (a second check on top of a first cause).
+
+        Parameters
+        ----------
+        params : the model to evaluate.
+
+        Returns
+        -------
+        EquationError
+        """
+        other = EquationError(self.rec, params, self.cart_half_width_s, self.angle_half_width_s)
+        shared = {"q": self.q, "qd": self.qd}
+        if dynamics.LumpedMasses.of(params) == dynamics.LumpedMasses.of(self.params) and \
+                params.pendulum == self.params.pendulum:
+            shared["mass_terms"] = self.mass_terms
+        other.__dict__.update(shared)
+        return other
+
     def _mass_terms(self, q: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """A = M^-1 and b = -M^-1 h (the free accelerations) at every sample, or at `rows` only."""
         masses = dynamics.LumpedMasses.of(self.params)

@@ -1,0 +1,116 @@
+"""The model check on the 8 development recordings of an independent simulator of the rig.
+
+The recordings (`../shared/data/independent-recordings/` next to the repository, their planted
+effects in its README) come from a simulator that shares no code with this project: its own
+Lagrangian, event-located stick-slip, RK4, a 16-bit DAC, balanced by its own LQR or by the suite's
+HybridController.  Every one must be named right (both effects of P06), every named cause's
+parameter interval must exclude its nominal value, and the report of the two-effect recording must
+list both causes and write both into extended_params.yaml.  Skipped, with the reason, where the
+shared folder is absent.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ipcs_identification.model_check.analysis import check
+from ipcs_identification.model_check.check_report import report_dict, write_report
+from ipcs_identification.model_check.data import read_csv
+from ipcs_model.params import load_rig_params
+
+REPO = Path(__file__).resolve().parents[4]
+RELATIVE = Path("shared") / "data" / "independent-recordings"
+
+
+def _main_checkout(repo: Path) -> Path:
+    """The repository's main checkout (a git worktree's `.git` file names it)."""
+    git = repo / ".git"
+    if git.is_file():
+        gitdir = Path(git.read_text().split("gitdir:", 1)[1].strip())
+        return gitdir.parents[2]
+    return repo
+
+
+FOLDER = next((base.parent / RELATIVE for base in (REPO, _main_checkout(REPO))
+               if (base.parent / RELATIVE).is_dir()), REPO.parent / RELATIVE)
+NOMINAL = load_rig_params()
+TOLERANCE = 0.25
+# file -> [(cause, axis, main parameter, planted value)], from the folder's README.
+PLANTED = {
+    "P01": [],
+    "P02": [],
+    "P03": [("cogging", "y", "amplitude_n", 0.8), ("cogging", "y", "period_m", 0.005)],
+    "P04": [("dac_deadzone", "y", "width_v", 0.1)],
+    "P05": [("servo_gain", "x", "gain_ratio", 1.1)],
+    "P06": [("input_delay", "both", "delay_s", 0.002), ("cable_spring", "y", "k_n_per_m", 40.0)],
+    "P07": [("viscous", "x", "td_n_s_per_m", 0.5 * (16.78 + 19.46))],
+    "P08": [("encoder_offset", "phi", "phi_offset_rad", 0.003)],
+}
+# Judged as the change from nominal (a ratio of 1.1 is within 25 % of 1.0: the value alone proves little).
+DEVIATION = {"gain_ratio": 1.0, "td_n_s_per_m": None}
+
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not FOLDER.is_dir(), reason=f"the development recordings are not here: {FOLDER}")]
+
+
+@pytest.fixture(scope="module")
+def results():
+    """Each recording checked once for the whole module."""
+    return {name: check(read_csv(FOLDER / f"{name}.csv.gz"), NOMINAL) for name in PLANTED}
+
+
+def _nominal(name: str, axis: str) -> float | None:
+    if name == "td_n_s_per_m":
+        return NOMINAL.nominal_viscous(axis)
+    return DEVIATION.get(name)
+
+
+@pytest.mark.parametrize("name", sorted(PLANTED))
+def test_every_development_recording_is_named_right(results, name):
+    result = results[name]
+    named = {(c.cause, c.axis): c for c in result.named}
+    expected = {(cause, axis) for cause, axis, _, _ in PLANTED[name]}
+    note = f"{name}: named {[c.label for c in result.named]}, planted {sorted(expected)}"
+    assert set(named) == expected, note
+    for cause, axis, key, planted in PLANTED[name]:
+        found = named[(cause, axis)].values[key]
+        base = _nominal(key, axis if axis != "both" else "x")
+        if base is not None:
+            found, planted = found - base, planted - base
+        assert found == pytest.approx(planted, rel=TOLERANCE), f"{note}: {key} {found:.4g}, planted {planted:.4g}"
+
+
+def test_a_named_cause_whose_interval_contains_nominal_would_be_a_bug(results):
+    named = [(name, c) for name, r in results.items() for c in r.named]
+    assert named, "no cause named on any recording"
+    for name, c in named:
+        assert c.intervals, f"{name}: {c.label} named without an interval"
+        assert any(not (ci["low"] <= ci["nominal"] <= ci["high"]) for ci in c.intervals.values()), \
+            f"{name}: {c.label} named although its intervals {c.intervals} contain the nominal value"
+
+
+def test_two_effects_are_both_reported_ranked_and_both_in_the_extended_model(results, tmp_path):
+    result = results["P06"]
+    d = write_report(result, tmp_path, "P06.csv.gz")
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk["causes"] == json.loads(json.dumps(d["causes"]))
+    causes = [(c["cause"], c["axis"]) for c in d["causes"]]
+    assert sorted(causes) == [("cable_spring", "y"), ("input_delay", "both")], causes
+    gains = [c["gain"]["before"] - c["gain"]["after"] for c in d["causes"]]
+    assert gains == sorted(gains, reverse=True)
+    for c in d["causes"]:
+        key = c["main_parameter"]
+        assert c["parameters_ci"][key]["excludes_nominal"], c
+    extended = load_rig_params(tmp_path / "extended_params.yaml")
+    assert extended.imperfections.input_delay_s == pytest.approx(0.002, rel=TOLERANCE)
+    assert extended.imperfections.y.cable_spring_n_per_m == pytest.approx(40.0, rel=TOLERANCE)
+
+
+def test_report_json_carries_the_interval_of_the_named_parameter(results):
+    d = report_dict(results["P05"], "P05.csv.gz")
+    ci = d["parameters_ci"]["gain_ratio"]
+    assert ci["low"] < d["parameters"]["gain_ratio"] < ci["high"]
+    assert ci["nominal"] == 1.0 and ci["excludes_nominal"]
+    # The interval is a real uncertainty: the block estimates spread, and the planted value is inside.
+    assert ci["block_spread"] > 0 and ci["low"] <= 1.1 <= ci["high"]
