@@ -50,7 +50,6 @@ def test_generic_csv_needs_its_columns(tmp_path):
         fm.load_friction_data([path])
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="the rack-and-pinion data set is not on this machine")
 def test_real_rack_and_pinion_data():
     samples = fm.load_friction_data([REAL])
     result = fm.analyse_friction_map(samples)
@@ -62,3 +61,38 @@ def test_real_rack_and_pinion_data():
     # the scan covers the published 4 ms clock offset and reports the same numbers there
     at_published = [r for r in result.clock_scan if abs(r[0] - 0.004) < 1e-9]
     assert at_published and at_published[0][1] == pytest.approx(d.cv_rms_coulomb_viscous)
+
+
+@pytest.fixture(scope="module")
+def real_result():
+    return fm.analyse_friction_map(fm.load_friction_data([REAL]), scan_clock=False)
+
+
+def test_the_published_fit_scored_on_the_same_samples_loses_to_the_suites_map(real_result):
+    dyn, main = real_result.dynamics, real_result.main
+    # The original authors' parameters, not refitted, on the same calibrated moving samples.
+    assert dyn.published_rms_n > main.cv_rms_coulomb_viscous
+    assert dyn.published_gauss_rms_n > main.cv_rms_coulomb_viscous
+
+
+def test_a_moving_mass_error_explains_the_speeding_up_slowing_down_difference(real_result):
+    dyn, main = real_result.dynamics, real_result.main
+    assert main.phase_gap_n > 2.0                       # the two branches of the static map
+    assert dyn.inertia_rms_n < main.cv_rms_coulomb_viscous      # cross-validated
+    assert abs(dyn.gap_inertia_n) < 0.25 * abs(dyn.gap_cv_n)
+    # A lag on the load-cell path does not: its best lag is (near) zero and leaves the gap.
+    assert dyn.lag_s <= 0.002 and abs(dyn.gap_lag_n) > 0.75 * abs(dyn.gap_cv_n)
+
+
+def test_a_planted_mass_error_is_recovered(tmp_path):
+    """force = friction + (m + dm) a analysed with m: the inertia model finds dm."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 2.0, 0.001)
+    v = 0.4 * np.sin(np.pi * t / 2.0) ** 2
+    a = np.gradient(v, t)
+    force = 5.0 + 20.0 * v + (12.0 + 0.8) * a + rng.normal(0.0, 0.3, t.size)
+    path = tmp_path / "f.csv"
+    np.savetxt(path, np.column_stack([t, v, force]), delimiter=",", header="t,v,force", comments="")
+    dyn = fm.analyse_dynamics(fm.load_friction_data([path], mass_kg=12.0), 1)
+    assert dyn.inertia_dm_kg == pytest.approx(0.8, rel=0.1)
+    assert dyn.inertia_rms_n == pytest.approx(0.3, rel=0.15)
