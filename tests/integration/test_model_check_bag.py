@@ -12,6 +12,7 @@ import sys
 import time
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from ipcs_identification.model_check import data, simulated_recordings
@@ -92,6 +93,10 @@ def test_a_recorder_bag_checks_the_same_as_the_csv_of_the_run(processes, tmp_pat
 
     from_csv, from_bag = data.read_csv(csv), data.load_recording(bag)
     assert from_bag.n == from_csv.n, "every sample recorded"
+    for column in ("x", "y", "theta", "phi", "u_x", "u_y"):
+        assert np.array_equal(getattr(from_bag, column), getattr(from_csv, column)), column
+    # The bag's clock is the header stamps (the run's time plus 1 s): the same steps to the nanosecond.
+    assert np.allclose(np.diff(from_bag.t), np.diff(from_csv.t), rtol=0, atol=2e-9)
     reports = {}
     for name, source in (("csv", csv), ("bag", bag)):
         out = tmp_path / f"report_{name}"
@@ -99,6 +104,8 @@ def test_a_recorder_bag_checks_the_same_as_the_csv_of_the_run(processes, tmp_pat
         reports[name] = json.loads((out / "report.json").read_text())
     a, b = reports["csv"], reports["bag"]
     assert (a["cause"], a["axis"]) == (b["cause"], b["axis"]) == ("dac_offset", "y"), (a["cause"], b["cause"])
-    assert b["parameters"]["offset_v"] == pytest.approx(a["parameters"]["offset_v"], rel=1e-6)
-    assert b["gain"]["reduction"] == pytest.approx(a["gain"]["reduction"], rel=1e-6)
+    # The same data on another time origin: the block boundaries (t - t0) // length may put a sample
+    # one block over (float rounding), which moves the fit by a few 1e-5 (measured 2e-5 relative).
+    assert b["parameters"]["offset_v"] == pytest.approx(a["parameters"]["offset_v"], rel=1e-3)
+    assert b["gain"]["reduction"] == pytest.approx(a["gain"]["reduction"], rel=1e-3)
     assert [c["cause"] for c in b["causes"]] == [c["cause"] for c in a["causes"]]
