@@ -66,6 +66,9 @@ def assert_found(cause: str, seed: int) -> None:
             fitted, planted = fitted - base, planted - base
         assert abs(fitted - planted) <= TOLERANCE * abs(planted), f"{key}: {note}"
     assert report["gain"]["reduction"] >= MIN_REDUCTION, f"gain {report['gain']}; {note}"
+    # A named cause whose parameter interval contains its nominal value would be a bug.
+    ci = report["parameters_ci"]
+    assert ci and any(not (v["low"] <= v["nominal"] <= v["high"]) for v in ci.values()), f"{ci}; {note}"
 
 
 @pytest.mark.parametrize("cause", CAUSES)
