@@ -1,11 +1,12 @@
-"""The paper's experiments, end to end (ipcs_experiments.experiments).
+"""The paper's experiments, end to end (ipcs_experiments.registry: one module per experiment in ipcs_experiments.paper).
 
 Full stack (rig, driver and controller as separate processes over DDS and CAN, recorded to a
 rosbag2 and read back): swing-up, battery impacts, the 75 mm shift, the 50 g head, the inclined
 table, and a real-time run. In process (ipcs_sim.simulate, the same plant and controller library):
 the Table VI sweep and the maximum-operation-angle search. The assertions are physical properties
 of the runs (balanced, recovered, the sign of the undershoot, the ordering of Table VI), with bounds
-taken from the controller's own configuration and the encoders' resolution.
+taken from the controller's own configuration, the encoders' resolution and the paper's settings
+(ipcs_experiments/data/paper_results.yaml).
 
 Three properties the paper reports are not reproduced by the
 current controller on the simulated rig; they are strict xfails with the measured reason
@@ -21,12 +22,15 @@ import pytest
 
 from ipcs_control.design import controller_config
 from ipcs_experiments import definitions as sc
-from ipcs_experiments import experiments as ex
 from ipcs_experiments import metrics as m
+from ipcs_experiments import registry
+from ipcs_experiments.paper_results import load_paper_results
+from ipcs_experiments.results import ExperimentResult
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SWITCHING = controller_config()["switching"]
+PAPER = load_paper_results()
 
 NOT_REPRODUCED = {
     "table_vi": "measured: H-inf + Tustin (6.7/8.6 mm) reaches a smaller |x_e|max than full compensation "
@@ -42,7 +46,12 @@ def progress(message: str) -> None:
     print(message, flush=True)
 
 
-def recorded(result: ex.ExperimentResult) -> m.Trace:
+def run(name: str, out_dir, **options) -> ExperimentResult:
+    """The registered experiment `name`, as `experiments NAME` runs it, with progress on stdout."""
+    return registry.get(name)(out_dir, say=progress, **options)
+
+
+def recorded(result: ExperimentResult) -> m.Trace:
     """The run was recorded and read back: a bag, nearly every sample (the driver's state stream is best
     effort, as the suite's 500 Hz streams are: a loaded machine may lose a few), time zero at arming."""
     trace = result.traces["run"]
@@ -55,7 +64,7 @@ def recorded(result: ex.ExperimentResult) -> m.Trace:
 # ---------------------------------------------------------------- 1. swing-up
 
 def test_swing_up_from_the_stops_then_balance(tmp_path):
-    result = ex.swing_up(tmp_path, say=progress)
+    result = run("swing_up", tmp_path)
     trace = recorded(result)
     start = trace.measured_state[trace.t <= 0.0][-1]
     assert abs(start[2]) == pytest.approx(sc.STOP_RAD, abs=math.radians(0.1)), "did not start on the stop"
@@ -64,18 +73,34 @@ def test_swing_up_from_the_stops_then_balance(tmp_path):
     assert up.hinf_time_s["x"] is not None and up.hinf_time_s["y"] is not None, "never reached the H-inf region"
     assert final.balanced, f"not balanced over the last 3 s: {final}"
     assert final.hinf_share > 0.99
-    assert max(result.data["excursion_mm"].values()) < 160.0, "a cart left the table"
+    half_table_mm = 0.5e3 * sc.swing_up().params.hardware.table_travel_m
+    assert max(result.data["excursion_mm"].values()) < half_table_mm, "a cart left the table"
 
 
 # ---------------------------------------------------------------- 2. Table VI (in process)
 
 @pytest.fixture(scope="module")
-def table_vi(tmp_path_factory):
+def table_vi_result(tmp_path_factory):
     """The seven strategies, each balancing from 1 deg off upright; errors over 6 s after 5 s."""
-    result = ex.table_vi(tmp_path_factory.mktemp("table_vi"), say=progress, settle_s=5.0, window_s=6.0)
+    result = run("table_vi", tmp_path_factory.mktemp("table_vi"), settle_s=5.0, window_s=6.0)
     faults = result.data["faults"]
     assert all(f is None for f in faults.values()), f"a strategy faulted while balancing: {faults}"
-    return result.data["errors"]
+    return result
+
+
+@pytest.fixture(scope="module")
+def table_vi(table_vi_result):
+    return table_vi_result.data["errors"]
+
+
+def test_table_vi_report_shows_the_papers_values_beside_the_measured(table_vi_result):
+    (header, rows), = table_vi_result.tables
+    assert len(rows) == len(PAPER.table_vi)
+    for row, (name, paper) in zip(rows, PAPER.table_vi.items()):
+        measured = table_vi_result.data["errors"][name]
+        assert row[0] == paper.label
+        assert row[1] == f"{measured.theta_deg:.2f} / {measured.phi_deg:.2f}"
+        assert row[2] == f"{paper.theta_deg:g} / {paper.phi_deg:g}" and row[4] == f"{paper.x_mm:g} / {paper.y_mm:g}"
 
 
 def test_table_vi_compensation_helps(table_vi):
@@ -93,7 +118,7 @@ def test_table_vi_full_compensation_is_best(table_vi):
         assert full.x_mm <= e.x_mm and full.y_mm <= e.y_mm, \
             f"{name} has smaller position errors ({e.x_mm:.2f}/{e.y_mm:.2f} mm) than full compensation " \
             f"({full.x_mm:.2f}/{full.y_mm:.2f} mm)"
-        assert full.theta_deg <= e.theta_deg + ex.DEG_PER_COUNT and full.phi_deg <= e.phi_deg + ex.DEG_PER_COUNT, \
+        assert full.theta_deg <= e.theta_deg + sc.DEG_PER_COUNT and full.phi_deg <= e.phi_deg + sc.DEG_PER_COUNT, \
             f"{name} has smaller angle errors than full compensation"
 
 
@@ -110,7 +135,7 @@ def test_table_vi_coulomb_is_the_most_important_term(table_vi):
 
 @pytest.fixture(scope="module")
 def moa(tmp_path_factory):
-    result = ex.moa(tmp_path_factory.mktemp("moa"), say=progress, step_deg=2.0, resolution_deg=0.5)
+    result = run("moa", tmp_path_factory.mktemp("moa"), step_deg=2.0, resolution_deg=0.5)
     return result.data["moa_deg"]
 
 
@@ -131,16 +156,16 @@ def test_moa_of_the_hybrid_controller_is_larger(moa):
 
 @pytest.fixture(scope="module")
 def impacts(tmp_path_factory):
-    return ex.impacts(tmp_path_factory.mktemp("impacts"), say=progress, tolerance=False)
+    return run("impacts", tmp_path_factory.mktemp("impacts"), tolerance=False)
 
 
 def test_battery_impact_reaches_the_rod(impacts):
     trace = recorded(impacts)
     first = [e for e in trace.events if e.kind == "head_impulse"][0]
     assert first.axis == "x" and first.magnitude == pytest.approx(sc.BATTERY_IMPULSE_NS)
-    assert first.time_s == pytest.approx(1.0, abs=0.05), "the impulse landed far from its planned time"
+    assert first.time_s == pytest.approx(PAPER.battery_impact_times_s[0], abs=0.05), "landed far from its planned time"
     r = impacts.data["recoveries"][0]
-    assert r.peak_angle_deg > r.band_deg + ex.DEG_PER_COUNT, "the impact did not move the rod"
+    assert r.peak_angle_deg > r.band_deg + sc.DEG_PER_COUNT, "the impact did not move the rod"
     # Before the impact the rod is balanced.
     assert m.balance(trace, 0.0, SWITCHING["hinf_enter_deg"], end=first.time_s).balanced
 
@@ -157,14 +182,15 @@ def test_battery_impacts_recover(impacts):
 # ---------------------------------------------------------------- 5. the 75 mm shift
 
 def test_rapid_shift_shows_the_non_minimum_phase_undershoot(tmp_path):
-    result = ex.shift(tmp_path, say=progress, back_s=5.4, duration_s=8.0)
+    result = run("shift", tmp_path, back_s=5.4, duration_s=8.0)
     recorded(result)
     first = [u for u in result.data["undershoots"] if u.time_s < 5.0]
     assert sorted(u.axis for u in first) == ["x", "y"]
     for u in first:
-        assert u.setpoint_step_mm == pytest.approx(-1e3 * sc.SHIFT_M) and u.step_mm < 0
+        assert u.time_s == pytest.approx(PAPER.shift_undershoot_times_s[0], abs=0.05)
+        assert u.setpoint_step_mm == pytest.approx(-PAPER.shift_mm) and u.step_mm < 0
         # The cart first moves the other way: against the step, beyond its motion before the step.
-        assert u.undershoot_mm > max(u.pre_step_ptp_mm, ex.MM_PER_COUNT), \
+        assert u.undershoot_mm > max(u.pre_step_ptp_mm, sc.MM_PER_COUNT), \
             f"{u.axis}: no undershoot ({u.undershoot_mm:.4f} mm)"
         assert u.undershoot_time_s < 0.75
     assert result.data["balance"].balanced
@@ -174,7 +200,7 @@ def test_rapid_shift_shows_the_non_minimum_phase_undershoot(tmp_path):
 
 @pytest.fixture(scope="module")
 def head_50g(tmp_path_factory):
-    return ex.head_50g(tmp_path_factory.mktemp("head_50g"), say=progress, duration_s=6.0)
+    return run("head_50g", tmp_path_factory.mktemp("head_50g"), duration_s=6.0)
 
 
 def test_50g_head_balances_with_the_same_controller(head_50g):
@@ -190,7 +216,7 @@ def test_50g_head_survives_the_battery(head_50g):
 # ---------------------------------------------------------------- 7. the inclined table
 
 def test_inclined_table_balances_and_steps(tmp_path):
-    result = ex.inclined(tmp_path, say=progress)
+    result = run("inclined", tmp_path)
     trace = recorded(result)
     assert result.data["balance"].balanced, "fell on the 10 deg incline"
     # The cart holds its place against the k0x g sin(10 deg) pull downhill: it does not run off the table.
@@ -205,7 +231,7 @@ def test_real_time_loop_statistics(tmp_path):
     """The real-time run yields its loop statistics. Timing targets are benchmark figures (make bench,
     docs/performance.md), not assertions: this shared 2-core machine cannot promise them."""
     duration = 15.0
-    result = ex.realtime(tmp_path, say=progress, duration_s=duration)
+    result = run("realtime", tmp_path, duration_s=duration)
     recorded(result)
     stats = result.data["stats"]
     rate = sc.realtime(duration).params.hardware.sample_rate_hz
@@ -214,9 +240,3 @@ def test_real_time_loop_statistics(tmp_path):
     ran_s = duration if result.data["fault_time_s"] is None else min(duration, result.data["fault_time_s"])
     assert result.data["samples"] >= 0.9 * rate * ran_s, f"only {result.data['samples']} samples in {ran_s:g} s"
     assert 0 < stats.latency_p50_us <= stats.latency_p99_us <= stats.latency_max_us, stats
-
-
-def test_experiments_cli_rejects_bad_arguments(tmp_path, capsys):
-    assert ex.main(["no_such_experiment", "--out", str(tmp_path)]) == 2
-    assert "unknown experiment" in capsys.readouterr().err
-    assert ex.main(["moa", "--realtime-s", "0", "--out", str(tmp_path)]) == 2

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 PACKAGE = "ipcs_experiments"
@@ -8,12 +6,10 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["config/*.yaml"]},
+    package_data={PACKAGE: ["data/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob(f"{PACKAGE}/config/*.yaml")),
-        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -23,7 +19,7 @@ setup(
                  "report."),
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "experiments = ipcs_experiments.experiments:main",
+        "experiments = ipcs_experiments.cli:main",
         "demo = ipcs_experiments.demo:main",
     ]},
 )

@@ -12,12 +12,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import MappingProxyType
 
 from ipcs_model.params import RigParams, load_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse, Scenario
 
-STOP_RAD = math.radians(18.0)
+from .paper_results import load_paper_results
+
+PAPER = load_paper_results()
+STOP_RAD = math.radians(load_rig_params().pendulum.stop_angle_deg)     # the rod's stops (the paper's 18 deg)
 # The plant's RK4 substeps per 2 ms sample, as the rig node runs it (config/rig.yaml).
 SUBSTEPS = 4
 
@@ -30,33 +32,21 @@ BATTERY_MASS_KG = 0.045
 BATTERY_SPEED_M_S = 0.9
 BATTERY_IMPULSE_NS = BATTERY_MASS_KG * BATTERY_SPEED_M_S     # 0.0405 N s
 
-SHIFT_M = 0.075                    # experiment 2's "75 mm rapid shift backward and forward"
-TRACKING_STEP_M = 1e-4             # experiment 3: the slot test moves in 0.1 mm steps
-INCLINE_RAD = math.radians(10.0)   # experiment 3: the X axis inclined at 10 deg
+SHIFT_M = 1e-3 * PAPER.shift_mm                          # experiment 2's "75 mm rapid shift backward and forward"
+TRACKING_STEP_M = 1e-3 * PAPER.tracking_step_mm          # experiment 3: the slot test moves in 0.1 mm steps
+INCLINE_RAD = math.radians(PAPER.inclination_deg)        # experiment 3: the X axis inclined at 10 deg
 
 HEAD_50G_FILE = "head_50g_8cm.yaml"
 
-# The paper's results (Section 5, Table VI), to print beside the measured ones.
-PAPER_TABLE_VI = MappingProxyType({
-    # strategy: (|theta_e|max deg, |phi_e|max deg, |x_e|max mm, |y_e|max mm)
-    "hinf_dob_tustin": (0.1, 0.1, 1.4, 1.2),
-    "hinf": (0.45, 0.85, 5.7, 10.0),
-    "hinf_dob": (0.3, 0.75, 5.1, 8.5),
-    "hinf_tustin": (0.1, 0.1, 1.6, 1.3),
-    "hinf_tustin_no_coulomb": (0.3, 0.75, 4.5, 9.0),
-    "hinf_tustin_no_viscous": (0.1, 0.1, 2.1, 1.6),
-    "hinf_tustin_no_stribeck": (0.1, 0.1, 1.8, 1.5),
-})
-TABLE_VI_LABELS = MappingProxyType({
-    "hinf_dob_tustin": "H-inf + DOB + Tustin (this study)",
-    "hinf": "H-inf",
-    "hinf_dob": "H-inf + DOB",
-    "hinf_tustin": "H-inf + Tustin",
-    "hinf_tustin_no_coulomb": "H-inf + (Tustin - Coulomb)",
-    "hinf_tustin_no_viscous": "H-inf + (Tustin - viscous)",
-    "hinf_tustin_no_stribeck": "H-inf + (Tustin - Stribeck)",
-})
-PAPER_MOA_DEG = MappingProxyType({"hybrid": (14.0, 12.0), "hinf_only": (8.0, 7.0)})   # (X, Y)
+
+def _encoder_resolutions() -> tuple[float, float]:
+    from ipcs_model.sensors import angle_rad_per_count, cart_metres_per_count
+    params = load_rig_params()
+    return math.degrees(angle_rad_per_count(params)), 1e3 * cart_metres_per_count(params)
+
+
+DEG_PER_COUNT, MM_PER_COUNT = _encoder_resolutions()     # one encoder count: angle (deg), cart (mm)
+ANGLE_COUNT_RAD = math.radians(DEG_PER_COUNT)
 
 
 def paper_params_dir() -> Path:
@@ -135,7 +125,8 @@ def battery(time_s: float, axis: str, sign: float = 1.0, impulse_ns: float = BAT
 
 def swing_up(duration_s: float = 8.0) -> Experiment:
     """Experiment 1 (Figure 10): from rest on the 18 deg stops of both axes, swing up, then balance."""
-    return Experiment("swing_up", "Swing-up from the 18 deg stops (both axes), then balance", duration_s,
+    return Experiment("swing_up", f"Swing-up from the {math.degrees(STOP_RAD):g} deg stops (both axes), then balance",
+                      duration_s,
                       initial_state=at_rest_on_stops(), phases=((0.0, "swing-up"), (4.0, "balance")))
 
 
@@ -158,20 +149,22 @@ def operation_angle(axis: str, angle_deg: float, strategy: str, duration_s: floa
                       duration_s, initial_state=tuple(state), strategy=strategy)
 
 
-def impacts(first_s: float = 1.0, second_s: float = 9.9, duration_s: float = 14.0,
+def impacts(first_s: float = PAPER.battery_impact_times_s[0], second_s: float = PAPER.battery_impact_times_s[1],
+            duration_s: float = 14.0,
             impulse_ns: float = BATTERY_IMPULSE_NS) -> Experiment:
     """Experiment 2 (Figure 13): the battery hits the head at 1 s (toward +x) and at 9.9 s (toward +y)."""
-    return Experiment("impacts", "9 V battery on the head at 1 s (X) and 9.9 s (Y)", duration_s,
+    return Experiment("impacts", f"9 V battery on the head at {first_s:g} s (X) and {second_s:g} s (Y)", duration_s,
                       events=(battery(first_s, "x", impulse_ns=impulse_ns),
                               battery(second_s, "y", impulse_ns=impulse_ns)),
                       phases=((0.0, "balance"), (first_s, "impact 1 (X)"), (second_s, "impact 2 (Y)")))
 
 
-def shift(first_s: float = 0.4, back_s: float = 10.4, duration_s: float = 15.0, shift_m: float = SHIFT_M) -> Experiment:
+def shift(first_s: float = PAPER.shift_undershoot_times_s[0], back_s: float = PAPER.shift_undershoot_times_s[1],
+          duration_s: float = 15.0, shift_m: float = SHIFT_M) -> Experiment:
     """Experiment 2 (Figure 14): a 75 mm shift backward on both axes at 0.4 s and forward again."""
-    return Experiment("shift", "75 mm rapid shift backward and forward (both axes)", duration_s,
+    return Experiment("shift", f"{1e3 * shift_m:g} mm rapid shift backward and forward (both axes)", duration_s,
                       setpoints=((0.0, (0.0, 0.0)), (first_s, (-shift_m, -shift_m)), (back_s, (0.0, 0.0))),
-                      phases=((0.0, "balance"), (first_s, "shift -75 mm"), (back_s, "shift back")))
+                      phases=((0.0, "balance"), (first_s, f"shift -{1e3 * shift_m:g} mm"), (back_s, "shift back")))
 
 
 def head_50g(duration_s: float = 8.0, impact_s: float = 3.0) -> Experiment:
@@ -179,9 +172,10 @@ def head_50g(duration_s: float = 8.0, impact_s: float = 3.0) -> Experiment:
     32 cm, and the battery on the head."""
     params = load_rig_params(paper_params_dir() / HEAD_50G_FILE)
     tilt = math.radians(1.0)
-    return Experiment("head_50g", f"50 g head at 8 cm, same controller, battery at {impact_s:g} s", duration_s,
+    head = f"{PAPER.light_head[0]:g} g head at {PAPER.light_head[1]:g} cm"
+    return Experiment("head_50g", f"{head}, same controller, battery at {impact_s:g} s", duration_s,
                       initial_state=(0.0, 0.0, tilt, tilt, 0.0, 0.0, 0.0, 0.0),
-                      events=(battery(impact_s, "x"),), plant_params=params, plant_label="50 g head at 8 cm",
+                      events=(battery(impact_s, "x"),), plant_params=params, plant_label=head,
                       phases=((0.0, "balance"), (impact_s, "impact")))
 
 
@@ -199,10 +193,12 @@ def inclined_tracking(steps: int = 5, hold_s: float = 1.5, settle_s: float = 3.0
     for k in range(1, steps + 1):
         schedule.append((settle_s + (k - 1) * hold_s, (k * TRACKING_STEP_M, 0.0)))
     start = (0.0, 0.0, INCLINE_RAD, 0.0, 0.0, 0.0, 0.0, 0.0)
-    return Experiment("inclined_tracking", "X inclined 10 deg, 0.1 mm position steps", settle_s + steps * hold_s,
+    incline, step = f"{PAPER.inclination_deg:g} deg", f"{PAPER.tracking_step_mm:g} mm"
+    return Experiment("inclined_tracking", f"X inclined {incline}, {step} position steps", settle_s + steps * hold_s,
                       initial_state=start, setpoints=tuple(schedule), inclination_rad=(INCLINE_RAD, 0.0),
-                      plant_params=params, plant_label="paper, table tilted 10 deg on X, angle zero at the vertical",
-                      phases=((0.0, "settle"), (settle_s, "0.1 mm steps")))
+                      plant_params=params,
+                      plant_label=f"paper, table tilted {incline} on X, angle zero at the vertical",
+                      phases=((0.0, "settle"), (settle_s, f"{step} steps")))
 
 
 def realtime(duration_s: float = 60.0, tilt_deg: float = 0.0) -> Experiment:
@@ -230,11 +226,12 @@ def headline(swing_s: float = 6.0, impulse_ns: float = BATTERY_IMPULSE_NS) -> Ex
     Figure 13), then the 75 mm shift backward and forward (Figure 14)."""
     if not (math.isfinite(impulse_ns) and 0.0 <= impulse_ns <= 1.0):
         raise ValueError(f"impulse {impulse_ns} N s: must be in [0, 1] N s")
-    first, second = swing_s + 1.0, swing_s + 9.9
+    first, second = (swing_s + t for t in PAPER.battery_impact_times_s)
     out, back = second + 4.5, second + 9.5
-    return Experiment("demo", "Swing-up, balance, two battery impacts, 75 mm shift", back + 5.0,
+    shift = f"{PAPER.shift_mm:g} mm"
+    return Experiment("demo", f"Swing-up, balance, two battery impacts, {shift} shift", back + 5.0,
                       initial_state=at_rest_on_stops(),
                       events=(battery(first, "x", impulse_ns=impulse_ns), battery(second, "y", impulse_ns=impulse_ns)),
                       setpoints=((0.0, (0.0, 0.0)), (out, (-SHIFT_M, -SHIFT_M)), (back, (0.0, 0.0))),
                       phases=((0.0, "swing-up"), (4.0, "balance"), (first, "impact 1 (X)"),
-                              (second, "impact 2 (Y)"), (out, "shift -75 mm"), (back, "shift back")))
+                              (second, "impact 2 (Y)"), (out, f"shift -{shift}"), (back, "shift back")))

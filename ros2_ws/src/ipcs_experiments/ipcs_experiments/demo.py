@@ -62,14 +62,15 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
         return 2
-    from .experiments import Stopwatch, headline
     from .fullstack import FullStackError
+    from .paper import headline
     from .report import write_report
+    from .results import Stopwatch
 
     say = Stopwatch()
     say("demo: swing-up, balance, two battery impacts, 75 mm shift, on rig + driver + controller (lockstep)")
     try:
-        result = headline(args.out, say=say, impulse_ns=impulse)
+        result = headline.run(args.out, say=say, impulse_ns=impulse)
     except FullStackError as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
         return 3

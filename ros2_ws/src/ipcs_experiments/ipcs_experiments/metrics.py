@@ -8,7 +8,7 @@ Table VI), "true" signals the simulated plant's state.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -268,6 +268,39 @@ def recovery(trace: Trace, event_time: float, axis: str, end: float = math.inf, 
                     None if settled is None else settled - float(event_time))
 
 
+def impact_recoveries(trace: Trace, end_s: float, count_rad: float) -> list[Recovery]:
+    """Peak and recovery after each head impulse in the trace.
+
+    Parameters
+    ----------
+    trace : Trace
+        The run, with its applied events.
+    end_s : float
+        Where the window after the last impulse ends (s).
+    count_rad : float
+        One angle-encoder count (rad), added to the band as the resolution margin.
+
+    Returns
+    -------
+    list of Recovery
+        One per head impulse. The band is the wider of the angle's band in the 1 s before the impact and
+        in the 2 s before the next event (or `end_s`), plus one count.
+    """
+    impulses = [e for e in trace.events if e.kind == "head_impulse"]
+    out = []
+    for k, event in enumerate(impulses):
+        stop = impulses[k + 1].time_s if k + 1 < len(impulses) else end_s
+        steady = trace.mask(stop - 2.0, stop)
+        angle = trace.angle(event.axis)
+        steady_band = nanmax_abs(angle[steady]) if steady.any() else 0.0
+        pre = trace.mask(event.time_s - 1.0, event.time_s)
+        pre_band = nanmax_abs(angle[pre]) if pre.any() else 0.0
+        extra = max(0.0, steady_band - pre_band) if math.isfinite(steady_band) else 0.0
+        out.append(recovery(trace, event.time_s, event.axis, end=stop, before_s=1.0, hold_s=1.0,
+                            margin_rad=count_rad + extra))
+    return out
+
+
 # ---------------------------------------------------------------- non-minimum phase
 
 @dataclass(frozen=True)
@@ -315,6 +348,30 @@ def undershoot(trace: Trace, step_time: float, axis: str, window_s: float = 1.0,
     return Undershoot(axis, float(step_time), 1e3 * step, 1e3 * max(0.0, float(against[k])),
                       float(trace.t[post][k] - step_time), 1e3 * float(np.ptp(finite_pre)) if finite_pre.size else 0.0,
                       1e3 * final_error, 1e3 * float(setpoint_step))
+
+
+def setpoint_undershoots(trace: Trace) -> list[Undershoot]:
+    """The undershoot after every setpoint change in the trace, per axis that changed.
+
+    Parameters
+    ----------
+    trace : Trace
+        The run; changes in its first 0.5 s are left out (no pre-step window).
+
+    Returns
+    -------
+    list of Undershoot
+        In time order, X before Y at the same time.
+    """
+    changes = np.flatnonzero(np.any(np.diff(trace.setpoint, axis=0) != 0, axis=1)) + 1
+    out = []
+    for c in changes:
+        t = float(trace.t[c])
+        for axis in ("x", "y"):
+            i = AXIS_INDEX[axis]
+            if trace.setpoint[c, i] != trace.setpoint[c - 1, i] and t >= trace.t[0] + 0.5:
+                out.append(undershoot(trace, t, axis))
+    return out
 
 
 # ---------------------------------------------------------------- tracking small steps
@@ -404,36 +461,3 @@ def loop_statistics(rig: Mapping[str, str], driver: Mapping[str, str],
         compute_p99_us=_number(controller, "compute_time_p99_us"),
         faults=sum(_number(driver, k) for k in _TRIP_COUNTERS if math.isfinite(_number(driver, k))),
     )
-
-
-# ---------------------------------------------------------------- helpers for searches
-
-def bisect_largest(predicate, low: float, high: float, resolution: float) -> tuple[float, list[tuple[float, bool]]]:
-    """The largest value in [low, high] for which predicate(value) holds, to `resolution`, assuming it
-    holds below some threshold and not above; (low - resolution if it fails at low). Returns the value
-    and every (value, outcome) tried."""
-    if not (resolution > 0 and high > low):
-        raise ValueError(f"bisect_largest: need high > low and resolution > 0, got {low}, {high}, {resolution}")
-    tried: list[tuple[float, bool]] = []
-
-    def check(v: float) -> bool:
-        ok = bool(predicate(v))
-        tried.append((v, ok))
-        return ok
-
-    if check(high):
-        return high, tried
-    if not check(low):
-        return low - resolution, tried
-    good, bad = low, high
-    while bad - good > resolution + 1e-12:
-        mid = 0.5 * (good + bad)
-        if check(mid):
-            good = mid
-        else:
-            bad = mid
-    return good, tried
-
-
-def describe(values: Sequence[float], digits: int = 2) -> str:
-    return "/".join("-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}" for v in values)

@@ -12,6 +12,10 @@ from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
+from .paper_results import DEFAULT_PATH
+
+PAPER_RESULTS_FILE = f"ipcs_experiments/{DEFAULT_PATH.parent.name}/{DEFAULT_PATH.name}"
+
 # Where the simulated rig is not the paper's rig, whatever the controller does.
 SIMULATION_LIMITS = (
     "The plant is the model of docs/model.md with the paper's Table III and eq. (7)/(8) values: rigid bodies, "
@@ -60,6 +64,7 @@ def render(results, title: str, base: Path, wall_time_s: float | None = None, pr
     lines.append(f"Written {stamp} on {platform.node() or 'this machine'} ({os.cpu_count()} CPUs, "
                  f"Python {platform.python_version()}), revision {_git_revision()}"
                  + (f"; wall time {wall_time_s:.1f} s." if wall_time_s is not None else "."))
+    lines.append(f"The paper's numbers beside the measured ones are read from `{PAPER_RESULTS_FILE}`.")
     lines.append("")
     lines += list(preamble)
     if preamble:

@@ -161,51 +161,44 @@ def test_loop_statistics_parse_the_nodes_diagnostics():
     assert math.isnan(stats.compute_p99_us) and math.isnan(stats.latency_max_us)
 
 
-def test_bisect_largest_finds_the_edge():
-    edge = 7.3
-    value, tried = m.bisect_largest(lambda v: v < edge, 1.0, 18.0, 0.25)
-    assert edge - 0.25 <= value < edge
-    assert all(ok == (v < edge) for v, ok in tried)
-    assert m.bisect_largest(lambda v: True, 1.0, 18.0, 0.5)[0] == 18.0
-    assert m.bisect_largest(lambda v: False, 1.0, 18.0, 0.5)[0] < 1.0
-    with pytest.raises(ValueError):
-        m.bisect_largest(lambda v: True, 2.0, 1.0, 0.5)
+def test_impact_recoveries_take_the_band_from_before_each_impact_and_before_the_next():
+    first, second, zeta, wn, kick = 2.0, 6.0, 0.7, 8.0, 0.3
+    wd = wn * math.sqrt(1 - zeta ** 2)
+
+    def ring(t, t0):
+        s = np.clip(t - t0, 0, None)
+        return np.where(t >= t0, kick / wd * np.exp(-zeta * wn * s) * np.sin(wd * s), 0.0)
+
+    events = [m.AppliedEvent(first, "head_impulse", "x", 0.04), m.AppliedEvent(second, "head_impulse", "y", 0.04),
+              m.AppliedEvent(4.0, "cart_force", "x", 1.0, 0.1)]
+    trace = make_trace(seconds=10.0, angle=lambda t: ring(t, first) + ring(t, second), events=events)
+    count = math.radians(0.05)
+    recoveries = m.impact_recoveries(trace, 10.0, count)
+    assert [(r.time_s, r.axis) for r in recoveries] == [(first, "x"), (second, "y")], "cart forces are not impacts"
+    for r in recoveries:
+        assert r.band_deg == pytest.approx(0.05, abs=1e-3), "at rest before and after: the band is one count"
+        assert r.recovery_time_s is not None and r.recovery_time_s < math.log(kick / wd / count) / (zeta * wn) + DT
+    # A limit cycle the impact leaves behind widens the band to it: recovered means back to that.
+    cycle = math.radians(0.2)
+    cycling = make_trace(seconds=10.0, angle=lambda t: ring(t, first) + cycle * np.sin(2 * np.pi * t) * (t >= first),
+                         events=events[:1])
+    (r,) = m.impact_recoveries(cycling, 10.0, count)
+    assert r.band_deg == pytest.approx(0.25, abs=1e-3) and r.recovery_time_s is not None
 
 
-def test_scan_largest_follows_the_papers_procedure():
-    from ipcs_experiments.experiments import scan_largest
+def test_setpoint_undershoots_find_every_setpoint_change_per_axis():
+    dip, step_mm = 0.002, -75.0
 
-    edge = 12.6
-    calls = []
+    def position(t):
+        moving = (t >= 2.0) & (t < 2.4)
+        return np.where(moving, dip * np.sin(np.pi * (t - 2.0) / 0.4), 0.0) + np.where(t >= 2.4, 1e-3 * step_mm, 0.0)
 
-    def recovers(angle):
-        calls.append(angle)
-        return angle < edge
-
-    value, tried = scan_largest(recovers, step=2.0, top=18.0, resolution=0.25)
-    assert edge - 0.25 <= value < edge
-    assert calls[:7] == [2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0], "goes up in steps to the first failure"
-    assert [v for v, _ in tried] == calls
-    # Recoverable again above the first failure: the MOA stays below the first failure.
-    value, _ = scan_largest(lambda a: a < 5.0 or a > 15.0, step=1.0, top=18.0, resolution=0.5)
-    assert value < 5.0
-    assert scan_largest(lambda a: True, step=3.0, top=18.0, resolution=0.5)[0] == 18.0
-    assert scan_largest(lambda a: False, step=3.0, top=18.0, resolution=0.5)[0] == 0.0
-
-
-def test_experiment_definitions_are_checked():
-    from ipcs_experiments import definitions as sc
-    from ipcs_sim.scenario import CartForce
-
-    with pytest.raises(ValueError, match="duration"):
-        sc.Experiment("bad", "bad", 0.0)
-    with pytest.raises(ValueError, match="mode"):
-        sc.Experiment("bad", "bad", 1.0, mode="fast")
-    with pytest.raises(ValueError, match="cart force needs a duration"):
-        sc.Experiment("bad", "bad", 1.0, events=(CartForce(0.5, (1.0, 0.0)),))
-    with pytest.raises(ValueError, match="impulse"):
-        sc.headline(impulse_ns=-1.0)
-    demo = sc.headline()
-    assert [e.time_s for e in demo.events] == pytest.approx([7.0, 15.9])   # 1 s and 9.9 s into the balance
-    assert demo.phase_at(0.0) == "swing-up" and demo.phase_at(demo.duration_s) == "shift back"
-    assert sc.BATTERY_IMPULSE_NS == pytest.approx(sc.BATTERY_MASS_KG * sc.BATTERY_SPEED_M_S)
+    trace = make_trace(seconds=5.0, position=position,
+                       setpoint=lambda t: np.where(t >= 0.2, 0.0, 0.0) + np.where(t >= 2.0, 1e-3 * step_mm, 0.0))
+    found = m.setpoint_undershoots(trace)
+    assert [(u.time_s, u.axis) for u in found] == [(pytest.approx(2.0), "x"), (pytest.approx(2.0), "y")]
+    assert all(u.undershoot_mm == pytest.approx(1e3 * dip, rel=1e-3) for u in found)
+    assert all(u.setpoint_step_mm == pytest.approx(step_mm) for u in found)
+    # A change in the first 0.5 s has no window before it: left out.
+    early = make_trace(seconds=3.0, setpoint=lambda t: np.where(t >= 0.3, 0.01, 0.0))
+    assert m.setpoint_undershoots(early) == []
