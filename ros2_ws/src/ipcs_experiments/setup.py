@@ -23,7 +23,7 @@ setup(
                  "report."),
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "experiments = ipcs_experiments.cli:main",
+        "experiments = ipcs_experiments.experiments_cli:main",
         "demo = ipcs_experiments.demo:main",
     ]},
 )

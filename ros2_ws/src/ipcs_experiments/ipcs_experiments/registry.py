@@ -1,8 +1,8 @@
 """The experiments by name: what `experiments --list` shows and runs, and what the tests run.
 
-Each name is a module of ipcs_experiments.paper with `DESCRIPTION`, `run(out_dir, backend=..., say=...,
+Each name has a module in ipcs_experiments.paper with `DESCRIPTION`, `run(out_dir, backend=..., say=...,
 **options)` and, optionally, `CLI_OPTIONS` (the CLI's options it takes: {"realtime_s": "duration_s"}).
-Adding an experiment is a new module there and its name in EXPERIMENT_NAMES (docs/experiments.md).
+Adding an experiment is a new module there and its line in EXPERIMENT_MODULES (docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -17,18 +17,20 @@ from types import MappingProxyType
 
 from .results import ExperimentResult
 
-# In the order `experiments` runs them when no name is given.
-EXPERIMENT_NAMES = (
-    "swing_up",
-    "table_vi",
-    "moa",
-    "impacts",
-    "shift",
-    "head_50g",
-    "inclined",
-    "realtime",
-    "realtime_balance",
-)
+# name (as `experiments NAME` and the tests call it) -> its module in ipcs_experiments.paper, in the order
+# `experiments` runs them when no name is given.
+EXPERIMENT_MODULES = MappingProxyType({
+    "swing_up": "swing_up_from_stops",
+    "table_vi": "table_vi",
+    "moa": "moa",
+    "impacts": "impacts",
+    "shift": "shift",
+    "head_50g": "head_50g",
+    "inclined": "inclined",
+    "realtime": "realtime_loop",
+    "realtime_balance": "realtime_balance",
+})
+EXPERIMENT_NAMES = tuple(EXPERIMENT_MODULES)
 
 
 @dataclass(frozen=True)
@@ -44,8 +46,8 @@ class RegisteredExperiment:
         return self.run(out_dir, **options)
 
 
-def _load(name: str) -> RegisteredExperiment:
-    module = importlib.import_module(f"{__package__}.paper.{name}")
+def _load(name: str, module_name: str) -> RegisteredExperiment:
+    module = importlib.import_module(f"{__package__}.paper.{module_name}")
     description = getattr(module, "DESCRIPTION", None)
     run = getattr(module, "run", None)
     if not isinstance(description, str) or not description or not callable(run):
@@ -60,14 +62,14 @@ def _load(name: str) -> RegisteredExperiment:
 
 @functools.cache
 def experiments() -> Mapping[str, RegisteredExperiment]:
-    """Every registered experiment, by name, in EXPERIMENT_NAMES' order.
+    """Every registered experiment, by name, in EXPERIMENT_MODULES' order.
 
     Returns
     -------
     Mapping
         name -> RegisteredExperiment.
     """
-    return MappingProxyType({name: _load(name) for name in EXPERIMENT_NAMES})
+    return MappingProxyType({name: _load(name, module) for name, module in EXPERIMENT_MODULES.items()})
 
 
 def get(name: str) -> RegisteredExperiment:

@@ -1,4 +1,4 @@
-"""The experiments' registry (ipcs_experiments.registry) and the CLI built on it (ipcs_experiments.cli)."""
+"""The experiments' registry (ipcs_experiments.registry) and the CLI built on it (ipcs_experiments.experiments_cli)."""
 
 import inspect
 import pkgutil
@@ -7,15 +7,16 @@ import types
 
 import pytest
 
-from ipcs_experiments import cli, paper, registry
+from ipcs_experiments import experiments_cli as cli
+from ipcs_experiments import paper, registry
 from ipcs_experiments.backends import FULL_STACK, IN_PROCESS
 
 
 def test_every_experiment_module_is_registered_and_every_name_is_a_module():
     modules = {m.name for m in pkgutil.iter_modules(paper.__path__)}
-    assert modules - set(registry.EXPERIMENT_NAMES) == {"headline"}, "an experiment module missing from the registry"
-    assert set(registry.EXPERIMENT_NAMES) <= modules
-    assert len(set(registry.EXPERIMENT_NAMES)) == len(registry.EXPERIMENT_NAMES)
+    registered = list(registry.EXPERIMENT_MODULES.values())
+    assert modules - set(registered) == {"headline"}, "an experiment module missing from the registry"
+    assert set(registered) <= modules and len(set(registered)) == len(registered)
 
 
 def test_every_experiment_runs_on_a_backend_with_the_common_signature():
@@ -39,11 +40,11 @@ def test_a_module_without_a_description_is_refused(monkeypatch):
     broken.run = lambda out_dir, backend=FULL_STACK, say=None: None
     monkeypatch.setitem(sys.modules, broken.__name__, broken)
     with pytest.raises(TypeError, match="needs DESCRIPTION"):
-        registry._load("broken")
+        registry._load("broken", "broken")
     broken.DESCRIPTION = "a description"
     broken.CLI_OPTIONS = {"realtime_s": "duration_s"}
     with pytest.raises(TypeError, match="takes no 'duration_s'"):
-        registry._load("broken")
+        registry._load("broken", "broken")
 
 
 def test_the_realtime_option_reaches_the_realtime_run_only():

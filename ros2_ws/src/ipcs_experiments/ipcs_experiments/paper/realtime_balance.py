@@ -9,7 +9,7 @@ from .. import metrics as m
 from ..backends import FULL_STACK, single_run
 from ..results import ExperimentResult, Row, balance_detail, fmt, quiet
 from ..searches import parallel_map, recovers
-from .realtime import LATENCY_NOTE, add_driver_row, loop_statistics
+from .realtime_loop import LATENCY_NOTE, add_driver_row, loop_statistics
 
 DESCRIPTION = "8b. balancing in real time from 1 deg (full stack) + input-delay tolerance (in process)"
 DELAYS_S = (0.0, 0.5e-3, 1.0e-3, 1.5e-3, 2.0e-3)
