@@ -1,5 +1,5 @@
 """The paper's experiments as plain data (ROS-free): what the rig starts from, what happens to it, what
-it is asked to do, and the paper's own numbers to compare with.
+it is asked to do. The paper's settings and results come from data/paper_results.yaml (`PAPER`).
 
 One `Experiment` runs on either backend: in process with ipcs_sim.simulate (fast, for searches and
 sweeps) or on the full suite of processes (fullstack.py). Events are ipcs_sim's HeadImpulse and
@@ -18,7 +18,7 @@ from ipcs_sim.scenario import CartForce, HeadImpulse, Scenario
 
 from .paper_results import load_paper_results
 
-PAPER = load_paper_results()
+PAPER = load_paper_results()           # the paper's numbers (data/paper_results.yaml)
 STOP_RAD = math.radians(load_rig_params().pendulum.stop_angle_deg)     # the rod's stops (the paper's 18 deg)
 # The plant's RK4 substeps per 2 ms sample, as the rig node runs it (config/rig.yaml).
 SUBSTEPS = 4
