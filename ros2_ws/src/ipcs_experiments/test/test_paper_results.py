@@ -1,5 +1,7 @@
 """The paper's numbers (ipcs_experiments.paper_results): one file, read through one checked loader."""
 
+import re
+
 import pytest
 import yaml
 
@@ -56,10 +58,16 @@ def test_a_bad_key_is_a_one_line_error_naming_it(tmp_path, paper_data, change, m
     assert text.startswith(str(path)) and message in text and "\n" not in text
 
 
-def test_an_unreadable_or_broken_file_is_a_one_line_error(tmp_path):
-    with pytest.raises(PaperResultsError, match="cannot read"):
-        read_paper_results(tmp_path / "missing.yaml")
-    broken = tmp_path / "broken.yaml"
-    broken.write_text("table_vi: [unclosed\n")
-    with pytest.raises(PaperResultsError, match="not valid YAML"):
-        read_paper_results(broken)
+@pytest.mark.parametrize("content, message", [
+    (None, "cannot read"),
+    ("table_vi: [unclosed\n", "not valid YAML"),
+    ("", "key '(top level)': expected a mapping"),
+    ("- a list\n", "key '(top level)': expected a mapping"),
+])
+def test_an_unreadable_broken_or_empty_file_is_a_one_line_error(tmp_path, content, message):
+    path = tmp_path / "paper_results.yaml"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(PaperResultsError, match=re.escape(message)) as error:
+        read_paper_results(path)
+    assert "\n" not in str(error.value)
