@@ -515,13 +515,17 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     lo = max(min(truth), min(measured))
     hi = min(max(truth), max(measured), end)
     counters = np.arange(lo, hi + 1)
+    if not counters.size:
+        raise FullStackError(f"the bag {bag} holds no sample counter with both {names.RIG_TRUTH} "
+                             f"({min(truth)}..{max(truth)}) and {names.STATE} ({min(measured)}..{max(measured)}) "
+                             f"before the run's end ({end})")
     nan8, nan4 = (math.nan,) * 8, (math.nan,) * 4
     true_state = np.array([truth.get(c, nan8) for c in counters], dtype=float)
     measured_state = np.array([measured.get(c, nan8) for c in counters], dtype=float)
     command = np.array([commands.get(c, nan4) for c in counters], dtype=float)
     law = np.array([laws.get(c, (-1, -1)) for c in counters], dtype=float)
     # A driver in FAULT or ESTOP zeroes the output whatever the controller says: count it as a fault.
-    tripped = np.array([driver_state.get(c) in FAULT_STATES for c in counters])
+    tripped = np.array([driver_state.get(c) in FAULT_STATES for c in counters], dtype=bool)
     law[tripped] = LAW_FAULT
     t = (counters - first_armed) * dt
     setpoint = np.zeros((len(counters), 2))
