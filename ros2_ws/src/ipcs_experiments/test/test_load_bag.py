@@ -1,0 +1,50 @@
+"""fullstack.load_bag on real rosbag2 files written here with rosbags: the counters of the rig's truth and
+the driver's state are aligned, and a recording where they never overlap is a clear FullStackError."""
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from ipcs_common import names
+from ipcs_experiments.definitions import Experiment
+from ipcs_experiments.fullstack import ARMED, FullStackError, load_bag
+from ipcs_tools.recorder import ipcs_typestore
+
+STATE_TYPE = "ipcs_msgs/msg/PendulumState"
+
+
+def write_bag(path, truth_counters, state_counters, armed_from=0, angle_rad=0.01):
+    """A bag with the rig's truth and the driver's state at the given sample counters, ARMED from
+    `armed_from` on (DISARMED before)."""
+    store = ipcs_typestore()
+    state_t = store.types[STATE_TYPE]
+    header_t, time_t = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {topic: writer.add_connection(topic, STATE_TYPE, typestore=store)
+                       for topic in (names.RIG_TRUTH, names.STATE)}
+        for topic, counters in ((names.RIG_TRUTH, truth_counters), (names.STATE, state_counters)):
+            for k in counters:
+                ns = 10 ** 9 + 2_000_000 * k
+                msg = state_t(header=header_t(stamp=time_t(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id=""),
+                              sample_counter=k, x=0.001 * k, y=0.0, theta=angle_rad, phi=0.0, x_dot=0.0, y_dot=0.0,
+                              theta_dot=0.0, phi_dot=0.0, x_counts=0, y_counts=0, theta_counts=0, phi_counts=0,
+                              driver_state=ARMED if k >= armed_from else ARMED - 1)
+                writer.write(connections[topic], ns, store.serialize_cdr(msg, STATE_TYPE))
+    return path
+
+
+def test_the_trace_holds_the_counters_both_streams_recorded_from_the_first_armed_sample(tmp_path):
+    bag = write_bag(tmp_path / "bag", range(0, 40), range(10, 30), armed_from=14)
+    # The conductor saw ARMED later than the recorder did (best-effort subscriptions): the earliest counts.
+    trace, _diagnostics, counts = load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 16})
+    assert counts[names.RIG_TRUTH] == 40 and counts[names.STATE] == 20
+    assert len(trace.t) == 20
+    assert trace.t[0] == pytest.approx(-4 * 0.002) and trace.t[-1] == pytest.approx(15 * 0.002)
+    assert np.allclose(trace.measured_state[:, 0], 0.001 * np.arange(10, 30))
+    assert np.allclose(trace.true_state[:, 2], 0.01)
+
+
+def test_streams_that_never_overlap_are_a_full_stack_error_naming_both_ranges(tmp_path):
+    bag = write_bag(tmp_path / "bag", range(0, 10), range(20, 30))
+    with pytest.raises(FullStackError, match=r"no sample counter with both .*\(0\.\.9\).*\(20\.\.29\)"):
+        load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 20})
