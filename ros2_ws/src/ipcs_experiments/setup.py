@@ -8,7 +8,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["config/*.yaml"]},
+    package_data={PACKAGE: ["data/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -24,7 +24,7 @@ setup(
                  "report."),
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "experiments = ipcs_experiments.experiments:main",
+        "experiments = ipcs_experiments.experiments_cli:main",
         "demo = ipcs_experiments.demo:main",
     ]},
 )
