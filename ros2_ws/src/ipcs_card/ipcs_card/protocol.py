@@ -13,7 +13,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from enum import IntEnum, IntFlag
-from typing import Any
+from typing import Any, Literal
 
 import can
 
@@ -114,7 +114,7 @@ class CardProtocolConfig:
     command_id: int = 0x201                 # RPDO1
     heartbeat_id: int = 0x701
     fault_id: int = 0x081                   # EMCY
-    byte_order: str = "little"              # CANopen is little-endian
+    byte_order: Literal["little", "big"] = "little"  # CANopen is little-endian
     count_bytes: int = 3                    # width of each encoder count on the wire (2 or 3)
     sample_rate_hz: float = 500.0
     heartbeat_period_s: float = 0.1
@@ -524,7 +524,8 @@ class SampleAssembler:
             # First sample: the wire value is the low bits of a signed count near zero.
             self._counts = [w - mod if w >= half else w for w in wire]
             self._last_wire, self._last_counter = wire, counter
-            return EncoderSample(counter, *self._counts, SampleStatus(status))
+            return EncoderSample(counter, *self._counts, SampleStatus(status))  # type: ignore[call-arg, arg-type]  # 4 counts
+        assert self._last_wire is not None and self._counts is not None  # set with _last_counter
         delta = _counter_delta(counter, self._last_counter)
         reason = _classify_step(delta, c.max_sample_gap)
         steps = [((w - last + half) % mod) - half for w, last in zip(wire, self._last_wire, strict=True)]
@@ -539,4 +540,4 @@ class SampleAssembler:
         if reason is not None:
             return reason       # rejected, but now the reference (re-sync)
         self.lost_samples += delta - 1
-        return EncoderSample(counter, *self._counts, SampleStatus(status), gap=delta - 1)
+        return EncoderSample(counter, *self._counts, SampleStatus(status), gap=delta - 1)  # type: ignore[call-arg, arg-type, misc]  # 4 counts

@@ -98,7 +98,7 @@ class RigPlant:
 
     # ------------------------------------------------------------------ public API
 
-    def reset(self, state8: Sequence[float] | None = None) -> tuple[int, int, int, int]:
+    def reset(self, state8: Sequence[float] | None = None) -> tuple[int, ...]:
         """Start at `state8` (default: at rest, upright, centred) at t = 0; returns the counts there."""
         s = [0.0] * 8 if state8 is None else [float(v) for v in np.asarray(state8, dtype=float).reshape(-1)]
         if len(s) != 8 or not all(math.isfinite(v) for v in s):
@@ -118,7 +118,7 @@ class RigPlant:
                     raise ValueError(f"plant: initial {name} rate points into the mechanical stop")
                 if s[i + 4] == 0.0:  # resting on the stop (a rate away from it just leaves)
                     self._at_stop[i] = 1 if s[i] > 0 else -1
-        self._s = s
+        self._s: list[float] | tuple[float, ...] = s
         self._held = [False] * 4
         self._sign = [1, 1, 1, 1]
         for i in range(4):
@@ -150,12 +150,12 @@ class RigPlant:
         return self._step_count * self._dt
 
     @property
-    def counts(self) -> tuple[int, int, int, int]:
+    def counts(self) -> tuple[int, ...]:
         """The encoder counts read at the latest sample."""
         return self._counts
 
     @property
-    def held(self) -> tuple[bool, bool, bool, bool]:
+    def held(self) -> tuple[bool, ...]:
         """Which coordinates are stuck (stiction, joint friction or resting on a stop) right now."""
         return tuple(self._held)
 
@@ -198,7 +198,7 @@ class RigPlant:
                 elif s[i + 4] != 0.0:
                     self._at_stop[i] = 0
 
-    def step(self, dac_codes: Sequence[int]) -> tuple[int, int, int, int]:
+    def step(self, dac_codes: Sequence[int]) -> tuple[int, ...]:
         """Hold `dac_codes` (X, Y) for one sample; return the encoder counts (x, y, theta, phi) at its end."""
         try:
             code_x, code_y = dac_codes
@@ -249,7 +249,7 @@ class RigPlant:
             self._applied = applied
             self._at_rest = False
 
-    def _measure(self) -> tuple[int, int, int, int]:
+    def _measure(self) -> tuple[int, ...]:
         s = self._s
         off = self._encoder_offset
         # The encoder sits on the motor, which leads the cart by half the backlash in the drive's direction.
@@ -337,7 +337,7 @@ class RigPlant:
         stop = self._at_stop[i]
         return (-_INF if stop > 0 else -c), (_INF if stop < 0 else c)
 
-    def _accelerations(self, s: Sequence[float], settle: bool = False) -> tuple[float, ...]:
+    def _accelerations(self, s: Sequence[float], settle: bool = False) -> Sequence[float]:
         if not self._any_held:
             qx, qy, qt, qp = self._generalised_forces(s)
             return free_accelerations(self._masses, s, qx, qy, qt, qp, self._gravity)

@@ -6,6 +6,7 @@ import math
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from ipcs_model.params import RigParams, load_rig_params
 
@@ -96,6 +97,8 @@ class Scenario:
     stop_restitution: float = 0.0
     encoder_noise_counts: float = 0.0
     name: str = ""
+    if TYPE_CHECKING:  # set in __post_init__, not a dataclass field
+        _setpoint_times: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, RigParams):
