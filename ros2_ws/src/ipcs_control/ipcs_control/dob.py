@@ -25,8 +25,8 @@ from scipy import signal
 class DiscreteFilter:
     """b[0] + b[1] z^-1 + b[2] z^-2 over 1 + a[1] z^-1 + a[2] z^-2."""
 
-    b: tuple[float, float, float]
-    a: tuple[float, float, float]
+    b: tuple[float, ...]
+    a: tuple[float, ...]
 
 
 def butterworth_q(cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:

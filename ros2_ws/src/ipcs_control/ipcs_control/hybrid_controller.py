@@ -122,8 +122,8 @@ class HybridController:
         self._entering = [False, False]
         self._reference = [0.0, 0.0]
         self._sent = deque([(0.0, 0.0)] * self.config["timing"]["command_delay_samples"])
-        self._t_last = None
-        self._position_before = [None, None]
+        self._t_last: float | None = None
+        self._position_before: list[float | None] = [None, None]
         for k in self.hinf:
             k.reset()
         for d in self.dobs:
@@ -180,7 +180,7 @@ class HybridController:
         entering = self._entering
         law_force = [0.0, 0.0]
         hinf_force = [0.0, 0.0]
-        errors = [None, None]
+        errors: list[tuple[float, float] | None] = [None, None]
         for i in (0, 1):
             law = laws[i]
             if law == Law.HINF:
@@ -203,7 +203,7 @@ class HybridController:
                     else:
                         plant = (s[i] - self._reference[i], s[4 + i], s[2 + i], s[6 + i])
                         pending = [sent[i] for sent in self._sent]
-                        self.hinf[i].x = self._starts[i].state(plant, pending, errors[i], law_force[i])
+                        self.hinf[i].x = self._starts[i].state(plant, pending, errors[i], law_force[i])  # type: ignore[arg-type]  # entering: H-inf set it
                     hinf_force[i] = law_force[i]
         for i in (0, 1):
             if laws[i] == Law.HINF:

@@ -220,7 +220,7 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-7) -> float:
     poles = np.abs(sys.poles())
     wmax = 10.0 * max(1.0, float(np.max(poles))) if len(poles) else 1.0
     w = np.concatenate([[0.0], np.logspace(-4, np.log10(wmax), 400)])
-    low = max(float(np.max(np.linalg.svd(sys.freqresp(w), compute_uv=False))), np.linalg.norm(D, 2))
+    low = max(float(np.max(np.linalg.svd(sys.freqresp(w), compute_uv=False))), float(np.linalg.norm(D, 2)))
     high = 2.0 * low + 1e-12
 
     def crosses(g: float) -> bool:
@@ -300,6 +300,7 @@ def reduce_order(sys: StateSpace, order: int) -> tuple[StateSpace, np.ndarray]:
     reduced, hsv = balanced_truncation(stable, order - n_unstable) if order > n_unstable else (None, None)
     if reduced is None:
         return StateSpace(unstable.A, unstable.B, unstable.C, sys.D), np.zeros(0)
+    assert hsv is not None  # returned with `reduced`
     A = linalg.block_diag(reduced.A, unstable.A)
     return StateSpace(A, np.vstack([reduced.B, unstable.B]), np.hstack([reduced.C, unstable.C]), sys.D), hsv
 
