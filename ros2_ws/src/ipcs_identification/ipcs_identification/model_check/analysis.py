@@ -156,7 +156,7 @@ def check_usable(rec: Recording, params: RigParams) -> None:
     if not rec.has_angles:
         return
     limit = np.radians(params.pendulum.stop_angle_deg - 0.1)
-    on_stop = float(np.mean((np.abs(rec.theta) >= limit) | (np.abs(rec.phi) >= limit)))
+    on_stop = float(np.mean((np.abs(rec.theta) >= limit) | (np.abs(rec.phi) >= limit)))  # type: ignore[arg-type]
     if on_stop > MAX_ON_STOP:
         raise ModelCheckInputError(
             f"{rec.source}: the rod rests on its mechanical stop for {100 * on_stop:.0f} % of the recording; "

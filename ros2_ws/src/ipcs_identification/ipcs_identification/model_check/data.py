@@ -71,7 +71,7 @@ class Recording:
     def angle(self, name: str) -> np.ndarray:
         if not self.has_angles:
             raise ModelCheckInputError(f"{self.source}: cart-only recording has no '{name}'")
-        return {"theta": self.theta, "phi": self.phi}[name]
+        return {"theta": self.theta, "phi": self.phi}[name]  # type: ignore[return-value]  # has_angles: theta and phi are arrays
 
 
 def validate(rec: Recording) -> Recording:
@@ -79,7 +79,7 @@ def validate(rec: Recording) -> Recording:
     name = rec.source or "recording"
     columns = {"t": rec.t, "x": rec.x, "y": rec.y, "u_x": rec.u_x, "u_y": rec.u_y}
     if rec.has_angles:
-        columns.update(theta=rec.theta, phi=rec.phi)
+        columns.update(theta=rec.theta, phi=rec.phi)  # type: ignore[arg-type]  # has_angles: theta and phi are arrays
     for column, values in columns.items():
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -275,7 +275,8 @@ def write_bag(rec: Recording, path: str | Path, topics=(STATE_TOPIC, COMMAND_TOP
             ns = int(round(rec.t[k] * 1e9)) + 10 ** 9
             header = header_t(stamp=time_t(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id="")
             if STATE_TOPIC in conns:
-                msg = state_t(header=header, sample_counter=k, x=rec.x[k], y=rec.y[k], theta=theta[k], phi=phi[k],
+                msg = state_t(header=header, sample_counter=k, x=rec.x[k], y=rec.y[k],
+                              theta=theta[k], phi=phi[k],  # type: ignore[index]  # has_angles or zeros
                               x_dot=0.0, y_dot=0.0, theta_dot=0.0, phi_dot=0.0, x_counts=0, y_counts=0,
                               theta_counts=0, phi_counts=0, driver_state=2)
                 writer.write(conns[STATE_TOPIC], ns, store.serialize_cdr(msg, STATE_TYPE))

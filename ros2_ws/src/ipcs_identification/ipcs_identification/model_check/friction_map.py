@@ -178,6 +178,7 @@ def fit_stribeck(speed: np.ndarray, f: np.ndarray, grid: np.ndarray | None = Non
         coef, rnorm = nnls(a, f)
         if best is None or rnorm < best[0]:
             best = (rnorm, coef, vs)
+    assert best is not None  # the grid is not empty
     _, (tc, level, td), vs = best
     return MapFit(float(tc), float(td), float(level), float(vs))
 

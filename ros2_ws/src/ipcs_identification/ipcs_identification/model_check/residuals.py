@@ -141,7 +141,7 @@ class EquationError:
     @cached_property
     def q(self) -> np.ndarray:
         cols = [self.rec.x, self.rec.y] + ([self.rec.theta, self.rec.phi] if self.rec.has_angles else [])
-        return np.column_stack(cols)
+        return np.column_stack(cols)  # type: ignore[arg-type]  # has_angles: theta and phi are arrays
 
     @cached_property
     def qd(self) -> np.ndarray:
@@ -274,7 +274,7 @@ class EquationError:
         res = np.stack([np.convolve(r, w)[self.out - m0] if r.any() else np.zeros(len(self.out)) for r in rows])
         return res.reshape(u.shape[:-1] + (len(self.out),))
 
-    def measured_from(self, q: np.ndarray) -> np.ndarray:
+    def measured_from(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """K'' * q per kernel group: (n_out, channels) for the carts' kernel on the cart columns,
         and for the angles' kernel, all columns (the angle rows need every acceleration)."""
         out = {}
@@ -410,7 +410,7 @@ class EquationError:
         return drive, static_held, sampled
 
     def model(self, params: RigParams | None = None, extra: dict[str, np.ndarray] | None = None,
-              mass_terms=None, groups=None) -> dict[str, np.ndarray]:
+              mass_terms=None, groups=None) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """Smoothed model accelerations for `params` (default: the nominal): ({group: (n_out,
         channels)}, mass terms used); the angle group fills all columns; `groups` limits the work."""
         params = params or self.params

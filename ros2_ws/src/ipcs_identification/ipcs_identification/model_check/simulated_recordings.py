@@ -176,7 +176,7 @@ def _branches(params: RigParams, axis: str, **changes) -> RigParams:
     return params.with_changes(cart=cart)
 
 
-def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str, dict[str, float]]:
+def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str | None, dict[str, float]]:
     """A rig with `cause` hidden in it: (true params, axis, true values of the report's parameters)."""
     rng = np.random.default_rng(seed)
     axis = AXES[int(rng.integers(2))]
