@@ -29,6 +29,7 @@ build: $(BUILD_STAMP)
 
 lint: build
 	@$(ENV) ruff check .
+	@$(ENV) mypy
 
 test: build lint
 	@$(ENV) tools/run_tests.sh $(PYTEST_ARGS)
