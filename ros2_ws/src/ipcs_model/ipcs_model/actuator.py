@@ -25,17 +25,58 @@ def _finite(name: str, value: float) -> float:
 
 
 def dac_code_limits(params: RigParams) -> tuple[int, int]:
-    """(lowest, highest) code of the signed DAC."""
+    """(lowest, highest) code of the signed DAC.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    tuple of int
+        (-2^(bits-1), 2^(bits-1) - 1).
+    """
     half = 1 << (params.hardware.dac_bits - 1)
     return -half, half - 1
 
 
 def volts_per_code(params: RigParams) -> float:
+    """One DAC code's voltage.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    float
+        In V per code.
+    """
     return params.hardware.dac_range_v / dac_code_limits(params)[1]
 
 
 def volts_to_code(params: RigParams, volts: float) -> int:
-    """The code nearest to `volts`, saturated at the DAC's ends."""
+    """The code nearest to `volts`, saturated at the DAC's ends.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    volts : float
+        Voltage, in V.
+
+    Returns
+    -------
+    int
+        The DAC code.
+
+    Raises
+    ------
+    ValueError
+        If `volts` is not finite.
+    """
     volts = _finite("volts", volts)
     lo, hi = dac_code_limits(params)
     scaled = volts / params.hardware.dac_range_v * hi
@@ -44,6 +85,25 @@ def volts_to_code(params: RigParams, volts: float) -> int:
 
 
 def code_to_volts(params: RigParams, code: int) -> float:
+    """The voltage of a DAC code.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    code : int
+        A code within `dac_code_limits`.
+
+    Returns
+    -------
+    float
+        In V.
+
+    Raises
+    ------
+    ValueError
+        If `code` is not an integer in range.
+    """
     lo, hi = dac_code_limits(params)
     if isinstance(code, bool) or not isinstance(code, int) or not lo <= code <= hi:
         raise ValueError(f"actuator: DAC code must be an integer in [{lo}, {hi}], got {code!r}")
@@ -51,23 +111,97 @@ def code_to_volts(params: RigParams, code: int) -> float:
 
 
 def force_to_volts(params: RigParams, axis: str, force_n: float) -> float:
-    """The voltage the controller commands for a force, with the nominal servo gain (N/V)."""
+    """The voltage the controller commands for a force, with the nominal servo gain.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    force_n : float
+        Force, in N.
+
+    Returns
+    -------
+    float
+        In V.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or a non-finite force.
+    """
     _check_axis(axis)
     return _finite("force", force_n) / params.cart[axis].servo_gain_n_per_v
 
 
 def volts_to_force(params: RigParams, axis: str, volts: float) -> float:
-    """The force the nominal servo gain makes of a voltage."""
+    """The force the nominal servo gain makes of a voltage.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    volts : float
+        Voltage, in V.
+
+    Returns
+    -------
+    float
+        In N.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or non-finite volts.
+    """
     _check_axis(axis)
     return _finite("volts", volts) * params.cart[axis].servo_gain_n_per_v
 
 
 def force_to_code(params: RigParams, axis: str, force_n: float) -> int:
+    """The DAC code the controller sends for a force (`force_to_volts`, then `volts_to_code`).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    force_n : float
+        Force, in N.
+
+    Returns
+    -------
+    int
+        The saturated DAC code.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or a non-finite force.
+    """
     return volts_to_code(params, force_to_volts(params, axis, force_n))
 
 
 def driver_input_volts(imperfections: AxisImperfections, dac_volts: float) -> float:
-    """What the driver acts on: the DAC output plus its offset, through the driver's dead zone."""
+    """What the driver acts on: the DAC output plus its offset, through the driver's dead zone.
+
+    Parameters
+    ----------
+    imperfections : AxisImperfections
+        The axis's offset and dead zone.
+    dac_volts : float
+        DAC output, in V.
+
+    Returns
+    -------
+    float
+        In V.
+    """
     v = dac_volts + imperfections.dac_offset_v
     dz = imperfections.dac_deadzone_v
     if v > dz:
@@ -78,7 +212,27 @@ def driver_input_volts(imperfections: AxisImperfections, dac_volts: float) -> fl
 
 
 def plant_drive_force(params: RigParams, axis: str, dac_volts: float) -> float:
-    """The force the real (imperfect) drive puts on the cart for a DAC output voltage."""
+    """The force the real (imperfect) drive puts on the cart for a DAC output voltage.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    dac_volts : float
+        DAC output, in V.
+
+    Returns
+    -------
+    float
+        In N.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or non-finite volts.
+    """
     _check_axis(axis)
     imp = getattr(params.imperfections, axis)
     gain = params.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio

@@ -10,7 +10,7 @@ gives M(q) qdd = P(q, qd) with the generalised forces Q = [Fx - fx, Fy - fy, -ta
 inside P (docs/model.md has the derivation and the comparison with the printed eq. (1)).
 
 The hot path (`free_accelerations`) takes plain floats: for one state, closed-form elimination
-down to a symmetric 2x2 is about 10x faster than numpy.linalg.solve on the 4x4 (bench/sim_speed.py).
+down to a symmetric 2x2 beats numpy.linalg.solve on the 4x4 (timings: docs/model.md, section 1).
 """
 
 from __future__ import annotations
@@ -26,7 +26,17 @@ from .params import RigParams
 
 @dataclass(frozen=True)
 class LumpedMasses:
-    """The four inertia constants of eq. (1), in kg and kg m and kg m^2."""
+    """The four inertia constants of eq. (1).
+
+    Attributes
+    ----------
+    k0x, k0y : float
+        Mass moved by each axis's motor, m0 + m1 + m2, in kg.
+    k1 : float
+        First moment of the pendulum about the joint, in kg m.
+    k2 : float
+        Moment of inertia of the pendulum about the joint, in kg m^2.
+    """
 
     k0x: float
     k0y: float
@@ -35,10 +45,34 @@ class LumpedMasses:
 
     @classmethod
     def of(cls, params: RigParams) -> LumpedMasses:
+        """The constants of a rig.
+
+        Parameters
+        ----------
+        params : RigParams
+            The rig.
+
+        Returns
+        -------
+        LumpedMasses
+            k0 per axis, k1 and k2 of `params`.
+        """
         return cls(params.k0("x"), params.k0("y"), params.k1, params.k2)
 
 
 def level_gravity(params: RigParams) -> tuple[float, float, float]:
+    """Gravity on a level table.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    tuple of float
+        (0, 0, -g), in m/s^2.
+    """
     return (0.0, 0.0, -params.gravity_m_s2)
 
 
@@ -48,6 +82,23 @@ def inclined_gravity(g: float, incline_x_rad: float = 0.0, incline_y_rad: float 
     incline_x_rad > 0 raises the +x end of the X rail (gravity then pulls toward -x), and likewise
     for y.  The direction is parametrised like the rod, so it is a unit vector for any pair of
     angles; incline_x_rad = pi turns the table upside down (a hanging pendulum, used in tests).
+
+    Parameters
+    ----------
+    g : float
+        Magnitude, in m/s^2.
+    incline_x_rad, incline_y_rad : float
+        Tilt of the X and Y rails, in rad.
+
+    Returns
+    -------
+    tuple of float
+        (gx, gy, gz), in m/s^2.
+
+    Raises
+    ------
+    ValueError
+        If an angle is not finite.
     """
     for name, value in (("incline_x_rad", incline_x_rad), ("incline_y_rad", incline_y_rad)):
         if not math.isfinite(value):
@@ -73,12 +124,39 @@ def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
 
 
 def mass_matrix(params: RigParams, q: Sequence[float]) -> np.ndarray:
-    """M(q), symmetric positive definite for |phi| < 90 deg."""
+    """M(q), symmetric positive definite for |phi| < 90 deg.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    q : Sequence[float]
+        [x, y, theta, phi] (only the angles matter), in m and rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        4x4, in kg, kg m and kg m^2.
+    """
     m = LumpedMasses.of(params)
     return mass_matrix_of(m, float(q[2]), float(q[3]))
 
 
 def mass_matrix_of(m: LumpedMasses, theta: float, phi: float) -> np.ndarray:
+    """M(q) from the lumped constants and the two angles.
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    theta, phi : float
+        Pendulum angles, in rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        4x4, in kg, kg m and kg m^2.
+    """
     st, ct, sp, cp = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
     k1, k2 = m.k1, m.k2
     return np.array([[m.k0x, 0.0, k1 * ct * cp, -k1 * st * sp],
@@ -88,7 +166,27 @@ def mass_matrix_of(m: LumpedMasses, theta: float, phi: float) -> np.ndarray:
 
 
 def bias_terms(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> np.ndarray:
-    """h(q, qd): Coriolis, centrifugal and gravity terms, so that M qdd + h = Q."""
+    """h(q, qd): Coriolis, centrifugal and gravity terms, so that M qdd + h = Q.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    state8 : Sequence[float]
+        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+    gravity_xyz : Sequence[float] or None
+        Gravity in table coordinates, in m/s^2; None for a level table.
+
+    Returns
+    -------
+    numpy.ndarray
+        h, 4 values, in N (carts) and N m (angles).
+
+    Raises
+    ------
+    ValueError
+        If the state is not 8 finite values.
+    """
     s = _state(state8)
     g = level_gravity(params) if gravity_xyz is None else tuple(float(v) for v in gravity_xyz)
     p = rhs_terms(LumpedMasses.of(params), s, 0.0, 0.0, 0.0, 0.0, g)
@@ -97,7 +195,26 @@ def bias_terms(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence
 
 def rhs_terms(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
               gravity_xyz: Sequence[float]) -> tuple[float, float, float, float]:
-    """P = Q - h: the right-hand side of M qdd = P for generalised forces (qx, qy, qtheta, qphi)."""
+    """P = Q - h: the right-hand side of M qdd = P for generalised forces (qx, qy, qtheta, qphi).
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    s : Sequence[float]
+        State [x, y, theta, phi, rates] as plain floats (m, rad, m/s, rad/s); not checked.
+    qx, qy : float
+        Generalised forces on the carts, in N.
+    qtheta, qphi : float
+        Generalised torques on the angles, in N m.
+    gravity_xyz : Sequence[float]
+        Gravity in table coordinates, in m/s^2.
+
+    Returns
+    -------
+    tuple of float
+        (px, py, ptheta, pphi), in N and N m.
+    """
     gx, gy, gz = gravity_xyz
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
     td, pd = s[6], s[7]
@@ -111,7 +228,26 @@ def rhs_terms(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta:
 
 def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
                        gravity_xyz: Sequence[float]) -> tuple[float, float, float, float]:
-    """qdd for plain-float inputs: the theta and phi rows are eliminated, leaving a symmetric 2x2 in (xdd, ydd)."""
+    """Accelerations qdd for plain floats: the angle rows are eliminated, leaving a symmetric 2x2 in (xdd, ydd).
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    s : Sequence[float]
+        State [x, y, theta, phi, rates] as plain floats (m, rad, m/s, rad/s); not checked.
+    qx, qy : float
+        Generalised forces on the carts, in N.
+    qtheta, qphi : float
+        Generalised torques on the angles, in N m.
+    gravity_xyz : Sequence[float]
+        Gravity in table coordinates, in m/s^2.
+
+    Returns
+    -------
+    tuple of float
+        [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
+    """
     gx, gy, gz = gravity_xyz
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
     td, pd = s[6], s[7]
@@ -138,8 +274,33 @@ def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float
 def accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence[float],
                   friction_xy: Sequence[float] = (0.0, 0.0), joint_torque_theta_phi: Sequence[float] = (0.0, 0.0),
                   gravity_xyz: Sequence[float] | None = None) -> np.ndarray:
-    """qdd = [xdd, ydd, thetadd, phidd] for drive forces F, cart friction f (F - f acts on the carts) and
-    joint friction torques tau (acting as -tau on the angles, opposing their rates as eq. (13) has it)."""
+    """Accelerations qdd for drive forces F, cart friction f and joint friction torques tau.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    state8 : Sequence[float]
+        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+    force_xy : Sequence[float]
+        Drive forces (Fx, Fy), in N.
+    friction_xy : Sequence[float]
+        Cart friction (fx, fy), in N; F - f acts on the carts.
+    joint_torque_theta_phi : Sequence[float]
+        Joint friction torques, in N m, acting as -tau on the angles (opposing their rates, as eq. (13) has it).
+    gravity_xyz : Sequence[float] or None
+        Gravity in table coordinates, in m/s^2; None for a level table.
+
+    Returns
+    -------
+    numpy.ndarray
+        [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
+
+    Raises
+    ------
+    ValueError
+        On a malformed or non-finite input, or at the singular pose |phi| = 90 deg.
+    """
     s = _state(state8)
     fx, fy = _pair("force_xy", force_xy)
     rx, ry = _pair("friction_xy", friction_xy)
@@ -151,7 +312,27 @@ def accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence
 
 
 def energy(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> float:
-    """T + V in J (V = 0 with the carts at the origin and the rod horizontal)."""
+    """T + V (V = 0 with the carts at the origin and the rod horizontal).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    state8 : Sequence[float]
+        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+    gravity_xyz : Sequence[float] or None
+        Gravity in table coordinates, in m/s^2; None for a level table.
+
+    Returns
+    -------
+    float
+        The energy, in J.
+
+    Raises
+    ------
+    ValueError
+        If the state is not 8 finite values.
+    """
     s = _state(state8)
     m = LumpedMasses.of(params)
     gx, gy, gz = level_gravity(params) if gravity_xyz is None else tuple(float(v) for v in gravity_xyz)
@@ -166,7 +347,20 @@ def energy(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[flo
 
 
 def head_jacobian(params: RigParams, q: Sequence[float]) -> np.ndarray:
-    """d(head position)/dq, 3x4: maps a force at the head to generalised forces (J^T F)."""
+    """d(head position)/dq: maps a force at the head to generalised forces (J^T F).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    q : Sequence[float]
+        [x, y, theta, phi], in m and rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        3x4, in m/m and m/rad.
+    """
     l1 = params.pendulum.head_length_m
     st, ct, sp, cp = math.sin(q[2]), math.cos(q[2]), math.sin(q[3]), math.cos(q[3])
     return np.array([[1.0, 0.0, l1 * ct * cp, -l1 * st * sp],
@@ -177,7 +371,24 @@ def head_jacobian(params: RigParams, q: Sequence[float]) -> np.ndarray:
 def paper_printed_accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence[float],
                                 friction_xy: Sequence[float] = (0.0, 0.0),
                                 joint_torque_theta_phi: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
-    """Eq. (1) exactly as printed (c0..c6 and the barred constants), kept for comparison only."""
+    """Eq. (1) exactly as printed (c0..c6 and the barred constants), kept for comparison only.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    state8 : Sequence[float]
+        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+    force_xy, friction_xy : Sequence[float]
+        Drive forces and cart friction, in N.
+    joint_torque_theta_phi : Sequence[float]
+        Joint friction torques, in N m.
+
+    Returns
+    -------
+    numpy.ndarray
+        [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
+    """
     s = _state(state8)
     fx, fy = _pair("force_xy", force_xy)
     rx, ry = _pair("friction_xy", friction_xy)
@@ -222,10 +433,31 @@ def paper_printed_accelerations(params: RigParams, state8: Sequence[float], forc
 
 def held_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
                        gravity_xyz: Sequence[float], held: Sequence[bool]) -> tuple[list[float], list[float]]:
-    """qdd with the coordinates flagged in `held` kept still (zero acceleration), and the generalised
-    forces lam that holding them takes: M qdd = P + lam, lam zero on the free coordinates.
+    """Accelerations qdd with the coordinates flagged in `held` kept still, and the forces that holding them takes.
 
     Used for stiction, a joint stuck by its Coulomb friction and a rod resting on its stop.
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    s : Sequence[float]
+        State [x, y, theta, phi, rates] as plain floats (m, rad, m/s, rad/s); not checked.
+    qx, qy : float
+        Generalised forces on the carts, in N.
+    qtheta, qphi : float
+        Generalised torques on the angles, in N m.
+    gravity_xyz : Sequence[float]
+        Gravity in table coordinates, in m/s^2.
+    held : Sequence[bool]
+        Per coordinate (x, y, theta, phi): held still (zero acceleration).
+
+    Returns
+    -------
+    qdd : list of float
+        [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
+    lam : list of float
+        Generalised holding forces with M qdd = P + lam (N, N m), zero on the free coordinates.
     """
     gx, gy, gz = gravity_xyz
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])

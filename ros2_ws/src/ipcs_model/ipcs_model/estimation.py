@@ -12,16 +12,7 @@ Choice of alpha and beta (all four channels alike):
     so w = 20 / tan(5 deg) = 228.6 rad/s.  At T = 2 ms: alpha = 0.5992, beta = 0.1347.
   (Position follows through (2ws + w^2)/(s + w)^2, a negligible lag at 20 rad/s.)
 
-Measured with the default gains at 500 Hz (ros2_ws/src/ipcs_model/test/test_estimation.py checks each against theory):
-  * step of 1 count: position 0.599 on the 1st sample, overshoot 8.5 % (5th sample), then a
-    monotonic return, within 2 % from the 11th sample (22 ms); the rate rises to 0.170 step/T
-    (2nd sample) and decays with no sign change;
-  * ramp: zero steady-state position and rate error, rate within 1 % after 15 samples (30 ms);
-  * constant acceleration a: lags (1 - alpha) a T^2 / beta = 1.19e-5 s^2 * a in position and
-    a T (alpha/beta - 1/2) = 7.90e-3 s * a in rate;
-  * white measurement noise sigma: position std 0.68 sigma, rate std 75.3 sigma per second.  With
-    quantisation noise (one count / sqrt(12)): cart rate std 2.7e-5 m/s, pendulum rate std 0.019 rad/s;
-  * a 20 rad/s sinusoid: rate lag 9.0 deg and gain 0.992, position lag 0.04 deg and gain 1.005.
+Measured step, ramp, noise and frequency responses of the default gains: docs/model.md, section 4.
 """
 
 from __future__ import annotations
@@ -40,12 +31,43 @@ RATE_PHASE_LAG_DEG = 10.0
 
 def bandwidth_for_rate_lag(closed_loop_rad_s: float = CLOSED_LOOP_BANDWIDTH_RAD_S,
                            lag_deg: float = RATE_PHASE_LAG_DEG) -> float:
-    """The filter bandwidth whose rate estimate lags `lag_deg` at `closed_loop_rad_s`."""
+    """The filter bandwidth whose rate estimate lags `lag_deg` at `closed_loop_rad_s`.
+
+    Parameters
+    ----------
+    closed_loop_rad_s : float
+        Closed-loop frequency, in rad/s.
+    lag_deg : float
+        Allowed rate phase lag there, in degrees.
+
+    Returns
+    -------
+    float
+        Bandwidth, in rad/s.
+    """
     return closed_loop_rad_s / math.tan(math.radians(lag_deg) / 2.0)
 
 
 def critically_damped_gains(bandwidth_rad_s: float, dt: float) -> tuple[float, float]:
-    """(alpha, beta) with a double pole at exp(-bandwidth dt)."""
+    """(alpha, beta) with a double pole at exp(-bandwidth dt).
+
+    Parameters
+    ----------
+    bandwidth_rad_s : float
+        Filter bandwidth, in rad/s.
+    dt : float
+        Sample time, in s.
+
+    Returns
+    -------
+    tuple of float
+        (alpha, beta).
+
+    Raises
+    ------
+    ValueError
+        Unless both are finite and > 0.
+    """
     if not (bandwidth_rad_s > 0 and dt > 0 and math.isfinite(bandwidth_rad_s * dt)):
         raise ValueError(f"alpha-beta gains: bandwidth and dt must be finite and > 0, got {bandwidth_rad_s}, {dt}")
     r = math.exp(-bandwidth_rad_s * dt)
@@ -53,15 +75,43 @@ def critically_damped_gains(bandwidth_rad_s: float, dt: float) -> tuple[float, f
 
 
 def noise_gains(alpha: float, beta: float, dt: float) -> tuple[float, float]:
-    """Steady-state (position std, rate std) per unit std of white measurement noise."""
+    """Steady-state (position std, rate std) per unit std of white measurement noise.
+
+    Parameters
+    ----------
+    alpha, beta : float
+        Filter gains.
+    dt : float
+        Sample time, in s.
+
+    Returns
+    -------
+    tuple of float
+        (position std ratio, rate std ratio in 1/s).
+    """
     d = alpha * (4.0 - 2.0 * alpha - beta)
     return (math.sqrt((2 * alpha ** 2 + 2 * beta - 3 * alpha * beta) / d),
             math.sqrt(2 * beta ** 2 / d) / dt)
 
 
 class AlphaBetaFilter:
-    """One channel. Before the first measurement (or `reset`) it knows nothing: the first
-    `update` takes the measurement as the position and zero as the rate."""
+    """One channel of the alpha-beta filter.
+
+    Before the first measurement (or `reset`) it knows nothing: the first `update` takes the
+    measurement as the position and zero as the rate.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time, in s.
+    alpha, beta : float
+        Gains; the Jury conditions 0 < alpha < 2, 0 < beta < 4 - 2 alpha must hold.
+
+    Raises
+    ------
+    ValueError
+        On a bad `dt` or unstable gains.
+    """
 
     def __init__(self, dt: float, alpha: float, beta: float) -> None:
         if not (math.isfinite(dt) and dt > 0):
@@ -76,10 +126,32 @@ class AlphaBetaFilter:
         self.initialised = False
 
     def reset(self, position: float, rate: float = 0.0) -> None:
+        """Start over at a known position and rate.
+
+        Parameters
+        ----------
+        position : float
+            In the channel's unit (m or rad).
+        rate : float
+            In that unit per second.
+        """
         self.position, self.rate, self.initialised = float(position), float(rate), True
 
     def update(self, measurement: float, steps: int = 1) -> tuple[float, float]:
-        """Fold in a measurement taken `steps` samples after the previous one."""
+        """Fold in a measurement taken `steps` samples after the previous one.
+
+        Parameters
+        ----------
+        measurement : float
+            In the channel's unit (m or rad).
+        steps : int
+            Samples since the previous measurement (> 1 after lost samples).
+
+        Returns
+        -------
+        tuple of float
+            (position, rate) estimates.
+        """
         if not self.initialised:
             self.reset(measurement)
             return self.position, self.rate
@@ -91,7 +163,21 @@ class AlphaBetaFilter:
 
 
 class StateEstimator:
-    """Encoder counts (x, y, theta, phi) -> state [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot]."""
+    """Encoder counts (x, y, theta, phi) -> state [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot].
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    alpha, beta : float or None
+        Gains of all four filters; None for the critically damped default at `bandwidth_for_rate_lag()`;
+        alpha alone gives the critically damped beta for it.
+
+    Raises
+    ------
+    ValueError
+        On gains that are out of range.
+    """
 
     def __init__(self, params: RigParams, alpha: float | None = None, beta: float | None = None) -> None:
         dt = params.sample_time_s
@@ -108,30 +194,74 @@ class StateEstimator:
 
     @property
     def alpha(self) -> float:
+        """The filters' alpha gain."""
         return self.filters[0].alpha
 
     @property
     def beta(self) -> float:
+        """The filters' beta gain."""
         return self.filters[0].beta
 
     def counts_to_si(self, counts4: Sequence[int]) -> np.ndarray:
+        """Unwrapped counts -> [m, m, rad, rad] (no int32 wrap, unlike `sensors.counts_to_si`).
+
+        Parameters
+        ----------
+        counts4 : Sequence[int]
+            Four counts.
+
+        Returns
+        -------
+        numpy.ndarray
+            The four positions.
+
+        Raises
+        ------
+        ValueError
+            Unless there are four counts.
+        """
         counts = np.asarray(counts4, dtype=float)
         if counts.shape != (4,):
             raise ValueError(f"state estimator: expected 4 encoder counts, got shape {counts.shape}")
         return counts * self.metres_or_rad_per_count
 
     def reset(self, counts4: Sequence[int]) -> np.ndarray:
-        """Start over at these counts, at rest."""
+        """Start over at these counts, at rest.
+
+        Parameters
+        ----------
+        counts4 : Sequence[int]
+            Four counts.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state, 8 values in m, rad, m/s, rad/s.
+        """
         for f, z in zip(self.filters, self.counts_to_si(counts4), strict=True):
             f.reset(z)
         return self.state
 
     def update(self, counts4: Sequence[int], steps: int = 1) -> np.ndarray:
-        """Fold in one sample; `steps` > 1 when samples were lost in between."""
+        """Fold in one sample; `steps` > 1 when samples were lost in between.
+
+        Parameters
+        ----------
+        counts4 : Sequence[int]
+            Four counts.
+        steps : int
+            Samples since the previous one.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state, 8 values in m, rad, m/s, rad/s.
+        """
         for f, z in zip(self.filters, self.counts_to_si(counts4), strict=True):
             f.update(z, steps)
         return self.state
 
     @property
     def state(self) -> np.ndarray:
+        """The estimated state [x, y, theta, phi, rates], in m, rad, m/s, rad/s."""
         return np.array([f.position for f in self.filters] + [f.rate for f in self.filters])

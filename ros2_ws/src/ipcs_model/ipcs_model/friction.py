@@ -24,7 +24,20 @@ def _check_angle(angle: str) -> None:
 
 
 def tustin_friction(branch: TustinBranch, v):
-    """Eq. (2) magnitude at speed |v|: Tc + (Ts - Tc) exp(-|v|/vs) + Td |v| (float or ndarray)."""
+    """Eq. (2) magnitude at speed |v|: Tc + (Ts - Tc) exp(-|v|/vs) + Td |v|.
+
+    Parameters
+    ----------
+    branch : TustinBranch
+        One direction's coefficients.
+    v : float or numpy.ndarray
+        Velocity, in m/s (only its magnitude counts).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Friction magnitude, in N, shaped like `v`.
+    """
     if isinstance(v, np.ndarray):
         speed = np.abs(v)
         return (branch.coulomb_n + (branch.stiction_n - branch.coulomb_n)
@@ -35,7 +48,27 @@ def tustin_friction(branch: TustinBranch, v):
 
 
 def branch_for(params: RigParams, axis: str, direction: int) -> TustinBranch:
-    """The eq. (7) branch for motion toward +axis (direction > 0) or -axis (direction < 0)."""
+    """The eq. (7) branch for motion toward +axis (direction > 0) or -axis (direction < 0).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    direction : int
+        Sign of the motion.
+
+    Returns
+    -------
+    TustinBranch
+        The branch.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or direction 0.
+    """
     _check_axis(axis)
     if direction == 0:
         raise ValueError("friction: direction must be +1 or -1, got 0")
@@ -47,6 +80,25 @@ def cart_friction(params: RigParams, axis: str, v):
     """Signed eq. (7) friction at a sliding velocity v (it opposes nothing: f enters as F - f).
 
     At exactly v = 0 the force is set by stiction, not by a formula: this returns 0 there.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    v : float or numpy.ndarray
+        Sliding velocity, in m/s.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Friction, in N, with the sign of `v`.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis.
     """
     _check_axis(axis)
     f = params.cart[axis].friction
@@ -62,26 +114,102 @@ def cart_friction(params: RigParams, axis: str, v):
 
 
 def stiction_level(params: RigParams, axis: str, direction: int) -> float:
-    """Breakaway force in N toward +axis (direction > 0) or -axis (direction < 0)."""
+    """Breakaway force toward +axis (direction > 0) or -axis (direction < 0).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    direction : int
+        Sign of the motion.
+
+    Returns
+    -------
+    float
+        In N.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or direction 0.
+    """
     return branch_for(params, axis, direction).stiction_n
 
 
 def joint_viscous_coefficient(params: RigParams, angle: str) -> float:
-    """jd r^2 in N m s/rad."""
+    """The joint's viscous coefficient jd r^2.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    angle : str
+        "theta" or "phi".
+
+    Returns
+    -------
+    float
+        In N m s/rad.
+
+    Raises
+    ------
+    ValueError
+        On an unknown angle.
+    """
     _check_angle(angle)
     p = params.pendulum
     return p.joint_viscous_kg_per_s[angle] * p.joint_radius_m ** 2
 
 
 def joint_coulomb_torque(params: RigParams, angle: str) -> float:
-    """r jc in N m: the Coulomb torque while sliding and the most the joint holds while stuck."""
+    """The Coulomb torque r jc: the torque while sliding and the most the joint holds while stuck.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    angle : str
+        "theta" or "phi".
+
+    Returns
+    -------
+    float
+        In N m.
+
+    Raises
+    ------
+    ValueError
+        On an unknown angle.
+    """
     _check_angle(angle)
     p = params.pendulum
     return p.joint_radius_m * p.joint_coulomb_n[angle]
 
 
 def joint_friction_torque(params: RigParams, angle: str, rate):
-    """Eq. (8) torque jd r^2 rate + r jc sgn(rate), entering the angle equation as -tau."""
+    """Eq. (8) torque jd r^2 rate + r jc sgn(rate), entering the angle equation as -tau.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    angle : str
+        "theta" or "phi".
+    rate : float or numpy.ndarray
+        Joint rate, in rad/s.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        In N m, shaped like `rate`.
+
+    Raises
+    ------
+    ValueError
+        On an unknown angle.
+    """
     viscous, coulomb = joint_viscous_coefficient(params, angle), joint_coulomb_torque(params, angle)
     if isinstance(rate, np.ndarray):
         return viscous * rate + coulomb * np.sign(rate)

@@ -37,12 +37,34 @@ class TustinBranch:
 
 @dataclass(frozen=True)
 class TustinFrictionParams:
+    """Eq. (2) friction of one cart axis, one branch per direction of motion.
+
+    Attributes
+    ----------
+    positive : TustinBranch
+        Branch for motion toward +axis.
+    negative : TustinBranch
+        Branch for motion toward -axis (magnitudes, not signed).
+    """
+
     positive: TustinBranch
     negative: TustinBranch
 
 
 @dataclass(frozen=True)
 class CartAxisParams:
+    """One cart axis of the X-Y table.
+
+    Attributes
+    ----------
+    mass_kg : float
+        Cart mass m0 of this axis, in kg.
+    servo_gain_n_per_v : float
+        Servo amplifier gain from DAC command to force, in N/V.
+    friction : TustinFrictionParams
+        The axis's eq. (2) friction.
+    """
+
     mass_kg: float
     servo_gain_n_per_v: float
     friction: TustinFrictionParams
@@ -50,6 +72,26 @@ class CartAxisParams:
 
 @dataclass(frozen=True)
 class PendulumParams:
+    """The bi-axial pendulum: head and rod, joint friction and mechanical stop.
+
+    Attributes
+    ----------
+    head_mass_kg, rod_mass_kg : float
+        Masses m2 (head) and m1 (rod), in kg.
+    head_length_m, rod_half_length_m : float
+        Joint to head centre, and joint to rod centre, in m.
+    head_inertia_kg_m2, rod_inertia_kg_m2 : float
+        Moments of inertia about each body's own centre, in kg m^2.
+    joint_radius_m : float
+        Radius at which the joint's Coulomb friction acts, in m.
+    joint_coulomb_n : Mapping[str, float]
+        Coulomb friction force of each joint ("theta", "phi"), in N.
+    joint_viscous_kg_per_s : Mapping[str, float]
+        Viscous coefficient of each joint ("theta", "phi"), in kg/s.
+    stop_angle_deg : float
+        Angle of the mechanical stop from upright, in degrees.
+    """
+
     head_mass_kg: float
     rod_mass_kg: float
     head_length_m: float
@@ -64,6 +106,26 @@ class PendulumParams:
 
 @dataclass(frozen=True)
 class HardwareParams:
+    """The I/O card, encoders and table.
+
+    Attributes
+    ----------
+    sample_rate_hz : float
+        Control sample rate, in Hz.
+    dac_bits : int
+        DAC resolution, in bits.
+    dac_range_v : float
+        DAC full scale (symmetric, +/-), in V.
+    cart_counts_per_rev : int
+        Cart motor encoder counts per ball-screw revolution.
+    ball_screw_pitch_m : float
+        Cart travel per ball-screw revolution, in m.
+    angle_counts_per_rev : int
+        Pendulum encoder counts per revolution.
+    table_travel_m : float
+        Usable travel of each cart, in m.
+    """
+
     sample_rate_hz: float
     dac_bits: int
     dac_range_v: float
@@ -75,7 +137,25 @@ class HardwareParams:
 
 @dataclass(frozen=True)
 class AxisImperfections:
-    """Effects outside the paper's model, neutral by default (see docs/model.md)."""
+    """Effects outside the paper's model, neutral by default (see docs/model.md).
+
+    Attributes
+    ----------
+    dac_offset_v : float
+        Constant offset added to the DAC output, in V.
+    dac_deadzone_v : float
+        Half-width of the servo amplifier's dead zone, in V.
+    servo_gain_ratio : float
+        True servo gain over the nominal one (1 = nominal).
+    cable_spring_n_per_m : float
+        Stiffness of the cable chain pulling the cart to centre, in N/m.
+    cogging_amplitude_n : float
+        Amplitude of the position-periodic cogging force, in N.
+    cogging_period_m : float
+        Period of the cogging force along the axis, in m.
+    backlash_m : float
+        Total backlash between motor and cart, in m.
+    """
 
     dac_offset_v: float = 0.0
     dac_deadzone_v: float = 0.0
@@ -88,6 +168,18 @@ class AxisImperfections:
 
 @dataclass(frozen=True)
 class Imperfections:
+    """Rig-wide effects outside the paper's model, neutral by default.
+
+    Attributes
+    ----------
+    input_delay_s : float
+        Delay between a command and its force, in s.
+    encoder_offset_rad : Mapping[str, float]
+        Zero offset of each angle encoder ("theta", "phi"), in rad.
+    x, y : AxisImperfections
+        Per-axis effects.
+    """
+
     input_delay_s: float = 0.0
     encoder_offset_rad: Mapping[str, float] = field(
         default_factory=lambda: {"theta": 0.0, "phi": 0.0})
@@ -97,6 +189,24 @@ class Imperfections:
 
 @dataclass(frozen=True)
 class RigParams:
+    """Everything that describes one rig: the model of eqs. (1)-(7) and its hardware.
+
+    Get one from `load_rig_params` or `rig_params_from_mapping`; both validate.
+
+    Attributes
+    ----------
+    gravity_m_s2 : float
+        Gravitational acceleration, in m/s^2.
+    cart : Mapping[str, CartAxisParams]
+        The cart axes, keyed "x" and "y".
+    pendulum : PendulumParams
+        The pendulum.
+    hardware : HardwareParams
+        Card, encoders and table.
+    imperfections : Imperfections
+        Effects outside the paper's model (neutral by default).
+    """
+
     gravity_m_s2: float
     cart: Mapping[str, CartAxisParams]
     pendulum: PendulumParams
@@ -106,19 +216,33 @@ class RigParams:
     # Lumped constants of eq. (1); derived, never stored in files.
     @property
     def pendulum_mass_kg(self) -> float:
+        """Head plus rod mass m1 + m2, in kg."""
         return self.pendulum.head_mass_kg + self.pendulum.rod_mass_kg
 
     def k0(self, axis: str) -> float:
-        """Total mass moved by one axis's motor: m0 + m1 + m2."""
+        """Total mass moved by one axis's motor, m0 + m1 + m2 (eq. (1)).
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        float
+            The mass, in kg.
+        """
         return self.cart[axis].mass_kg + self.pendulum_mass_kg
 
     @property
     def k1(self) -> float:
+        """First moment of the pendulum about its joint, m2 l2 + m1 l1 (eq. (1)), in kg m."""
         p = self.pendulum
         return p.head_mass_kg * p.head_length_m + p.rod_mass_kg * p.rod_half_length_m
 
     @property
     def k2(self) -> float:
+        """Moment of inertia of the pendulum about its joint (eq. (1)), in kg m^2."""
         p = self.pendulum
         return (p.head_inertia_kg_m2 + p.rod_inertia_kg_m2
                 + p.head_mass_kg * p.head_length_m ** 2
@@ -126,14 +250,38 @@ class RigParams:
 
     @property
     def sample_time_s(self) -> float:
+        """The control sample time, in s."""
         return 1.0 / self.hardware.sample_rate_hz
 
     def nominal_viscous(self, axis: str) -> float:
-        """The DOB's nominal damping: mean of the two directions' viscous terms."""
+        """The DOB's nominal damping: mean of the two directions' viscous terms.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        float
+            The damping, in N s/m.
+        """
         f = self.cart[axis].friction
         return 0.5 * (f.positive.viscous_n_s_per_m + f.negative.viscous_n_s_per_m)
 
     def with_changes(self, **changes: Any) -> RigParams:
+        """A copy with some top-level fields replaced (`dataclasses.replace`; not validated again).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value, e.g. ``cart={...}``.
+
+        Returns
+        -------
+        RigParams
+            The changed copy.
+        """
         return replace(self, **changes)
 
 
@@ -250,7 +398,23 @@ def _check_relations(raw: dict) -> None:
 
 
 def rig_params_from_mapping(data: Any) -> RigParams:
-    """Validate a parsed mapping (for example from YAML) into RigParams."""
+    """Validate a parsed mapping (for example from YAML) into RigParams.
+
+    Parameters
+    ----------
+    data : Any
+        The mapping, in the schema of ``config/paper.yaml``.
+
+    Returns
+    -------
+    RigParams
+        The validated parameters.
+
+    Raises
+    ------
+    RigParamsError
+        On a missing, unknown or out-of-range key; the message names the key.
+    """
     if "imperfections" in (data or {}) and data["imperfections"] is None:
         data = {k: v for k, v in data.items() if k != "imperfections"}
     raw = _record("", data, _SCHEMA)
@@ -273,12 +437,34 @@ def rig_params_from_mapping(data: Any) -> RigParams:
 
 
 def default_params_path() -> Path:
-    """The paper's parameter file shipped with the package."""
+    """The paper's parameter file shipped with the package.
+
+    Returns
+    -------
+    Path
+        Path of ``ipcs_model/config/paper.yaml``.
+    """
     return Path(str(resources.files("ipcs_model") / "config" / "paper.yaml"))
 
 
 def load_rig_params(path: str | Path | None = None) -> RigParams:
-    """Load and validate a rig parameter file; None gives the paper's values."""
+    """Load and validate a rig parameter file; None gives the paper's values.
+
+    Parameters
+    ----------
+    path : str or Path or None
+        The YAML file; None loads `default_params_path()`.
+
+    Returns
+    -------
+    RigParams
+        The validated parameters.
+
+    Raises
+    ------
+    RigParamsError
+        One line naming the file and the problem (unreadable, not YAML, or the offending key).
+    """
     path = Path(path) if path is not None else default_params_path()
     try:
         text = path.read_text()
@@ -297,7 +483,18 @@ def load_rig_params(path: str | Path | None = None) -> RigParams:
 
 
 def rig_params_to_mapping(params: RigParams) -> dict:
-    """The inverse of rig_params_from_mapping, for writing extended models."""
+    """The inverse of rig_params_from_mapping, for writing extended models.
+
+    Parameters
+    ----------
+    params : RigParams
+        The parameters.
+
+    Returns
+    -------
+    dict
+        Plain nested dicts and numbers, in the file schema.
+    """
     def plain(obj):
         if hasattr(obj, "__dataclass_fields__"):
             return {f.name: plain(getattr(obj, f.name)) for f in fields(obj)}
@@ -308,4 +505,13 @@ def rig_params_to_mapping(params: RigParams) -> dict:
 
 
 def dump_rig_params(params: RigParams, path: str | Path) -> None:
+    """Write parameters as YAML that `load_rig_params` reads back.
+
+    Parameters
+    ----------
+    params : RigParams
+        The parameters.
+    path : str or Path
+        The file to (over)write.
+    """
     Path(path).write_text(yaml.safe_dump(rig_params_to_mapping(params), sort_keys=False))

@@ -17,26 +17,91 @@ _INT32 = 1 << 32
 
 
 def wrap_int32(n: int) -> int:
-    """Two's-complement wrap of an integer into [-2^31, 2^31 - 1]."""
+    """Two's-complement wrap of an integer into [-2^31, 2^31 - 1].
+
+    Parameters
+    ----------
+    n : int
+        Any integer.
+
+    Returns
+    -------
+    int
+        The wrapped value.
+    """
     return ((int(n) + (1 << 31)) % _INT32) - (1 << 31)
 
 
 def cart_metres_per_count(params: RigParams) -> float:
+    """Cart encoder resolution.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    float
+        In m per count.
+    """
     hw = params.hardware
     return hw.ball_screw_pitch_m / hw.cart_counts_per_rev
 
 
 def angle_rad_per_count(params: RigParams) -> float:
+    """Pendulum encoder resolution.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    float
+        In rad per count.
+    """
     return 2.0 * math.pi / params.hardware.angle_counts_per_rev
 
 
 def resolutions(params: RigParams) -> tuple[float, float, float, float]:
-    """Metres or radians per count for (x, y, theta, phi)."""
+    """Metres or radians per count for (x, y, theta, phi).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    tuple of float
+        (m, m, rad, rad) per count.
+    """
     c, a = cart_metres_per_count(params), angle_rad_per_count(params)
     return c, c, a, a
 
 
 def quantise(value: float, per_count: float) -> int:
+    """The nearest count (half away from zero), wrapped like an int32 counter.
+
+    Parameters
+    ----------
+    value : float
+        Position, in m or rad.
+    per_count : float
+        Resolution, in m or rad per count.
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    ValueError
+        If `value` is not finite.
+    """
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(f"sensors: cannot convert a non-finite value {value} to counts")
@@ -54,31 +119,143 @@ def _count(n) -> int:
 
 
 def cart_counts(params: RigParams, metres: float) -> int:
+    """Cart position -> nearest encoder count.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    metres : float
+        Position, in m.
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    ValueError
+        If `metres` is not finite.
+    """
     return quantise(metres, cart_metres_per_count(params))
 
 
 def cart_metres(params: RigParams, counts: int) -> float:
+    """Cart encoder count -> position.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    counts : int
+        An int32 count.
+
+    Returns
+    -------
+    float
+        In m.
+
+    Raises
+    ------
+    ValueError
+        If `counts` is not an int32 integer.
+    """
     return _count(counts) * cart_metres_per_count(params)
 
 
 def angle_counts(params: RigParams, radians: float) -> int:
+    """Pendulum angle -> nearest encoder count.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    radians : float
+        Angle, in rad.
+
+    Returns
+    -------
+    int
+        The count.
+
+    Raises
+    ------
+    ValueError
+        If `radians` is not finite.
+    """
     return quantise(radians, angle_rad_per_count(params))
 
 
 def angle_radians(params: RigParams, counts: int) -> float:
+    """Pendulum encoder count -> angle.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    counts : int
+        An int32 count.
+
+    Returns
+    -------
+    float
+        In rad.
+
+    Raises
+    ------
+    ValueError
+        If `counts` is not an int32 integer.
+    """
     return _count(counts) * angle_rad_per_count(params)
 
 
 def counts_to_si(params: RigParams, counts4: Sequence[int]) -> np.ndarray:
-    """(x, y, theta, phi) counts -> [m, m, rad, rad]."""
+    """(x, y, theta, phi) counts -> [m, m, rad, rad].
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    counts4 : Sequence[int]
+        Four int32 counts.
+
+    Returns
+    -------
+    numpy.ndarray
+        The four positions.
+
+    Raises
+    ------
+    ValueError
+        Unless there are four int32 integers.
+    """
     counts = list(counts4)
     if len(counts) != 4:
         raise ValueError(f"sensors: expected 4 encoder counts (x, y, theta, phi), got {len(counts)}")
     return np.array([_count(n) * r for n, r in zip(counts, resolutions(params))])
 
 
-def si_to_counts(params: RigParams, q4: Sequence[float]) -> tuple[int, int, int, int]:
-    """[m, m, rad, rad] -> the nearest (x, y, theta, phi) counts."""
+def si_to_counts(params: RigParams, q4: Sequence[float]) -> tuple[int, ...]:
+    """[m, m, rad, rad] -> the nearest (x, y, theta, phi) counts.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    q4 : Sequence[float]
+        Four positions.
+
+    Returns
+    -------
+    tuple of int
+        Four counts.
+
+    Raises
+    ------
+    ValueError
+        Unless there are four finite values.
+    """
     q = list(np.asarray(q4, dtype=float).reshape(-1))
     if len(q) != 4:
         raise ValueError(f"sensors: expected 4 positions (x, y, theta, phi), got {len(q)}")
