@@ -1,5 +1,9 @@
 """The hybrid controller of the paper as a pure library (no ROS imports).
 
+Examples
+--------
+::
+
     from ipcs_control import HybridController
     controller = HybridController(load_rig_params(), config=None, strategy="hybrid")
     forces = controller.step(t, state8, (x_d, y_d))      # N, per axis

@@ -119,6 +119,12 @@ def quantile(sorted_values: list[float], q: float) -> float:
 
 
 class ControllerNode(Node):
+    """The `controller` node: answers each PendulumState with one ActuatorCommand.
+
+    Parameters come from the node's ROS parameters (docs/controller_node.md lists them); a bad
+    value raises ParameterError with a one-line message naming the parameter.
+    """
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         specs = NODE_SPECS + CONFIG_SPECS

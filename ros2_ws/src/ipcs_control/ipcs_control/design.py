@@ -94,7 +94,23 @@ def _merge(key: str, defaults: Mapping[str, Any], given: Any) -> dict:
 
 
 def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
-    """The validated configuration: `mapping` (partial, may be None) over the defaults."""
+    """The validated configuration: `mapping` (partial, may be None) over the defaults.
+
+    Parameters
+    ----------
+    mapping : Mapping or None
+        A partial configuration in the shape of `DEFAULT_CONFIG`.
+
+    Returns
+    -------
+    dict
+        The full configuration (a new copy).
+
+    Raises
+    ------
+    ControllerConfigError
+        On an unknown key, a wrong type or a non-physical value; the message names the key.
+    """
     c = _merge("", DEFAULT_CONFIG, {} if mapping is None else mapping)
     _number("friction_compensation.zero_band_counts_per_sample",
             c["friction_compensation"]["zero_band_counts_per_sample"], 0.0, low_open=False)
@@ -133,7 +149,20 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
 
 
 def validate_against_rig(config: Mapping[str, Any], params: RigParams) -> None:
-    """Checks that need the rig: the DOB filter below Nyquist."""
+    """Checks that need the rig: the DOB filter below Nyquist.
+
+    Parameters
+    ----------
+    config : Mapping
+        A configuration from `controller_config`.
+    params : RigParams
+        The rig.
+
+    Raises
+    ------
+    ControllerConfigError
+        If the DOB cutoff is at or above the Nyquist frequency.
+    """
     nyquist = 0.5 * params.hardware.sample_rate_hz
     if config["dob"]["cutoff_hz"] >= nyquist:
         raise ControllerConfigError(f"controller config key 'dob.cutoff_hz': must be below the Nyquist "
@@ -145,7 +174,25 @@ def validate_against_rig(config: Mapping[str, Any], params: RigParams) -> None:
 
 @dataclass(frozen=True)
 class HinfAxisDesign:
-    """K in ERROR form: F = K(s) [x_e, Theta_e], x_e = x_d - x, Theta_e = Theta_d - Theta, as eq. (19)."""
+    """K in ERROR form: F = K(s) [x_e, Theta_e], x_e = x_d - x, Theta_e = Theta_d - Theta, as eq. (19).
+
+    Attributes
+    ----------
+    axis : str
+        "x" or "y".
+    loop : LoopShapingDesign
+        The positive-feedback design on the outputs, u = K_pos y.
+    full : StateSpace
+        -K_pos, continuous, error form.
+    reduced : StateSpace
+        Balanced truncation of `full`.
+    discrete : StateSpace
+        `reduced` by Tustin at the sample time.
+    hankel_singular_values : numpy.ndarray
+        Of the stable part of `full`.
+    design_time_s : float
+        Wall time of the design, in s.
+    """
 
     axis: str
     loop: lsdp.LoopShapingDesign     # positive-feedback controller on the outputs, u = K_pos y
@@ -157,20 +204,51 @@ class HinfAxisDesign:
 
     @property
     def gamma_min(self) -> float:
+        """The smallest achievable gamma of eq. (15)."""
         return self.loop.gamma_min
 
     @property
     def gamma(self) -> float:
+        """The gamma the controller was designed for."""
         return self.loop.gamma
 
 
 def axis_plant(params: RigParams, axis: str) -> lsdp.StateSpace:
-    """Eq. (13): force -> [position m, angle rad]."""
+    """Eq. (13): force -> [position m, angle rad].
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    StateSpace
+        The continuous plant, 4 states, 1 input (N), 2 outputs.
+    """
     m = linear_axis_model(params, axis)
     return lsdp.StateSpace(m.A, m.B, m.C, np.zeros((2, 1)))
 
 
 def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp.StateSpace, lsdp.StateSpace]:
+    """The loop-shaping weights W1 (dynamic, on the force) and W2 (static, on the outputs).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    hinf : Mapping
+        The configuration's "hinf" section.
+
+    Returns
+    -------
+    tuple of StateSpace
+        (W1, W2).
+    """
     gain = hinf["w1_gain"]
     if hinf["w1_scaling"] == "servo_gain":
         gain *= params.cart[axis].servo_gain_n_per_v / params.cart["x"].servo_gain_n_per_v
@@ -180,6 +258,27 @@ def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp
 
 
 def design_hinf(params: RigParams, axis: str, config: Mapping[str, Any] | None = None) -> HinfAxisDesign:
+    """Run the loop-shaping design of Section 4.2 for one axis.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    config : Mapping or None
+        A configuration from `controller_config`; None for the defaults.
+
+    Returns
+    -------
+    HinfAxisDesign
+        The controllers, full, reduced and sampled.
+
+    Raises
+    ------
+    ControllerConfigError
+        If hinf.reduced_order exceeds the controller's order.
+    """
     started = time.perf_counter()
     hinf = (config or controller_config())["hinf"]
     w1, w2 = weights(params, axis, hinf)

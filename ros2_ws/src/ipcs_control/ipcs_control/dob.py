@@ -23,19 +23,55 @@ from scipy import signal
 
 @dataclass(frozen=True)
 class DiscreteFilter:
-    """b[0] + b[1] z^-1 + b[2] z^-2 over 1 + a[1] z^-1 + a[2] z^-2."""
+    """b[0] + b[1] z^-1 + b[2] z^-2 over 1 + a[1] z^-1 + a[2] z^-2.
+
+    Attributes
+    ----------
+    b, a : tuple of float
+        Numerator and denominator coefficients, three each (a[0] = 1).
+    """
 
     b: tuple[float, ...]
     a: tuple[float, ...]
 
 
 def butterworth_q(cutoff_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. (9): 1 / ((s/wc)^2 + sqrt(2) s/wc + 1), as (num, den) in s."""
+    """Eq. (9): 1 / ((s/wc)^2 + sqrt(2) s/wc + 1), as (num, den) in s.
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        Cutoff frequency, in Hz.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (num, den) polynomial coefficients in s, highest power first.
+    """
     wc = 2.0 * math.pi * cutoff_hz
     return np.array([wc * wc]), np.array([1.0, math.sqrt(2.0) * wc, wc * wc])
 
 
 def zoh(num, den, dt: float) -> DiscreteFilter:
+    """Zero-order-hold discretisation of a 2nd-order (num, den) in s.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Polynomial coefficients in s.
+    dt : float
+        Sample time, in s.
+
+    Returns
+    -------
+    DiscreteFilter
+        The sampled filter, normalised so that a[0] = 1.
+
+    Raises
+    ------
+    ValueError
+        If the filter is not 2nd order.
+    """
     b, a, _ = signal.cont2discrete((num, den), dt, method="zoh")
     b = np.ravel(b)
     if len(b) != 3 or len(a) != 3:
@@ -44,8 +80,11 @@ def zoh(num, den, dt: float) -> DiscreteFilter:
 
 
 class _Biquad:
-    """Transposed direct form II, plain floats. b0 = 0 here, so the output at step k depends on
-    inputs up to k-1 only: `output` reads it, `push` then feeds the input of step k."""
+    """Transposed direct form II, plain floats.
+
+    b0 = 0 here, so the output at step k depends on inputs up to k-1 only: `output` reads it,
+    `push` then feeds the input of step k.
+    """
 
     __slots__ = ("b1", "b2", "a1", "a2", "s1", "s2")
 
@@ -66,7 +105,28 @@ class _Biquad:
 
 
 class DisturbanceObserver:
-    """One axis. Per sample: `compensation()` (eq. (10), N), then `update(F*, xdot)`."""
+    """One axis. Per sample: `compensation()` (eq. (10), N), then `update(F*, xdot)`.
+
+    Parameters
+    ----------
+    servo_gain_n_per_v : float
+        Ka, in N/V.
+    nominal_mass_kg : float
+        Mass of the nominal plant Pn, in kg.
+    nominal_viscous_n_s_per_m : float
+        Damping of the nominal plant, in N s/m.
+    cutoff_hz : float
+        Q filter cutoff, in Hz, below Nyquist.
+    dt : float
+        Sample time, in s.
+    command_delay_samples : int
+        Samples between a command and its force (0..10).
+
+    Raises
+    ------
+    ValueError
+        On an out-of-range argument.
+    """
 
     def __init__(self, servo_gain_n_per_v: float, nominal_mass_kg: float, nominal_viscous_n_s_per_m: float,
                  cutoff_hz: float, dt: float, command_delay_samples: int = 0) -> None:
@@ -94,17 +154,32 @@ class DisturbanceObserver:
         self._q_over_pn = _Biquad(self.q_over_pn)
 
     def compensation(self) -> float:
-        """-d of eq. (10) in N: Ka [Q(z) u* - Q/Pn(z) xdot], from the inputs of earlier samples."""
+        """-d of eq. (10): Ka [Q(z) u* - Q/Pn(z) xdot], from the inputs of earlier samples.
+
+        Returns
+        -------
+        float
+            Force to add, in N.
+        """
         return self.servo_gain * (self._q.s1 - self._q_over_pn.s1)
 
     def update(self, applied_force_n: float, velocity_m_s: float) -> None:
-        """Feed this sample's force input of the nominal plant (N) and measured velocity."""
+        """Feed this sample's force input of the nominal plant and measured velocity.
+
+        Parameters
+        ----------
+        applied_force_n : float
+            Force input of the nominal plant, in N.
+        velocity_m_s : float
+            Cart velocity, in m/s.
+        """
         pending = self._pending
         pending.append(applied_force_n / self.servo_gain)
         self._q.push(pending.popleft() if len(pending) > self.command_delay_samples else 0.0)
         self._q_over_pn.push(velocity_m_s)
 
     def reset(self) -> None:
+        """Clear the filters and the pending commands."""
         self._pending.clear()
         self._q.reset()
         self._q_over_pn.reset()

@@ -18,6 +18,21 @@ from ipcs_model.params import RigParams
 
 
 class FeedbackLinearization:
+    """The eq. (11)-(12) law for both angles, inverting `ipcs_model.dynamics`.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    k_angle, k_rate : Sequence[float]
+        Eq. (12) gains per axis (X, Y), in 1/s^2 and 1/s; all > 0.
+
+    Raises
+    ------
+    ValueError
+        If a gain pair is not two positive numbers.
+    """
+
     def __init__(self, params: RigParams, k_angle: Sequence[float], k_rate: Sequence[float]) -> None:
         for name, gains in (("k_angle", k_angle), ("k_rate", k_rate)):
             if len(gains) != 2 or not all(math.isfinite(g) and g > 0.0 for g in gains):
@@ -29,7 +44,22 @@ class FeedbackLinearization:
         self.k_rate = (float(k_rate[0]), float(k_rate[1]))
 
     def angle_response(self, state8: Sequence[float], joint_torque: tuple[float, float]):
-        """(a0, A) with Theta_dd = a0 + A (F - f): three evaluations of the model (it is exactly affine)."""
+        """(a0, A) with Theta_dd = a0 + A (F - f): three evaluations of the model (it is exactly affine).
+
+        Parameters
+        ----------
+        state8 : Sequence[float]
+            [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+        joint_torque : tuple of float
+            Joint friction torques (theta, phi), in N m.
+
+        Returns
+        -------
+        a0 : tuple of float
+            Angle accelerations at zero net force, in rad/s^2.
+        A : tuple of tuple of float
+            ((dthetadd/dux, dthetadd/duy), (dphidd/dux, dphidd/duy)), in rad/s^2 per N.
+        """
         m, g = self.masses, self.gravity
         qt, qp = -joint_torque[0], -joint_torque[1]
         _, _, t0, p0 = free_accelerations(m, state8, 0.0, 0.0, qt, qp, g)
@@ -38,13 +68,39 @@ class FeedbackLinearization:
         return (t0, p0), ((tx - t0, ty - t0), (px - p0, py - p0))
 
     def joint_torque(self, state8: Sequence[float]) -> tuple[float, float]:
-        """Eq. (8) joint friction at the measured rates, the tau of eq. (11)."""
+        """Eq. (8) joint friction at the measured rates, the tau of eq. (11).
+
+        Parameters
+        ----------
+        state8 : Sequence[float]
+            [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+
+        Returns
+        -------
+        tuple of float
+            (tau_theta, tau_phi), in N m.
+        """
         return (joint_friction_torque(self.params, "theta", state8[6]),
                 joint_friction_torque(self.params, "phi", state8[7]))
 
     def forces(self, state8: Sequence[float], active: tuple[bool, bool],
                other_forces: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
-        """Net forces (N) for the axes in `active`; inactive axes pass their `other_forces` through."""
+        """Net forces for the axes in `active`; inactive axes pass their `other_forces` through.
+
+        Parameters
+        ----------
+        state8 : Sequence[float]
+            [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+        active : tuple of bool
+            Which axes (X, Y) run this law.
+        other_forces : tuple of float
+            Net forces of the inactive axes, in N.
+
+        Returns
+        -------
+        tuple of float
+            Net cart forces F - f, in N (friction compensation is added elsewhere).
+        """
         s = state8
         (a_t, a_p), ((att, atp), (apt, app)) = self.angle_response(s, self.joint_torque(s))
         want_t = -self.k_rate[0] * s[6] - self.k_angle[0] * s[2] - a_t

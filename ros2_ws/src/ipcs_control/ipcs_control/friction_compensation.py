@@ -23,7 +23,13 @@ from ipcs_model.params import AXES, RigParams, TustinBranch
 
 @dataclass(frozen=True)
 class TustinTerms:
-    """Which terms of eq. (2) to compensate (the Table VI rows drop one each)."""
+    """Which terms of eq. (2) to compensate (the Table VI rows drop one each).
+
+    Attributes
+    ----------
+    coulomb, stribeck, viscous : bool
+        Compensate Tc, (Ts - Tc) exp(-v/vs) and Td v.
+    """
 
     coulomb: bool = True
     stribeck: bool = True
@@ -34,6 +40,18 @@ def compensated_branch(branch: TustinBranch, terms: TustinTerms) -> TustinBranch
     """The branch with the unwanted terms removed, so eq. (2) evaluates only the wanted ones.
 
     Coulomb Tc, Stribeck (Ts - Tc) exp(-v/vs) and viscous Td v, as Section 3 names them.
+
+    Parameters
+    ----------
+    branch : TustinBranch
+        The model's branch.
+    terms : TustinTerms
+        Terms to keep.
+
+    Returns
+    -------
+    TustinBranch
+        The reduced branch.
     """
     stribeck_amplitude = branch.stiction_n - branch.coulomb_n if terms.stribeck else 0.0
     coulomb = branch.coulomb_n if terms.coulomb else 0.0
@@ -42,13 +60,41 @@ def compensated_branch(branch: TustinBranch, terms: TustinTerms) -> TustinBranch
 
 
 def velocity_quantum(params: RigParams) -> float:
-    """One cart encoder count per sample, in m/s."""
+    """One cart encoder count per sample.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+
+    Returns
+    -------
+    float
+        In m/s.
+    """
     hw = params.hardware
     return hw.ball_screw_pitch_m / hw.cart_counts_per_rev * hw.sample_rate_hz
 
 
 class FrictionCompensator:
-    """Per axis: compensation(v) in N, to add to the force command."""
+    """Per axis: compensation(v) in N, to add to the force command.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    terms : TustinTerms
+        Terms to compensate.
+    zero_band_counts_per_sample : float
+        Half-width of the ramp around zero velocity, in encoder counts per sample.
+
+    Raises
+    ------
+    ValueError
+        On an unknown axis or a negative band.
+    """
 
     def __init__(self, params: RigParams, axis: str, terms: TustinTerms = TustinTerms(),
                  zero_band_counts_per_sample: float = 1.0) -> None:
@@ -65,6 +111,18 @@ class FrictionCompensator:
         self.band_m_s = zero_band_counts_per_sample * velocity_quantum(params)
 
     def __call__(self, velocity: float) -> float:
+        """The compensation at this velocity estimate, ramped inside the zero band.
+
+        Parameters
+        ----------
+        velocity : float
+            Cart velocity estimate, in m/s.
+
+        Returns
+        -------
+        float
+            Force to add, in N.
+        """
         if velocity > 0.0:
             force = tustin_friction(self.positive, velocity)
         elif velocity < 0.0:

@@ -30,8 +30,22 @@ from .lsdp import StateSpace
 
 @dataclass(frozen=True)
 class CostToGoStart:
-    """x_k = gain @ [x - r, v, Theta, Theta_dot, pending forces (oldest first)], corrected so that the
-    controller's output is the force it takes over."""
+    """The cost-to-go start for one axis: controller state from plant state, commands and errors.
+
+    x_k = gain @ [x - r, v, Theta, Theta_dot, pending forces (oldest first)], corrected so that the
+    controller's output is the force it takes over.
+
+    Attributes
+    ----------
+    gain : numpy.ndarray
+        (n_k, 4 + delay).
+    weighting : numpy.ndarray
+        P_kk^-1, (n_k, n_k).
+    c : numpy.ndarray
+        The controller's output row.
+    d : numpy.ndarray
+        Its direct feed-through from [x_e, Theta_e].
+    """
 
     gain: np.ndarray          # (n_k, 4 + delay)
     weighting: np.ndarray     # P_kk^-1, (n_k, n_k)
@@ -40,7 +54,24 @@ class CostToGoStart:
 
     def state(self, plant: Sequence[float], pending_forces: Sequence[float], errors: Sequence[float],
               force: float) -> list[float]:
-        """The controller state for this plant state whose output for `errors` is `force`."""
+        """The controller state for this plant state whose output for `errors` is `force`.
+
+        Parameters
+        ----------
+        plant : Sequence[float]
+            [x - r (m), v (m/s), Theta (rad), Theta_dot (rad/s)].
+        pending_forces : Sequence[float]
+            Commands sent but not yet applied, oldest first, in N.
+        errors : Sequence[float]
+            The controller's inputs [x_e (m), Theta_e (rad)].
+        force : float
+            The force the controller must output, in N.
+
+        Returns
+        -------
+        list of float
+            The controller state.
+        """
         x = self.gain @ np.array([*plant, *pending_forces], dtype=float)
         target = force - float(self.d @ np.asarray(errors, dtype=float))
         mc = self.weighting @ self.c
@@ -50,8 +81,26 @@ class CostToGoStart:
 
 def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay_samples: int,
                      weights: Mapping[str, float]) -> CostToGoStart:
-    """`controller` is the sampled error-form H-inf law (u = K [x_e, Theta_e]); `delay_samples` the
-    card's command delay; weights: position (per m^2), angle (per rad^2), force (per N^2)."""
+    """Design the cost-to-go start for one axis, once, at design time.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    controller : StateSpace
+        The sampled error-form H-inf law (u = K [x_e, Theta_e]).
+    delay_samples : int
+        The card's command delay, in samples.
+    weights : Mapping[str, float]
+        "position" (per m^2), "angle" (per rad^2), "force" (per N^2).
+
+    Returns
+    -------
+    CostToGoStart
+        The start.
+    """
     m = linear_axis_model(params, axis)
     ad, bd, _, _, _ = signal.cont2discrete((m.A, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
     ak, bk, ck, dk = controller.A, controller.B, controller.C, controller.D

@@ -53,7 +53,23 @@ class Law(IntEnum):
 
 @dataclass
 class StepRecord:
-    """What the last step did, per axis [x, y]; forces in N."""
+    """What the last step did, per axis [x, y]; forces in N.
+
+    Attributes
+    ----------
+    law : tuple of Law
+        The law each axis ran.
+    friction_comp : numpy.ndarray
+        Tustin term added, in N.
+    dob : numpy.ndarray
+        DOB term added, in N.
+    disturbance_estimate : numpy.ndarray
+        The DOB's d (always estimated), in N.
+    hinf_force : numpy.ndarray
+        H-inf law output (0 if inactive), in N.
+    compute_time_s : float
+        Wall time of the step, in s.
+    """
 
     law: tuple[Law, Law] = (Law.OFF, Law.OFF)
     friction_comp: np.ndarray = field(default_factory=lambda: np.zeros(2))   # Tustin term added
@@ -66,8 +82,24 @@ class StepRecord:
 class HybridController:
     """step(t, state8, setpoint_xy) -> forces (2,) in N.
 
-    auto_arm: the first step arms the controller (convenient for simulation). A node that owns
-    arming passes False and calls arm(t); until then every step outputs zero (law OFF).
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    config : Mapping or None
+        Partial controller configuration over `DEFAULT_CONFIG` (validated by `controller_config`).
+    strategy : str
+        A name of `STRATEGIES`.
+    auto_arm : bool
+        The first step arms the controller (convenient for simulation). A node that owns arming passes
+        False and calls arm(t); until then every step outputs zero (law OFF).
+
+    Raises
+    ------
+    ControllerConfigError
+        On a bad configuration (the message names the key).
+    ValueError
+        On an unknown strategy or a design that cannot be solved.
     """
 
     def __init__(self, params: RigParams, config: Mapping[str, Any] | None = None, strategy: str = "hybrid",
@@ -106,7 +138,18 @@ class HybridController:
 
     # ------------------------------------------------------------------ commands
     def set_strategy(self, name: str) -> None:
-        """Switch the strategy by name; safe between any two steps (the next step applies it)."""
+        """Switch the strategy by name; safe between any two steps (the next step applies it).
+
+        Parameters
+        ----------
+        name : str
+            A name of `STRATEGIES`.
+
+        Raises
+        ------
+        ValueError
+            On an unknown name.
+        """
         chosen: Strategy = get_strategy(name)
         band = self.config["friction_compensation"]["zero_band_counts_per_sample"]
         self._tustin = (None if chosen.tustin is None else
@@ -132,12 +175,19 @@ class HybridController:
         self.last = StepRecord()
 
     def arm(self, t: float) -> None:
-        """Start, or restart after a fault: laws are chosen afresh and the swing-up clock starts at t."""
+        """Start, or restart after a fault: laws are chosen afresh and the swing-up clock starts at t.
+
+        Parameters
+        ----------
+        t : float
+            Time, in s, on the clock that `step` is given.
+        """
         self.reset()
         self.armed = True
         self.t_arm = float(t)
 
     def disarm(self) -> None:
+        """Stop: every step outputs zero (law OFF) until `arm`."""
         self.armed = False
         self.laws = [Law.OFF, Law.OFF]
 
@@ -154,6 +204,28 @@ class HybridController:
 
     # ------------------------------------------------------------------ the step
     def step(self, t: float, state8: Sequence[float], setpoint_xy: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+        """One control step: choose the laws, compute and saturate the forces.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample, in s.
+        state8 : Sequence[float]
+            [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
+        setpoint_xy : Sequence[float]
+            Cart setpoint (x_d, y_d), in m.
+
+        Returns
+        -------
+        numpy.ndarray
+            Forces (Fx, Fy), in N, within the DAC's range; zeros when disarmed or faulted.
+            `last` holds the step's record.
+
+        Raises
+        ------
+        ValueError
+            If the state is not 8 values or the setpoint not 2 (non-finite values fault instead).
+        """
         started = time.perf_counter()
         s = [float(v) for v in state8]
         if len(s) != 8:
@@ -241,8 +313,11 @@ class HybridController:
         return np.zeros(2)
 
     def _reference_for(self, i: int, position: float, setpoint: float, dt: float) -> float:
-        """The H-inf position reference: it starts where the cart enters the H-inf region and
-        moves to the setpoint at most at setpoint_rate_m_s, so a position step is not a force step."""
+        """The H-inf position reference, rate-limited.
+
+        It starts where the cart enters the H-inf region and moves to the setpoint at most at
+        setpoint_rate_m_s, so a position step is not a force step.
+        """
         r = position if self._entering[i] else self._reference[i]
         step = self._reference_rate * dt
         r = min(setpoint, r + step) if setpoint > r else max(setpoint, r - step)

@@ -24,18 +24,63 @@ from .design import design_hinf
 
 @dataclass(frozen=True)
 class ImpulseResponse:
+    """The linear closed loop's peak response to a unit head impulse, per N s.
+
+    Attributes
+    ----------
+    axis : str
+        "x" or "y".
+    excursion_m_per_ns : float
+        Largest |cart position|, in m per N s.
+    force_n_per_ns : float
+        Largest |force|, in N per N s.
+    angle_rad_per_ns : float
+        Largest |angle|, in rad per N s.
+    """
+
     axis: str
     excursion_m_per_ns: float     # the cart's largest |position| per N s of head impulse
     force_n_per_ns: float         # the largest |force| per N s
     angle_rad_per_ns: float       # the largest |angle| per N s
 
     def admissible_impulse_ns(self, half_travel_m: float) -> float:
-        """The impulse whose linear response just reaches half_travel_m."""
+        """The impulse whose linear response just reaches half_travel_m.
+
+        Parameters
+        ----------
+        half_travel_m : float
+            Travel available from the centre, in m.
+
+        Returns
+        -------
+        float
+            The impulse, in N s.
+        """
         return half_travel_m / self.excursion_m_per_ns
 
 
 def head_impulse_response(params: RigParams, axis: str, config: Mapping[str, Any] | None = None,
                           seconds: float = 10.0, dt: float = 1e-3) -> ImpulseResponse:
+    """Simulate the linear closed loop after a unit horizontal impulse at the head.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    config : Mapping or None
+        Controller configuration (see `design.controller_config`); None for `DEFAULT_CONFIG`.
+    seconds : float
+        Length of the run, in s.
+    dt : float
+        Time step of the exact discretisation, in s.
+
+    Returns
+    -------
+    ImpulseResponse
+        Peaks per N s of impulse.
+    """
     m = linear_axis_model(params, axis)
     k0, k1, k2 = params.k0(axis), params.k1, params.k2
     rates = np.linalg.solve([[k0, k1], [k1, k2]], [1.0, params.pendulum.head_length_m])

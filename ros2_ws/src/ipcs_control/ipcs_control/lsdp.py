@@ -18,7 +18,20 @@ from scipy import linalg, signal
 
 @dataclass(frozen=True)
 class StateSpace:
-    """x' = A x + B u, y = C x + D u (continuous), or x[k+1] = ... if dt is set."""
+    """x' = A x + B u, y = C x + D u (continuous), or x[k+1] = ... if dt is set.
+
+    Attributes
+    ----------
+    A, B, C, D : numpy.ndarray
+        The matrices (converted to 2-D float arrays).
+    dt : float or None
+        Sample time, in s; None for continuous time.
+
+    Raises
+    ------
+    ValueError
+        If the shapes do not fit.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -27,6 +40,7 @@ class StateSpace:
     dt: float | None = None
 
     def __post_init__(self):
+        """Convert the matrices to 2-D float arrays and check that their shapes fit."""
         for name in ("A", "B", "C", "D"):
             object.__setattr__(self, name, np.atleast_2d(np.asarray(getattr(self, name), dtype=float)))
         n = self.A.shape[0]
@@ -37,13 +51,32 @@ class StateSpace:
 
     @property
     def order(self) -> int:
+        """The number of states."""
         return self.A.shape[0]
 
     def poles(self) -> np.ndarray:
+        """Eigenvalues of A.
+
+        Returns
+        -------
+        numpy.ndarray
+            The poles (empty for a static gain).
+        """
         return np.linalg.eigvals(self.A) if self.order else np.zeros(0)
 
     def freqresp(self, w: np.ndarray) -> np.ndarray:
-        """Frequency response, shape (len(w), outputs, inputs); w in rad/s."""
+        """Frequency response, shape (len(w), outputs, inputs); w in rad/s.
+
+        Parameters
+        ----------
+        w : numpy.ndarray
+            Frequencies, in rad/s.
+
+        Returns
+        -------
+        numpy.ndarray
+            Complex responses.
+        """
         w = np.atleast_1d(np.asarray(w, dtype=float))
         z = np.exp(1j * w * self.dt) if self.dt else 1j * w
         n = self.order
@@ -54,18 +87,57 @@ class StateSpace:
 
 
 def static_gain(matrix) -> StateSpace:
+    """A system with no states: y = matrix u.
+
+    Parameters
+    ----------
+    matrix : array_like
+        The gain.
+
+    Returns
+    -------
+    StateSpace
+        The static system.
+    """
     m = np.atleast_2d(np.asarray(matrix, dtype=float))
     return StateSpace(np.zeros((0, 0)), np.zeros((0, m.shape[1])), np.zeros((m.shape[0], 0)), m)
 
 
 def from_transfer_function(num, den) -> StateSpace:
-    """A SISO rational function of s, coefficients highest power first."""
+    """A SISO rational function of s, coefficients highest power first.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Polynomial coefficients.
+
+    Returns
+    -------
+    StateSpace
+        A realisation.
+    """
     A, B, C, D = signal.tf2ss(num, den)
     return StateSpace(A, B, C, D)
 
 
 def series(first: StateSpace, second: StateSpace) -> StateSpace:
-    """The system u -> second(first(u))."""
+    """The system u -> second(first(u)).
+
+    Parameters
+    ----------
+    first, second : StateSpace
+        The two systems.
+
+    Returns
+    -------
+    StateSpace
+        The cascade.
+
+    Raises
+    ------
+    ValueError
+        If both are sampled with different sample times.
+    """
     n1, n2 = first.order, second.order
     A = np.block([[first.A, np.zeros((n1, n2))], [second.B @ first.C, second.A]])
     B = np.vstack([first.B, second.B @ first.D])
@@ -76,11 +148,34 @@ def series(first: StateSpace, second: StateSpace) -> StateSpace:
 
 
 def negate(sys: StateSpace) -> StateSpace:
+    """The system -sys.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+
+    Returns
+    -------
+    StateSpace
+        Same A and B, negated C and D.
+    """
     return StateSpace(sys.A, sys.B, -sys.C, -sys.D, sys.dt)
 
 
 def inverse(sys: StateSpace) -> StateSpace:
-    """The inverse of a square system with invertible D (a biproper weight)."""
+    """The inverse of a square system with invertible D (a biproper weight).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+
+    Returns
+    -------
+    StateSpace
+        The inverse.
+    """
     Dinv = np.linalg.inv(sys.D)
     return StateSpace(sys.A - sys.B @ Dinv @ sys.C, sys.B @ Dinv, -Dinv @ sys.C, Dinv, sys.dt)
 
@@ -90,6 +185,16 @@ def inverse(sys: StateSpace) -> StateSpace:
 
 @dataclass(frozen=True)
 class RiccatiSolutions:
+    """The two Riccati solutions of the normalised coprime-factor problem.
+
+    Attributes
+    ----------
+    X : numpy.ndarray
+        Control ARE (17).
+    Z : numpy.ndarray
+        Filter ARE (16).
+    """
+
     X: np.ndarray  # control ARE (17)
     Z: np.ndarray  # filter ARE (16)
 
@@ -100,6 +205,18 @@ class RiccatiSolutions:
 
 
 def riccati_solutions(gs: StateSpace) -> RiccatiSolutions:
+    """Solve eqs. (16) and (17) for a shaped plant.
+
+    Parameters
+    ----------
+    gs : StateSpace
+        The shaped plant.
+
+    Returns
+    -------
+    RiccatiSolutions
+        X and Z.
+    """
     A, B, C, D = gs.A, gs.B, gs.C, gs.D
     R = np.eye(D.shape[0]) + D @ D.T
     S = np.eye(D.shape[1]) + D.T @ D
@@ -119,6 +236,27 @@ def central_controller(gs: StateSpace, gamma: float, ric: RiccatiSolutions | Non
     u = B^T X xi - D^T y, which stays valid. Its singular directions are
     algebraic constraints; eliminating them (SVD of L^T) leaves a proper
     controller of order n - rank deficiency, with a direct feed-through.
+
+    Parameters
+    ----------
+    gs : StateSpace
+        The shaped plant.
+    gamma : float
+        Robustness level, >= gamma_min.
+    ric : RiccatiSolutions or None
+        Precomputed solutions for `gs`.
+    singular_tol : float
+        Relative singular-value threshold of the descriptor elimination.
+
+    Returns
+    -------
+    StateSpace
+        The controller Ks.
+
+    Raises
+    ------
+    ValueError
+        If gamma is below gamma_min.
     """
     ric = ric or riccati_solutions(gs)
     if gamma < ric.gamma_min * (1.0 - 1e-9):
@@ -154,6 +292,24 @@ def central_controller(gs: StateSpace, gamma: float, ric: RiccatiSolutions | Non
 
 @dataclass(frozen=True)
 class LoopShapingDesign:
+    """A loop-shaping design: the plant, its weights and the controllers.
+
+    Attributes
+    ----------
+    plant : StateSpace
+        G.
+    shaped_plant : StateSpace
+        Gs = W2 G W1.
+    w1, w2 : StateSpace
+        The weights.
+    shaped_controller : StateSpace
+        Ks, positive feedback.
+    controller : StateSpace
+        K = W1 Ks W2, positive feedback u = K y.
+    gamma_min, gamma : float
+        The optimal and the achieved robustness level.
+    """
+
     plant: StateSpace          # G
     shaped_plant: StateSpace   # Gs = W2 G W1
     w1: StateSpace
@@ -166,7 +322,27 @@ class LoopShapingDesign:
 
 def loop_shaping_design(plant: StateSpace, w1: StateSpace, w2: StateSpace,
                         gamma_factor: float = 1.0) -> LoopShapingDesign:
-    """LSDP: shape, robustly stabilise the shaped plant at gamma_factor * gamma_min, unshape."""
+    """LSDP: shape, robustly stabilise the shaped plant at gamma_factor * gamma_min, unshape.
+
+    Parameters
+    ----------
+    plant : StateSpace
+        G.
+    w1, w2 : StateSpace
+        Input and output weights.
+    gamma_factor : float
+        gamma / gamma_min, >= 1.
+
+    Returns
+    -------
+    LoopShapingDesign
+        The design.
+
+    Raises
+    ------
+    ValueError
+        If gamma_factor < 1.
+    """
     if gamma_factor < 1.0:
         raise ValueError(f"gamma_factor must be >= 1, got {gamma_factor}")
     gs = series(series(w1, plant), w2)
@@ -184,6 +360,18 @@ def four_block(plant: StateSpace, controller: StateSpace) -> StateSpace:
     """(v1, v2) -> (u, e) of [K; I](I - G K)^-1 [I, G], the left side of eq. (14).
 
     Positive feedback: e = G (u + v2) + v1, u = K e. Both systems share dt.
+
+    Parameters
+    ----------
+    plant : StateSpace
+        G.
+    controller : StateSpace
+        K.
+
+    Returns
+    -------
+    StateSpace
+        The closed loop.
     """
     A, B, C, D = plant.A, plant.B, plant.C, plant.D
     Ak, Bk, Ck, Dk = controller.A, controller.B, controller.C, controller.D
@@ -202,6 +390,18 @@ def four_block(plant: StateSpace, controller: StateSpace) -> StateSpace:
 
 
 def is_stable(sys: StateSpace) -> bool:
+    """All poles inside the unit circle (sampled) or in the open left half-plane (continuous).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+
+    Returns
+    -------
+    bool
+        Whether the system is stable.
+    """
     p = sys.poles()
     return bool(np.all(np.abs(p) < 1.0)) if sys.dt else bool(np.all(p.real < 0.0))
 
@@ -211,6 +411,23 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-7) -> float:
 
     gamma is above the norm iff the Hamiltonian has no imaginary-axis
     eigenvalue; a frequency sweep supplies the starting lower bound.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    rel_tol : float
+        Relative tolerance of the bisection.
+
+    Returns
+    -------
+    float
+        The norm; inf for an unstable system.
+
+    Raises
+    ------
+    ValueError
+        For a sampled system (use `peak_gain`).
     """
     if sys.dt:
         raise ValueError("hinf_norm is for continuous systems; use peak_gain for sampled ones")
@@ -244,7 +461,20 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-7) -> float:
 
 
 def peak_gain(sys: StateSpace, points: int = 3000) -> float:
-    """Largest singular value over a log frequency grid up to Nyquist (sampled) or 1e4 rad/s."""
+    """Largest singular value over a log frequency grid up to Nyquist (sampled) or 1e4 rad/s.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    points : int
+        Grid size.
+
+    Returns
+    -------
+    float
+        The peak gain.
+    """
     top = np.pi / sys.dt if sys.dt else 1e4
     w = np.concatenate([[0.0], np.logspace(-4, np.log10(top), points)])
     sv = np.linalg.svd(sys.freqresp(w), compute_uv=False)[:, 0]
@@ -257,7 +487,19 @@ def peak_gain(sys: StateSpace, points: int = 3000) -> float:
 def balanced_truncation(sys: StateSpace, order: int) -> tuple[StateSpace, np.ndarray]:
     """Square-root balanced truncation of a stable continuous system.
 
-    Returns the reduced system and all Hankel singular values.
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    order : int
+        Order to keep.
+
+    Returns
+    -------
+    reduced : StateSpace
+        The reduced system.
+    hsv : numpy.ndarray
+        All Hankel singular values.
     """
     if not is_stable(sys):
         raise ValueError("balanced truncation needs a stable system (the controller has unstable poles)")
@@ -280,7 +522,25 @@ def reduce_order(sys: StateSpace, order: int) -> tuple[StateSpace, np.ndarray]:
 
     The stable and unstable parts are separated (ordered real Schur form, then
     a Sylvester equation decouples them); only the stable part is truncated.
-    Returns the reduced system and the stable part's Hankel singular values.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    order : int
+        Order to keep, at least the number of unstable poles.
+
+    Returns
+    -------
+    reduced : StateSpace
+        The reduced system.
+    hsv : numpy.ndarray
+        The stable part's Hankel singular values.
+
+    Raises
+    ------
+    ValueError
+        If `order` is below the number of unstable poles.
     """
     n = sys.order
     T_schur, U, n_stable = linalg.schur(sys.A, output="real", sort="lhp")
@@ -316,12 +576,41 @@ def _psd_factor(M: np.ndarray) -> np.ndarray:
 
 
 def discretize(sys: StateSpace, dt: float, method: str = "bilinear") -> StateSpace:
+    """Sample a continuous system (scipy's cont2discrete).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    dt : float
+        Sample time, in s.
+    method : str
+        Discretisation method, e.g. "bilinear" (Tustin) or "zoh".
+
+    Returns
+    -------
+    StateSpace
+        The sampled system.
+    """
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((sys.A, sys.B, sys.C, sys.D), dt, method=method)
     return StateSpace(Ad, Bd, Cd, Dd, dt)
 
 
 def siso_transfer_function(sys: StateSpace, input_index: int = 0, output_index: int = 0):
-    """Numerator and monic denominator (highest power first) of one channel."""
+    """Numerator and monic denominator (highest power first) of one channel.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The system.
+    input_index, output_index : int
+        The channel.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (num, den).
+    """
     num, den = signal.ss2tf(sys.A, sys.B, sys.C, sys.D, input=input_index)
     num = np.atleast_2d(num)[output_index]
     return num / den[0], den / den[0]
@@ -333,6 +622,16 @@ class DiscreteController:
     `output(e)` is y = C x + D e for this sample's input; `advance(e)` then moves the state
     with the same input. `match_output(e, y)` moves the state by the least-norm step that makes
     output(e) equal y (bumpless transfer).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        A sampled system with one output.
+
+    Raises
+    ------
+    ValueError
+        If `sys` is continuous or has more than one output.
     """
 
     def __init__(self, sys: StateSpace) -> None:
@@ -347,6 +646,18 @@ class DiscreteController:
         self.rows = tuple(zip(self.A, self.B))
 
     def output(self, e) -> float:
+        """The output y = C x + D e for this sample's input.
+
+        Parameters
+        ----------
+        e : Sequence[float]
+            The controller's inputs.
+
+        Returns
+        -------
+        float
+            The output.
+        """
         y = 0.0
         for c, xi in zip(self.C, self.x):
             y += c * xi
@@ -355,6 +666,13 @@ class DiscreteController:
         return y
 
     def advance(self, e) -> None:
+        """Move the state one sample with input `e`.
+
+        Parameters
+        ----------
+        e : Sequence[float]
+            The same inputs as this sample's `output`.
+        """
         x = self.x
         new = []
         for a_row, b_row in self.rows:
@@ -367,12 +685,21 @@ class DiscreteController:
         self.x = new
 
     def match_output(self, e, y: float) -> None:
-        """Move the state by the least-norm step that makes output(e) = y."""
+        """Move the state by the least-norm step that makes output(e) = y.
+
+        Parameters
+        ----------
+        e : Sequence[float]
+            The controller's inputs.
+        y : float
+            The output to match.
+        """
         if self._c_norm2 == 0.0:
             return
         step = (y - self.output(e)) / self._c_norm2
         self.x = [xi + step * c for xi, c in zip(self.x, self.C)]
 
     def reset(self) -> None:
+        """Set the state to zero."""
         self.x = [0.0] * len(self.A)
 

@@ -20,6 +20,20 @@ from .friction_compensation import TustinTerms
 
 @dataclass(frozen=True)
 class Strategy:
+    """One compensation strategy: which laws and compensations are on.
+
+    Attributes
+    ----------
+    name : str
+        The strategy's name (a key of `STRATEGIES`).
+    hybrid : bool
+        Swing-up and feedback linearization outside the H-inf region.
+    dob : bool
+        Disturbance observer on.
+    tustin : TustinTerms or None
+        Tustin terms compensated; None for no Tustin compensation.
+    """
+
     name: str
     hybrid: bool          # swing-up and feedback linearization outside the H-inf region
     dob: bool
@@ -27,6 +41,7 @@ class Strategy:
 
     @property
     def description(self) -> str:
+        """A short human-readable summary, e.g. "hybrid + DOB + Tustin"."""
         parts = ["hybrid" if self.hybrid else "H-inf only"]
         if self.dob:
             parts.append("DOB")
@@ -55,6 +70,23 @@ TABLE_VI = ("hinf_dob_tustin", "hinf", "hinf_dob", "hinf_tustin", "hinf_tustin_n
 
 
 def get_strategy(name: str) -> Strategy:
+    """The strategy of this name.
+
+    Parameters
+    ----------
+    name : str
+        A key of `STRATEGIES`.
+
+    Returns
+    -------
+    Strategy
+        The strategy.
+
+    Raises
+    ------
+    ValueError
+        On an unknown name (the message lists the known ones).
+    """
     try:
         return STRATEGIES[name]
     except (KeyError, TypeError):

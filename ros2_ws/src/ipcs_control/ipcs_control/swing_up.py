@@ -22,10 +22,32 @@ from ipcs_model.params import AXES, RigParams
 
 
 class SwingUp:
-    """Eq. (21) per axis, plus one guard the paper's table did not need to state: the first push
-    ends early when the cart would need the rest of the table to brake (v^2 / 2a, with a the
-    push's own deceleration, friction ignored, so it is conservative), keeping `travel_margin_m`
-    from the end. Call `restart()` when the swing-up begins."""
+    """Eq. (21) per axis, plus one guard the paper's table did not need to state.
+
+    The first push ends early when the cart would need the rest of the table to brake (v^2 / 2a,
+    with a the push's own deceleration, friction ignored, so it is conservative), keeping
+    `travel_margin_m` from the end. Call `restart()` when the swing-up begins.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    voltage_v : float
+        Push amplitude at the reference angle, in V (converted with each axis's servo gain).
+    reference_angle_deg : float or None
+        Angle at which the push is `voltage_v`, in degrees; None for the stop angle.
+    push_duration_s : float
+        Length of the first push after arming, in s.
+    first_push : str
+        "away_from_head" (default) or "toward_head" (see the module docstring).
+    travel_margin_m : float
+        Table to keep free at the end of the rail, in m.
+
+    Raises
+    ------
+    ValueError
+        On an out-of-range argument.
+    """
 
     def __init__(self, params: RigParams, voltage_v: float = 6.0, reference_angle_deg: float | None = None,
                  push_duration_s: float = 0.5, first_push: str = "away_from_head",
@@ -50,10 +72,29 @@ class SwingUp:
         self.restart()
 
     def restart(self) -> None:
+        """Forget which axes have started braking (call when a swing-up begins)."""
         self.braking = [False, False]
 
     def force(self, axis_index: int, angle_rad: float, time_since_arm_s: float,
               position_m: float = 0.0, velocity_m_s: float = 0.0) -> float:
+        """The eq. (21) force for one axis at this sample.
+
+        Parameters
+        ----------
+        axis_index : int
+            0 for X, 1 for Y.
+        angle_rad : float
+            The angle this axis drives (theta for X, phi for Y), in rad.
+        time_since_arm_s : float
+            Time since the controller was armed, in s.
+        position_m, velocity_m_s : float
+            The cart's position (m) and velocity (m/s), for the braking guard.
+
+        Returns
+        -------
+        float
+            Force, in N.
+        """
         push = self.gain[axis_index] * math.sin(angle_rad)
         first = self.first_sign * push
         if not self.braking[axis_index]:
