@@ -45,6 +45,18 @@ MAX_BLOCK_S = 5.0
 
 @dataclass
 class Split:
+    """Training and held-out samples of one recording.
+
+    Attributes
+    ----------
+    train, held : numpy.ndarray
+        Boolean masks over the output samples.
+    block : numpy.ndarray
+        Block index of every output sample (-1 in the guards).
+    held_blocks : list of int
+        Indices of the held-out blocks.
+    """
+
     train: np.ndarray
     held: np.ndarray
     block: np.ndarray          # block index of every output sample (-1 in the guards)
@@ -52,6 +64,25 @@ class Split:
 
 
 def split_blocks(t: np.ndarray, guard_s: float) -> Split:
+    """Cut the samples into alternating training and held-out blocks with guards.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Output sample times, in s.
+    guard_s : float
+        Width dropped on either side of every block boundary, in s.
+
+    Returns
+    -------
+    Split
+        The masks.
+
+    Raises
+    ------
+    ModelCheckInputError
+        If the recording is too short for enough blocks.
+    """
     duration = float(t[-1] - t[0])
     length = float(np.clip(duration / (2 * MIN_BLOCKS_EACH * 2), MIN_BLOCK_S, MAX_BLOCK_S))
     n_blocks = int(duration // length)
@@ -73,6 +104,26 @@ def split_blocks(t: np.ndarray, guard_s: float) -> Split:
 
 @dataclass
 class CheckResult:
+    """The outcome of `check` on one recording.
+
+    Attributes
+    ----------
+    ee : EquationError
+        The analysis of the recording.
+    split : Split
+        Training and held-out samples.
+    weights : numpy.ndarray
+        Residual weights (n_out, channels).
+    candidates : list of Candidate
+        Every fitted cause, sorted by score, best first.
+    chosen : Candidate or None
+        The significant best one; None for `none`.
+    close : list of Candidate
+        Candidates within TIE_FRACTION of the chosen score.
+    baseline_rms : dict of str to float
+        Held-out RMS of the nominal model per channel, in N or N m.
+    """
+
     ee: EquationError
     split: Split
     weights: np.ndarray
@@ -83,15 +134,30 @@ class CheckResult:
 
     @property
     def cause(self) -> str:
+        """The chosen cause's name, or "none"."""
         return self.chosen.cause if self.chosen else "none"
 
 
 def residual_weights(ee: EquationError, train: np.ndarray) -> np.ndarray:
-    """Inverse variances (n_out, channels) from the error model var = s0^2 + u^2: u the friction-
-    sign uncertainty of the sample (a worst case: the full 2 Ts jump over the unsure samples), s0
-    the channel's floor, the nominal model's mean square training residual where u is zero.
-    Taking the worst case keeps the few reversals that the quantised position cannot time from
-    steering a fit (on clean data they would otherwise favour small delays, masses or plays)."""
+    """Inverse variances (n_out, channels) from the error model var = s0^2 + u^2.
+
+    u is the friction-sign uncertainty of the sample (a worst case: the full 2 Ts jump over the
+    unsure samples), s0 the channel's floor, the nominal model's mean square training residual where
+    u is zero. Taking the worst case keeps the few reversals that the quantised position cannot time
+    from steering a fit (on clean data they would otherwise favour small delays, masses or plays).
+
+    Parameters
+    ----------
+    ee : EquationError
+        The analysis.
+    train : numpy.ndarray
+        Training mask.
+
+    Returns
+    -------
+    numpy.ndarray
+        Weights (n_out, channels); zero where the rod touches its stop.
+    """
     r2 = ee.baseline ** 2
     u2 = ee.friction_uncertainty ** 2
     w = np.empty_like(r2)
@@ -107,17 +173,69 @@ def residual_weights(ee: EquationError, train: np.ndarray) -> np.ndarray:
 
 
 def weighted_ms(r: np.ndarray, w: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Per channel: the weighted mean square sum(w r^2) / sum(w) over `mask`."""
+    """Per channel: the weighted mean square sum(w r^2) / sum(w) over `mask`.
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        Residuals (n_out, channels).
+    w : numpy.ndarray
+        Weights, same shape.
+    mask : numpy.ndarray
+        Samples to use.
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per channel.
+    """
     total = np.sum(w[mask], axis=0)
     return np.sum(w[mask] * r[mask] ** 2, axis=0) / np.where(total > 0, total, np.inf)
 
 
 def held_cost(r: np.ndarray, split: Split, weights: np.ndarray, norm: np.ndarray) -> float:
+    """J: the held-out weighted mean square residual, each channel divided by `norm`, summed.
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        Residuals (n_out, channels).
+    split : Split
+        Which samples are held out.
+    weights : numpy.ndarray
+        Residual weights.
+    norm : numpy.ndarray
+        Per-channel normalisation (the nominal training value).
+
+    Returns
+    -------
+    float
+        The cost.
+    """
     return float(np.sum(weighted_ms(r, weights, split.held) / norm))
 
 
 def own_rms(ee: EquationError, r: np.ndarray, w: np.ndarray, mask: np.ndarray, channels) -> float:
-    """Weighted RMS in force units (N or N m) over the given channels."""
+    """Weighted RMS in force units (N or N m) over the given channels.
+
+    Parameters
+    ----------
+    ee : EquationError
+        The analysis (for the force scale).
+    r : numpy.ndarray
+        Residuals (n_out, channels).
+    w : numpy.ndarray
+        Weights.
+    mask : numpy.ndarray
+        Samples to use.
+    channels : Iterable of str
+        Channel names.
+
+    Returns
+    -------
+    float
+        The RMS, in N or N m.
+    """
     cols = [ee.channels.index(c) for c in channels]
     return float(np.sqrt(np.mean(weighted_ms(r, w, mask)[cols] * ee.force_scale[cols] ** 2)))
 
@@ -145,6 +263,18 @@ def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, n
 
 
 def significant(c: Candidate) -> bool:
+    """Whether a candidate passes every test for being chosen (score, own reduction, block wins).
+
+    Parameters
+    ----------
+    c : Candidate
+        A scored candidate.
+
+    Returns
+    -------
+    bool
+        True if it may be chosen.
+    """
     return c.score >= MIN_SCORE and c.own_reduction >= MIN_OWN_REDUCTION and c.block_wins >= MIN_BLOCK_WINS
 
 
@@ -152,7 +282,20 @@ MAX_ON_STOP = 0.8
 
 
 def check_usable(rec: Recording, params: RigParams) -> None:
-    """Refuse a recording whose rod lies on its mechanical stop most of the time (fallen)."""
+    """Refuse a recording whose rod lies on its mechanical stop most of the time (fallen).
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    params : RigParams
+        The rig.
+
+    Raises
+    ------
+    ModelCheckInputError
+        If the rod is on its stop for more than MAX_ON_STOP of the samples.
+    """
     if not rec.has_angles:
         return
     limit = np.radians(params.pendulum.stop_angle_deg - 0.1)
@@ -164,7 +307,27 @@ def check_usable(rec: Recording, params: RigParams) -> None:
 
 
 def check(rec: Recording, params: RigParams, progress: Callable[[str], None] = lambda s: None) -> CheckResult:
-    """Run the whole model check on one recording against `params` (the model to test)."""
+    """Run the whole model check on one recording against `params` (the model to test).
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    params : RigParams
+        The model to test.
+    progress : Callable[[str], None]
+        Receives one line per stage.
+
+    Returns
+    -------
+    CheckResult
+        Candidates, the choice and the evidence.
+
+    Raises
+    ------
+    ModelCheckInputError
+        If the recording cannot be analysed (too short, rod on its stop).
+    """
     check_usable(rec, params)
     ee = EquationError(rec, params)
     guard = max(k.h for k in ee.kernels.values())

@@ -48,7 +48,29 @@ CART_COLS = [0, 1]
 
 @dataclass
 class Candidate:
-    """One fitted extension."""
+    """One fitted extension.
+
+    Attributes
+    ----------
+    cause : str
+        Its name (one of CAUSES).
+    axis : str or None
+        "x", "y", "theta", "phi", "both", or None.
+    values : dict of str to float
+        The fitted values, named with their units.
+    n_params : int
+        Parameters fitted (for the score's penalty).
+    params : RigParams
+        The extended model.
+    residual : numpy.ndarray
+        Residual of the extended model, (n_out, channels).
+    channels : tuple of str
+        The channels the cause acts on (its gain metric).
+    ee : EquationError or None
+        The analysis of the corrected measurements, when the measured side changes (backlash).
+    score, held_cost, own_reduction, block_wins : float
+        Held-out figures filled in by `analysis.check` (NaN before).
+    """
 
     cause: str
     axis: str | None
@@ -65,21 +87,44 @@ class Candidate:
 
     @property
     def label(self) -> str:
+        """The cause with its axis, e.g. "stribeck/x"."""
         return self.cause if self.axis in (None, "both") else f"{self.cause}/{self.axis}"
 
 
 class Fitter:
-    """Weighted least squares on the training samples of one EquationError."""
+    """Weighted least squares on the training samples of one EquationError.
+
+    Parameters
+    ----------
+    ee : EquationError
+        The analysis of the recording.
+    train : numpy.ndarray
+        Training mask over the output samples.
+    weights : numpy.ndarray
+        (n_out, channels), the inverse variance of each residual sample.
+    cols : list of int or None
+        The channels fitted (default all).
+    """
 
     def __init__(self, ee: EquationError, train: np.ndarray, weights: np.ndarray, cols=None):
-        """`weights`: (n_out, channels), the inverse variance of each residual sample; `cols`: the
-        channels fitted (default all)."""
+        """Keep the training rows and the square roots of their weights."""
         self.ee, self.train, self.w = ee, train, np.sqrt(weights[train])
         self.weights, self.cols = weights, cols
         self.r0 = ee.baseline
 
     def on(self, cols) -> Fitter:
-        """The same fitter restricted to some channels."""
+        """The same fitter restricted to some channels.
+
+        Parameters
+        ----------
+        cols : Iterable of int
+            Channel indices.
+
+        Returns
+        -------
+        Fitter
+            The restricted fitter.
+        """
         return Fitter(self.ee, self.train, self.weights, list(cols))
 
     def _rows(self, r: np.ndarray, cols=None) -> np.ndarray:
@@ -89,11 +134,41 @@ class Fitter:
         return (r[self.train][:, cols] * self.w[:, cols]).ravel()
 
     def cost(self, r: np.ndarray, cols=None) -> float:
-        """Weighted training cost, optionally on some channels only (the others left out)."""
+        """Weighted training cost, optionally on some channels only (the others left out).
+
+        Parameters
+        ----------
+        r : numpy.ndarray
+            Residual (n_out, channels).
+        cols : list of int or None
+            Channels; None for the fitter's own.
+
+        Returns
+        -------
+        float
+            Sum of weighted squares.
+        """
         return float(np.sum(self._rows(r, cols) ** 2))
 
     def linear(self, r: np.ndarray, regressors: list[np.ndarray], lower=None, upper=None, cols=None) -> np.ndarray:
-        """Coefficients c minimising |r - sum c_i g_i| on the training samples, within bounds."""
+        """Coefficients c minimising |r - sum c_i g_i| on the training samples, within bounds.
+
+        Parameters
+        ----------
+        r : numpy.ndarray
+            Residual (n_out, channels).
+        regressors : list of numpy.ndarray
+            Responses g_i, each shaped like `r`.
+        lower, upper : array_like or None
+            Bounds per coefficient; None for unbounded.
+        cols : list of int or None
+            Channels; None for the fitter's own.
+
+        Returns
+        -------
+        numpy.ndarray
+            The coefficients.
+        """
         a = np.column_stack([self._rows(g, cols) for g in regressors])
         b = self._rows(r, cols)
         lo = np.full(len(regressors), -np.inf) if lower is None else np.asarray(lower, float)
@@ -109,7 +184,24 @@ class Fitter:
 
     def scalar(self, objective: Callable[[float], float], lo: float, hi: float, grid: int = 24,
                log: bool = False) -> float:
-        """Minimise a 1-D training cost: coarse grid, then a bounded refinement around the best point."""
+        """Minimise a 1-D training cost: coarse grid, then a bounded refinement around the best point.
+
+        Parameters
+        ----------
+        objective : Callable[[float], float]
+            The cost of a parameter value.
+        lo, hi : float
+            Search interval.
+        grid : int
+            Points of the coarse grid.
+        log : bool
+            Geometric instead of linear grid.
+
+        Returns
+        -------
+        float
+            The best parameter value.
+        """
         points = np.geomspace(lo, hi, grid) if log else np.linspace(lo, hi, grid)
         costs = [objective(p) for p in points]
         i = int(np.argmin(costs))
@@ -122,8 +214,22 @@ class Fitter:
 
 def subsystem(ee: EquationError, axis: str) -> list[int]:
     """The channels of one axis's decoupled subsystem of eq. (13): its cart and the angle it drives.
+
     A cause on one axis is fitted on these only: the other axis's residual is not white noise, and
-    the tiny cross-coupling would let its structured errors steer the fit."""
+    the tiny cross-coupling would let its structured errors steer the fit.
+
+    Parameters
+    ----------
+    ee : EquationError
+        The analysis.
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    list of int
+        Channel indices (the cart only for a cart-only recording).
+    """
     i = AXES.index(axis)
     return [i, 2 + i] if ee.rec.has_angles else [i]
 
@@ -161,6 +267,18 @@ def _candidate(cause, axis, values, n, params, ee, channels, residual=None, own_
 # ---------------------------------------------------------------------------- global
 
 def fit_input_delay(f: Fitter) -> Candidate:
+    """Fit one input delay of both drives (1-D search up to MAX_DELAY_S).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     ee, p = f.ee, f.ee.params
     drive = np.vstack([ee.drive_force_samples(p, a) for a in AXES])
     at_zero = ee.response(held=drive, groups=CART_GROUP)
@@ -176,6 +294,18 @@ def fit_input_delay(f: Fitter) -> Candidate:
 # ---------------------------------------------------------------------------- angles
 
 def fit_encoder_offsets(f: Fitter) -> list[Candidate]:
+    """Fit the zero offsets of the angle encoders, each alone and both together.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+
+    Returns
+    -------
+    list of Candidate
+        One candidate per angle and one for both.
+    """
     ee, p = f.ee, f.ee.params
     regs = {}
     for angle in ANGLES:
@@ -197,11 +327,25 @@ def fit_encoder_offsets(f: Fitter) -> list[Candidate]:
 
 
 def fit_joint_friction(f: Fitter, angle: str) -> Candidate:
-    """Eq. (8)'s joint Coulomb level jc; jd stays nominal.  In balancing the joint rates are a
-    tenth of a count per sample, so the viscous torque is a few per cent of the Coulomb one, and with
-    the rate estimated from 0.05 deg counts the two regressors are nearly collinear: a joint fit of
-    both trades one for the other.  (The angle rows of the residual hold no cart force, so the
-    fit sees the joint alone.)"""
+    """Fit eq. (8)'s joint Coulomb level jc; jd stays nominal.
+
+    In balancing the joint rates are a tenth of a count per sample, so the viscous torque is a few
+    per cent of the Coulomb one, and with the rate estimated from 0.05 deg counts the two regressors
+    are nearly collinear: a joint fit of both trades one for the other.  (The angle rows of the
+    residual hold no cart force, so the fit sees the joint alone.)
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    angle : str
+        "theta" or "phi".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, AXES[ANGLES.index(angle)]))
     ee, p = f.ee, f.ee.params
     pend = p.pendulum
@@ -225,6 +369,20 @@ def _friction_response(ee: EquationError, axis: str, values: np.ndarray, groups=
 
 
 def fit_stribeck(f: Fitter, axis: str) -> Candidate:
+    """Fit a Stribeck level and velocity of one cart (both directions alike).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     fr = p.cart[axis].friction
@@ -253,6 +411,20 @@ def fit_stribeck(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_coulomb(f: Fitter, axis: str) -> Candidate:
+    """Fit the two directions' Coulomb levels of one cart (an asymmetry).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     alpha = ee.positive_fraction(axis)
@@ -270,8 +442,23 @@ def fit_coulomb(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_viscous(f: Fitter, axis: str) -> Candidate:
-    """Both directions' viscous coefficients scaled by one factor (their ratio kept: a change of
-    lubricant or temperature thickens both); reported as their mean, like the DOB's nominal Td."""
+    """Fit both directions' viscous coefficients scaled by one factor.
+
+    Their ratio is kept (a change of lubricant or temperature thickens both); reported as their mean,
+    like the DOB's nominal Td.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     speed, alpha = np.abs(ee.velocity(axis)), ee.positive_fraction(axis)
@@ -286,6 +473,20 @@ def fit_viscous(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
+    """Fit a constant offset of one axis's DAC output, in V.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     imp = getattr(p.imperfections, axis)
@@ -299,6 +500,20 @@ def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_dac_deadzone(f: Fitter, axis: str) -> Candidate:
+    """Fit the dead zone of one axis's servo driver, in V (1-D search).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     imp = getattr(p.imperfections, axis)
@@ -319,6 +534,20 @@ def fit_dac_deadzone(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
+    """Fit the ratio of one axis's true servo gain to the nominal one.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     drive = ee.drive_force_samples(p, axis)
@@ -333,6 +562,20 @@ def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
+    """Fit extra mass on one cart, in kg.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
@@ -351,6 +594,20 @@ def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
+    """Fit a cable spring pulling one cart toward the centre, in N/m.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     x = ee.q[:, AXES.index(axis)]
@@ -362,6 +619,20 @@ def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_cogging(f: Fitter, axis: str) -> Candidate:
+    """Fit a position-periodic cogging force of one cart (amplitude, period by 1-D search).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
@@ -391,6 +662,20 @@ def fit_cogging(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_backlash(f: Fitter, axis: str) -> Candidate:
+    """Fit the backlash between one axis's motor encoder and its cart, in m (1-D search).
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    axis : str
+        "x" or "y".
+
+    Returns
+    -------
+    Candidate
+        The fitted extension, its parameters and residual.
+    """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
@@ -430,7 +715,20 @@ CART_FITTERS = {"stribeck": fit_stribeck, "coulomb_asymmetry": fit_coulomb, "vis
 
 
 def fit_candidates(f: Fitter, progress: Callable[[str], None] = lambda s: None) -> list[Candidate]:
-    """Every cause on every axis it can act on."""
+    """Every cause on every axis it can act on.
+
+    Parameters
+    ----------
+    f : Fitter
+        The recording's fitter (training samples and weights).
+    progress : Callable[[str], None]
+        Receives the name of each cause before its fit.
+
+    Returns
+    -------
+    list of Candidate
+        Unscored candidates.
+    """
     out = []
     progress("input_delay")
     out.append(fit_input_delay(f))

@@ -35,12 +35,40 @@ def _plain(value):
 
 
 def metric_name(ee, channels) -> str:
+    """The report's name of the gain metric on some channels.
+
+    Parameters
+    ----------
+    ee : EquationError
+        The analysis (unused but for symmetry with the other metrics).
+    channels : Iterable of str
+        Channel names.
+
+    Returns
+    -------
+    str
+        A sentence naming the channels and their units.
+    """
     names = " and ".join(f"{c} ({UNITS[c]})" for c in channels)
     return (f"held-out RMS equation error on {names}, as equivalent force, samples weighted by their "
             "measurement uncertainty")
 
 
 def gain_of(result: CheckResult, c: Candidate | None) -> dict:
+    """Held-out RMS before and after a candidate, on its own channels.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    c : Candidate or None
+        The candidate; None for the nominal model (no gain).
+
+    Returns
+    -------
+    dict
+        metric, before and after (N or N m), reduction (fraction).
+    """
     ee, split, w = result.ee, result.split, result.weights
     channels = c.channels if c is not None else ee.channels
     before = own_rms(ee, ee.baseline, w, split.held, channels)
@@ -50,6 +78,20 @@ def gain_of(result: CheckResult, c: Candidate | None) -> dict:
 
 
 def report_dict(result: CheckResult, source: str) -> dict:
+    """The report as plain JSON-ready data.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    source : str
+        The data's name.
+
+    Returns
+    -------
+    dict
+        Cause, axis, parameters, gain, candidates and data summary (the report.json schema).
+    """
     chosen = result.chosen
     rec = result.ee.rec
     moving = {axis: bool(np.ptp(rec.position(axis)) > 0) for axis in AXES}
@@ -79,6 +121,18 @@ def _fmt(v: float) -> str:
 
 
 def report_markdown(d: dict) -> str:
+    """The report as Markdown.
+
+    Parameters
+    ----------
+    d : dict
+        From `report_dict`.
+
+    Returns
+    -------
+    str
+        The text of report.md.
+    """
     lines = ["# Model check", "", f"Data: `{d['data']['source']}` — {d['data']['samples']} samples, "
              f"{d['data']['duration_s']:.1f} s, {'cart only' if d['data']['cart_only'] else 'carts and pendulum'}.", ""]
     still = [a for a, m in d["data"]["axes_moving"].items() if not m]
@@ -149,6 +203,15 @@ def _held_spans(result: CheckResult):
 
 
 def plot_residuals(result: CheckResult, path: Path) -> None:
+    """Plot the held-out residuals before and after the chosen extension.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    path : Path
+        The PNG file to write.
+    """
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     channels = chosen.channels if chosen else ee.channels
@@ -173,7 +236,24 @@ def plot_residuals(result: CheckResult, path: Path) -> None:
 
 
 def estimated_friction(result: CheckResult, axis: str, candidate: Candidate | None = None):
-    """Smoothed velocity and friction (N) per output sample: the model's friction minus the residual."""
+    """Smoothed velocity and friction per output sample: the model's friction minus the residual.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    axis : str
+        "x" or "y".
+    candidate : Candidate or None
+        Not used yet (the nominal model's residual is taken).
+
+    Returns
+    -------
+    v : numpy.ndarray
+        Smoothed velocity, in m/s.
+    friction : numpy.ndarray
+        Estimated friction, in N.
+    """
     ee = result.ee
     i = AXES.index(axis)
     v = ee.smooth(ee.velocity(axis))
@@ -189,6 +269,15 @@ def _tustin_curve(params, axis, v):
 
 
 def plot_friction_map(result: CheckResult, path: Path) -> None:
+    """Plot the friction the data imply against velocity, with the nominal and chosen maps.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    path : Path
+        The PNG file to write.
+    """
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -213,6 +302,15 @@ def plot_friction_map(result: CheckResult, path: Path) -> None:
 
 
 def plot_evidence(result: CheckResult, path: Path) -> None:
+    """Plot the candidates' scores and the chosen cause's evidence.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    path : Path
+        The PNG file to write.
+    """
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     fig, (bars, scatter) = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -245,6 +343,22 @@ def plot_evidence(result: CheckResult, path: Path) -> None:
 
 
 def write_report(result: CheckResult, out_dir: Path, source: str) -> dict:
+    """Write report.json, report.md, the plots and the extended parameter file.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check's outcome.
+    out_dir : Path
+        Output directory (created).
+    source : str
+        The data's name.
+
+    Returns
+    -------
+    dict
+        The report (as in report.json).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     d = report_dict(result, source)
     params = result.chosen.params if result.chosen else result.ee.params
@@ -261,6 +375,18 @@ def write_report(result: CheckResult, out_dir: Path, source: str) -> dict:
 # ---------------------------------------------------------------------------- friction-map mode
 
 def friction_markdown(d: dict) -> str:
+    """The friction-map report as Markdown.
+
+    Parameters
+    ----------
+    d : dict
+        From `friction_map.result_to_json`.
+
+    Returns
+    -------
+    str
+        The text of report.md.
+    """
     lines = ["# Friction-velocity map", "", f"Data: `{d['source']}`.", ""]
     for dr in d["directions"]:
         cv, st = dr["coulomb_viscous"], dr["stribeck"]
@@ -300,6 +426,15 @@ def friction_markdown(d: dict) -> str:
 
 
 def plot_friction_data(result: FrictionMapResult, path: Path) -> None:
+    """Plot friction against speed with both fitted maps, per direction.
+
+    Parameters
+    ----------
+    result : FrictionMapResult
+        The friction map's outcome.
+    path : Path
+        The PNG file to write.
+    """
     plt = _plt()
     fig, axes = plt.subplots(1, len(result.directions), figsize=(6.5 * len(result.directions), 4.5), squeeze=False)
     for ax, d in zip(axes[0], result.directions):
@@ -319,6 +454,20 @@ def plot_friction_data(result: FrictionMapResult, path: Path) -> None:
 
 
 def write_friction_report(result: FrictionMapResult, out_dir: Path) -> dict:
+    """Write the friction-map report.json, report.md and plot.
+
+    Parameters
+    ----------
+    result : FrictionMapResult
+        The friction map's outcome.
+    out_dir : Path
+        Output directory (created).
+
+    Returns
+    -------
+    dict
+        The report (as in report.json).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     d = _plain(result_to_json(result))
     (out_dir / "report.json").write_text(json.dumps(d, indent=2) + "\n")

@@ -1,4 +1,6 @@
-"""`ros2 run ipcs_sim model_check DATA [--params YAML] [--out DIR]` (also `python -m ipcs_identification.model_check`).
+"""`ros2 run ipcs_identification model_check DATA [--params YAML] [--out DIR]`: the model check command.
+
+Also `python -m ipcs_identification.model_check`.
 
 Exit codes: 0 done (whatever the verdict), 2 bad input (one line on stderr), 1 an internal error
 (one line; --debug shows the traceback).
@@ -38,6 +40,23 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the check (or the friction map) the parsed arguments ask for and write the report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit code: 0 done.
+
+    Raises
+    ------
+    ModelCheckInputError, RigParamsError
+        On bad input (`main` turns these into exit code 2).
+    """
     started = time.monotonic()
 
     def progress(msg: str) -> None:
@@ -82,6 +101,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The `model_check` command.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Arguments; None for sys.argv.
+
+    Returns
+    -------
+    int
+        Exit code: 0 done, 2 bad input, 1 internal error, 130 interrupted.
+    """
     args = _parser().parse_args(argv)
     try:
         return run(args)

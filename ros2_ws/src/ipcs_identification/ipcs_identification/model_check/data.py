@@ -35,7 +35,21 @@ class ModelCheckInputError(ValueError):
 
 @dataclass(frozen=True)
 class Recording:
-    """Uniformly sampled measurements; angles are None for cart-only data."""
+    """Uniformly sampled measurements; angles are None for cart-only data.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times, in s.
+    x, y : numpy.ndarray
+        Cart positions, in m.
+    theta, phi : numpy.ndarray or None
+        Pendulum angles, in rad; None for a cart-only recording.
+    u_x, u_y : numpy.ndarray
+        DAC command of each sample, in V (held until the next sample).
+    source : str
+        Where it came from (file name), for messages.
+    """
 
     t: np.ndarray
     x: np.ndarray
@@ -48,34 +62,95 @@ class Recording:
 
     @property
     def has_angles(self) -> bool:
+        """Whether the recording has theta and phi."""
         return self.theta is not None
 
     @property
     def n(self) -> int:
+        """The number of samples."""
         return len(self.t)
 
     @property
     def dt(self) -> float:
+        """The mean sample interval, in s."""
         return float((self.t[-1] - self.t[0]) / (len(self.t) - 1))
 
     @property
     def duration_s(self) -> float:
+        """Time from the first to the last sample, in s."""
         return float(self.t[-1] - self.t[0])
 
     def position(self, axis: str) -> np.ndarray:
+        """One cart's positions.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            In m.
+        """
         return {"x": self.x, "y": self.y}[axis]
 
     def volts(self, axis: str) -> np.ndarray:
+        """One axis's DAC commands.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            In V.
+        """
         return {"x": self.u_x, "y": self.u_y}[axis]
 
     def angle(self, name: str) -> np.ndarray:
+        """One pendulum angle.
+
+        Parameters
+        ----------
+        name : str
+            "theta" or "phi".
+
+        Returns
+        -------
+        numpy.ndarray
+            In rad.
+
+        Raises
+        ------
+        ModelCheckInputError
+            For a cart-only recording.
+        """
         if not self.has_angles:
             raise ModelCheckInputError(f"{self.source}: cart-only recording has no '{name}'")
         return {"theta": self.theta, "phi": self.phi}[name]  # type: ignore[return-value]  # has_angles: theta and phi are arrays
 
 
 def validate(rec: Recording) -> Recording:
-    """Check a recording for everything the analysis relies on; return it."""
+    """Check a recording for everything the analysis relies on; return it.
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+
+    Returns
+    -------
+    Recording
+        The same recording.
+
+    Raises
+    ------
+    ModelCheckInputError
+        On non-finite values, non-uniform or non-increasing time, or a recording that is too short.
+    """
     name = rec.source or "recording"
     columns = {"t": rec.t, "x": rec.x, "y": rec.y, "u_x": rec.u_x, "u_y": rec.u_y}
     if rec.has_angles:
@@ -110,7 +185,23 @@ def validate(rec: Recording) -> Recording:
 # CSV
 
 def read_csv(path: str | Path) -> Recording:
-    """A CSV with header `t,x,y,theta,phi,u_x,u_y` (theta, phi optional)."""
+    """Read a CSV with header `t,x,y,theta,phi,u_x,u_y` (theta, phi optional).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    Recording
+        The validated recording (SI units and volts).
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     path = Path(path)
     try:
         text = path.read_text()
@@ -145,7 +236,15 @@ def read_csv(path: str | Path) -> Recording:
 
 
 def write_csv(rec: Recording, path: str | Path) -> None:
-    """The inverse of read_csv (tests and the simulator's recordings use it)."""
+    """The inverse of read_csv (tests and the simulator's recordings use it).
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    path : str or Path
+        The file.
+    """
     names = ["t", "x", "y"] + (["theta", "phi"] if rec.has_angles else []) + ["u_x", "u_y"]
     data = np.column_stack([getattr(rec, n) for n in names])
     np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
@@ -169,7 +268,13 @@ def _msg_dirs() -> list[Path]:
 
 
 def suite_typestore():
-    """A rosbags typestore with the ROS 2 Jazzy types plus the suite's messages."""
+    """A rosbags typestore with the ROS 2 Jazzy types plus the suite's messages.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+        The typestore.
+    """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -187,7 +292,23 @@ def _bag_dir(path: Path) -> Path:
 
 
 def read_bag(path: str | Path) -> Recording:
-    """A rosbag2 with /ipcs/state (PendulumState) and /ipcs/command (ActuatorCommand)."""
+    """Read a rosbag2 with /ipcs/state (PendulumState) and /ipcs/command (ActuatorCommand).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory, or a file in it.
+
+    Returns
+    -------
+    Recording
+        The validated recording; the command of each state sample is matched by its sample counter.
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_types_from_msg
 
@@ -258,7 +379,26 @@ def write_bag(rec: Recording, path: str | Path, topics=(STATE_TOPIC, COMMAND_TOP
               drop_commands_before: int = 0) -> Path:
     """Write a recording as the suite's topics in a rosbag2 (for tests, and to turn a CSV into a bag).
 
-    Each state sample k gets the command with state_sample_counter k (none for k < drop_commands_before)."""
+    Each state sample k gets the command with state_sample_counter k (none for k < drop_commands_before).
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    path : str or Path
+        The bag directory to create.
+    topics : tuple of str
+        Topics to write.
+    storage : str
+        "mcap" or "sqlite3".
+    drop_commands_before : int
+        Samples at the start that get no command.
+
+    Returns
+    -------
+    Path
+        The bag directory.
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     store = suite_typestore()
@@ -290,7 +430,23 @@ def write_bag(rec: Recording, path: str | Path, topics=(STATE_TOPIC, COMMAND_TOP
 
 
 def load_recording(path: str | Path) -> Recording:
-    """CSV file or rosbag2 (directory, or its .db3 / .mcap / metadata.yaml)."""
+    """Read a CSV file or rosbag2 (directory, or its .db3 / .mcap / metadata.yaml).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file or bag.
+
+    Returns
+    -------
+    Recording
+        The validated recording.
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     path = Path(path)
     if not path.exists():
         raise ModelCheckInputError(f"{path}: no such file or directory")
@@ -311,17 +467,51 @@ def _head(path: Path, lines: int = 6) -> str:
 
 
 def is_force_card(path: Path) -> bool:
-    """The data-acquisition card's CSV of the rack-and-pinion friction data set (load-cell force)."""
+    """Whether a file is the data-acquisition card's CSV of the rack-and-pinion friction data set (load-cell force).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    bool
+        True for such a file.
+    """
     head = _head(path)
     return "Channel name" in head and "Force" in head
 
 
 def is_servo_recorder(path: Path) -> bool:
-    """The servo amplifier's recorder CSV of the same data set (motor speed)."""
+    """Whether a file is the servo amplifier's recorder CSV of the same data set (motor speed).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    bool
+        True for such a file.
+    """
     return "Servo motor speed" in _head(path)
 
 
 def looks_like_friction_data(paths) -> bool:
+    """Whether the inputs are a friction data set (for the friction map mode).
+
+    Parameters
+    ----------
+    paths : Iterable of str or Path
+        Files or directories.
+
+    Returns
+    -------
+    bool
+        True if any CSV is a force-card or servo-recorder file.
+    """
     files = []
     for p in map(Path, paths):
         files.extend(sorted(p.glob("*.csv")) if p.is_dir() else [p])

@@ -35,7 +35,19 @@ STRIBECK_VELOCITY_GRID = 80
 
 @dataclass(frozen=True)
 class FrictionSamples:
-    """Friction force f (N) against velocity v (m/s) at times t (s)."""
+    """Friction force f (N) against velocity v (m/s) at times t (s).
+
+    Attributes
+    ----------
+    t, v, f : numpy.ndarray
+        Times (s), velocities (m/s) and friction forces (N).
+    source : str
+        The data's name.
+    retime : Callable[[float], FrictionSamples] or None
+        Rebuilds the samples with another clock offset between the two recorders.
+    clock_offset_s : float or None
+        The offset used, in s (None when both come from one clock).
+    """
 
     t: np.ndarray
     v: np.ndarray
@@ -49,7 +61,23 @@ class FrictionSamples:
 
 @dataclass(frozen=True)
 class RackPinionCalibration:
-    """The published calibration of the rack-and-pinion data set (its README)."""
+    """The published calibration of the rack-and-pinion data set (its README).
+
+    Attributes
+    ----------
+    newton_per_volt : float
+        Load-cell gain, in N/V.
+    metres_per_rev : float
+        Pinion travel per motor revolution, in m.
+    clock_offset_s : float
+        Added to the force recorder's time, in s.
+    moving_mass_kg : float
+        Mass moved by the drive, in kg.
+    lowpass_hz : float
+        Cutoff of the low-pass applied to both signals, in Hz.
+    zero_samples : int
+        Leading samples that define the load cell's zero.
+    """
 
     newton_per_volt: float = 200.0
     metres_per_rev: float = 0.020
@@ -81,7 +109,27 @@ def _lowpass(x: np.ndarray, dt: float, hz: float) -> np.ndarray:
 
 def load_rack_pinion(force_csv: Path, speed_csv: Path, cal: RackPinionCalibration = RackPinionCalibration(),
                      clock_offset_s: float | None = None) -> FrictionSamples:
-    """Friction F - m dv/dt on the servo recorder's time base, both signals low-passed."""
+    """Friction F - m dv/dt on the servo recorder's time base, both signals low-passed.
+
+    Parameters
+    ----------
+    force_csv, speed_csv : Path
+        The force-card and servo-recorder CSV files.
+    cal : RackPinionCalibration
+        The calibration.
+    clock_offset_s : float or None
+        Clock offset, in s; None for the calibration's.
+
+    Returns
+    -------
+    FrictionSamples
+        The samples (retimeable).
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     offset = cal.clock_offset_s if clock_offset_s is None else clock_offset_s
     ni = _read_rows(force_csv, 4)
     mr = _read_rows(speed_csv, 5)
@@ -100,7 +148,25 @@ def load_rack_pinion(force_csv: Path, speed_csv: Path, cal: RackPinionCalibratio
 
 
 def load_generic(path: Path, mass_kg: float = 0.0) -> FrictionSamples:
-    """CSV with header t,v,force: friction = force - mass dv/dt."""
+    """Read a CSV with header t,v,force: friction = force - mass dv/dt.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    mass_kg : float
+        Moving mass, in kg (0: the force is the friction).
+
+    Returns
+    -------
+    FrictionSamples
+        The samples.
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     header = [h.strip() for h in _head(path, 1).strip().split(",")]
     missing = [c for c in ("t", "v", "force") if c not in header]
     if missing:
@@ -117,7 +183,25 @@ def load_generic(path: Path, mass_kg: float = 0.0) -> FrictionSamples:
 
 
 def load_friction_data(paths: list[str | Path], mass_kg: float = 0.0) -> FrictionSamples:
-    """A directory or files: the rack-and-pinion recorder pair, or one generic t,v,force CSV."""
+    """Read a directory or files: the rack-and-pinion recorder pair, or one generic t,v,force CSV.
+
+    Parameters
+    ----------
+    paths : list of str or Path
+        Files or directories.
+    mass_kg : float
+        Moving mass for a generic CSV, in kg.
+
+    Returns
+    -------
+    FrictionSamples
+        The samples.
+
+    Raises
+    ------
+    ModelCheckInputError
+        One line saying what is wrong with the input.
+    """
     files: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
@@ -146,12 +230,38 @@ def load_friction_data(paths: list[str | Path], mass_kg: float = 0.0) -> Frictio
 
 @dataclass(frozen=True)
 class MapFit:
+    """A fitted friction map f(speed) = Tc + Td v + (Ts - Tc) exp(-v / vs).
+
+    Attributes
+    ----------
+    coulomb_n : float
+        Tc, in N.
+    viscous_n_s_per_m : float
+        Td, in N s/m.
+    stribeck_level_n : float
+        Ts - Tc, in N.
+    stribeck_velocity_m_s : float or None
+        vs, in m/s; None for a Coulomb + viscous map.
+    """
+
     coulomb_n: float
     viscous_n_s_per_m: float
     stribeck_level_n: float = 0.0       # Ts - Tc
     stribeck_velocity_m_s: float | None = None
 
     def predict(self, speed: np.ndarray) -> np.ndarray:
+        """The map's friction at these speeds.
+
+        Parameters
+        ----------
+        speed : numpy.ndarray
+            Speeds, in m/s.
+
+        Returns
+        -------
+        numpy.ndarray
+            Friction, in N.
+        """
         f = self.coulomb_n + self.viscous_n_s_per_m * speed
         if self.stribeck_velocity_m_s:
             f = f + self.stribeck_level_n * np.exp(-speed / self.stribeck_velocity_m_s)
@@ -159,18 +269,59 @@ class MapFit:
 
 
 def fit_coulomb_viscous(speed: np.ndarray, f: np.ndarray) -> MapFit:
+    """Non-negative least-squares Coulomb + viscous map.
+
+    Parameters
+    ----------
+    speed : numpy.ndarray
+        Speeds, in m/s.
+    f : numpy.ndarray
+        Friction magnitudes, in N.
+
+    Returns
+    -------
+    MapFit
+        Tc and Td.
+    """
     (tc, td), _ = nnls(np.column_stack([np.ones_like(speed), speed]), f)
     return MapFit(float(tc), float(td))
 
 
 def stribeck_velocity_grid(speed: np.ndarray) -> np.ndarray:
-    """Stribeck velocities the data can resolve: from the slowest moving sample to a third of the fastest."""
+    """Stribeck velocities the data can resolve: from the slowest moving sample to a third of the fastest.
+
+    Parameters
+    ----------
+    speed : numpy.ndarray
+        Speeds, in m/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Candidate vs values, in m/s.
+    """
     lo = max(float(np.min(speed)), 1e-5)
     hi = max(float(np.max(speed)) / 3.0, 2.0 * lo)
     return np.geomspace(lo, hi, STRIBECK_VELOCITY_GRID)
 
 
 def fit_stribeck(speed: np.ndarray, f: np.ndarray, grid: np.ndarray | None = None) -> MapFit:
+    """Coulomb + viscous + Stribeck map: non-negative least squares for each vs of a grid, the best kept.
+
+    Parameters
+    ----------
+    speed : numpy.ndarray
+        Speeds, in m/s.
+    f : numpy.ndarray
+        Friction magnitudes, in N.
+    grid : numpy.ndarray or None
+        Candidate vs, in m/s; None for `stribeck_velocity_grid(speed)`.
+
+    Returns
+    -------
+    MapFit
+        The best map.
+    """
     grid = stribeck_velocity_grid(speed) if grid is None else grid
     best = None
     for vs in grid:
@@ -188,7 +339,30 @@ def _folds(t: np.ndarray, folds: int, block_s: float) -> np.ndarray:
 
 
 def cross_validated_residuals(t, speed, f, fit, folds=CV_FOLDS, block_s=CV_BLOCK_S, grid=None) -> np.ndarray:
-    """Each sample predicted by the map fitted to the other folds."""
+    """Each sample predicted by the map fitted to the other folds.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times, in s (folds are time blocks).
+    speed : numpy.ndarray
+        Speeds, in m/s.
+    f : numpy.ndarray
+        Friction magnitudes, in N.
+    fit : Callable
+        `fit_coulomb_viscous` or `fit_stribeck`.
+    folds : int
+        Number of folds.
+    block_s : float
+        Block length, in s.
+    grid : numpy.ndarray or None
+        Passed to `fit` when given.
+
+    Returns
+    -------
+    numpy.ndarray
+        Residuals f - prediction, in N.
+    """
     fold = _folds(t, folds, block_s)
     res = np.empty_like(f)
     for k in range(folds):
@@ -206,6 +380,34 @@ def _rms(x: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class DirectionResult:
+    """Both maps fitted to one direction of motion, with their cross-validated errors.
+
+    Attributes
+    ----------
+    direction : str
+        "positive" or "negative".
+    n_samples : int
+        Moving samples used.
+    speed_range : tuple of float
+        Slowest and fastest speed, in m/s.
+    coulomb_viscous, stribeck : MapFit
+        The two fitted maps.
+    cv_rms_coulomb_viscous, cv_rms_stribeck : float
+        Their cross-validated RMS errors, in N.
+    low_speed_limit : float
+        Upper end of the low-speed band, in m/s.
+    low_cv_rms_coulomb_viscous, low_cv_rms_stribeck : float
+        The same in the low-speed band, in N.
+    low_mean_residual_coulomb_viscous : float
+        Mean Coulomb + viscous residual in the band, in N.
+    phase_gap_n : float or None
+        Accelerating minus decelerating friction at the same speeds, in N.
+    speeding_up_cv_rms : tuple of float or None
+        (C+V, Stribeck) fitted and tested on speeding-up samples only, in N.
+    speed, friction, accelerating : numpy.ndarray
+        The samples used.
+    """
+
     direction: str
     n_samples: int
     speed_range: tuple[float, float]
@@ -225,19 +427,46 @@ class DirectionResult:
 
     @property
     def reduction(self) -> float:
+        """The fraction of the Coulomb + viscous CV error the Stribeck map removes."""
         return 1.0 - self.cv_rms_stribeck / self.cv_rms_coulomb_viscous
 
     @property
     def low_reduction(self) -> float:
+        """The same fraction in the low-speed band."""
         return 1.0 - self.low_cv_rms_stribeck / self.low_cv_rms_coulomb_viscous
 
 
 def moving_threshold(samples: FrictionSamples) -> float:
-    """Speeds below 1 % of the largest are standstill / presliding."""
+    """Speeds below 1 % of the largest are standstill / presliding.
+
+    Parameters
+    ----------
+    samples : FrictionSamples
+        The data.
+
+    Returns
+    -------
+    float
+        The threshold, in m/s.
+    """
     return 0.01 * float(np.max(np.abs(samples.v)))
 
 
 def analyse_direction(samples: FrictionSamples, sign: int) -> DirectionResult | None:
+    """Fit and cross-validate both maps on one direction of motion.
+
+    Parameters
+    ----------
+    samples : FrictionSamples
+        The data.
+    sign : int
+        +1 or -1.
+
+    Returns
+    -------
+    DirectionResult or None
+        None when too few samples move that way.
+    """
     vmin = moving_threshold(samples)
     sel = sign * samples.v > vmin
     if sel.sum() < MIN_MOVING_SAMPLES:
@@ -280,17 +509,43 @@ def _phase_gap(speed, f, accel, bins=10) -> float | None:
 
 @dataclass(frozen=True)
 class FrictionMapResult:
+    """The friction map's outcome.
+
+    Attributes
+    ----------
+    samples : FrictionSamples
+        The data.
+    directions : list of DirectionResult
+        One per direction with enough samples.
+    clock_scan : list of tuple of float
+        (offset s, CV RMS C+V, CV RMS Stribeck) per clock offset tried.
+    """
+
     samples: FrictionSamples
     directions: list[DirectionResult]
     clock_scan: list[tuple[float, float, float]]   # (offset s, cv rms C+V, cv rms Stribeck)
 
     @property
     def main(self) -> DirectionResult:
+        """The direction with the most samples."""
         return max(self.directions, key=lambda d: d.n_samples)
 
 
 def clock_offset_scan(samples: FrictionSamples, offsets: np.ndarray) -> list[tuple[float, float, float]]:
-    """Cross-validated RMS of both maps when the two recorders' clock offset is varied."""
+    """Cross-validated RMS of both maps when the two recorders' clock offset is varied.
+
+    Parameters
+    ----------
+    samples : FrictionSamples
+        Retimeable data.
+    offsets : numpy.ndarray
+        Offsets to try, in s.
+
+    Returns
+    -------
+    list of tuple of float
+        (offset s, CV RMS C+V N, CV RMS Stribeck N); empty if the samples cannot be retimed.
+    """
     if samples.retime is None:
         return []
     out = []
@@ -307,6 +562,25 @@ def _main_sign(samples: FrictionSamples) -> int:
 
 
 def analyse_friction_map(samples: FrictionSamples, scan_clock: bool = True) -> FrictionMapResult:
+    """Fit both maps per direction and, for two-clock data, scan the clock offset.
+
+    Parameters
+    ----------
+    samples : FrictionSamples
+        The data.
+    scan_clock : bool
+        Scan +-4 ms around the offset used.
+
+    Returns
+    -------
+    FrictionMapResult
+        The outcome.
+
+    Raises
+    ------
+    ModelCheckInputError
+        If neither direction has enough moving samples.
+    """
     directions = [d for d in (analyse_direction(samples, 1), analyse_direction(samples, -1)) if d is not None]
     if not directions:
         raise ModelCheckInputError(
@@ -319,6 +593,18 @@ def analyse_friction_map(samples: FrictionSamples, scan_clock: bool = True) -> F
 
 
 def result_to_json(result: FrictionMapResult) -> dict:
+    """The friction map's outcome as plain JSON-ready data (the report.json schema).
+
+    Parameters
+    ----------
+    result : FrictionMapResult
+        The friction map's outcome.
+
+    Returns
+    -------
+    dict
+        The report.
+    """
     main = result.main
 
     def fit_dict(m: MapFit) -> dict:
@@ -360,4 +646,18 @@ def result_to_json(result: FrictionMapResult) -> dict:
 
 
 def with_source(samples: FrictionSamples, source: str) -> FrictionSamples:
+    """The same samples under another name.
+
+    Parameters
+    ----------
+    samples : FrictionSamples
+        The data.
+    source : str
+        The new name.
+
+    Returns
+    -------
+    FrictionSamples
+        A copy.
+    """
     return replace(samples, source=source)

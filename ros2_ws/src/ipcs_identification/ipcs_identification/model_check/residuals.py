@@ -56,7 +56,28 @@ MAX_DELAY_S = 0.03
 
 
 class Kernel:
-    """K(s) = c (1 - (s/H)^2)^p on |s| < H, unit area, sampled at the recording's rate."""
+    """K(s) = c (1 - (s/H)^2)^p on |s| < H, unit area, sampled at the recording's rate.
+
+    Parameters
+    ----------
+    dt : float
+        Sample interval, in s.
+    half_width_s : float
+        H, in s.
+    power : int
+        p.
+
+    Attributes
+    ----------
+    k : numpy.ndarray
+        Weights of K for sampled signals (2 n + 1).
+    k2 : numpy.ndarray
+        Weights of K'' (discrete moments made exact).
+    n : int
+        Half-width in samples.
+    h : float
+        H, in s.
+    """
 
     def __init__(self, dt: float, half_width_s: float, power: int = KERNEL_POWER):
         self.dt, self.h = dt, half_width_s
@@ -75,12 +96,37 @@ class Kernel:
         self._cum = shape.integ(lbnd=-1.0)
 
     def cumulative(self, s: np.ndarray) -> np.ndarray:
-        """Integral of K from -H to s."""
+        """Integral of K from -H to s.
+
+        Parameters
+        ----------
+        s : numpy.ndarray
+            Times relative to the kernel's centre, in s.
+
+        Returns
+        -------
+        numpy.ndarray
+            Values in [0, 1].
+        """
         return self._cum(np.clip(s / self.h, -1.0, 1.0))
 
     def held_weights(self, delay_s: float) -> tuple[np.ndarray, int]:
-        """w_m (m = m0, m0 + 1, ...) with (K * F)(t_j) = sum_m w_m u[j - m] for F holding
-        u[k] over [t_k + delay, t_k + dt + delay)."""
+        """Weights of the kernel over zero-order-held samples, for a given input delay.
+
+        (K * F)(t_j) = sum_m w_m u[j - m] for F holding u[k] over [t_k + delay, t_k + dt + delay).
+
+        Parameters
+        ----------
+        delay_s : float
+            Input delay, in s.
+
+        Returns
+        -------
+        w : numpy.ndarray
+            w_m for m = m0, m0 + 1, ...
+        m0 : int
+            The first lag.
+        """
         dt = self.dt
         m0 = int(math.floor((delay_s - self.h) / dt))
         m = np.arange(m0, int(math.ceil((self.h + delay_s) / dt)) + 2)
@@ -88,7 +134,22 @@ class Kernel:
 
 
 def cart_spring_forces(params: RigParams, axis: str, position: np.ndarray) -> np.ndarray:
-    """Cable spring and cogging on one cart: -k x - A sin(2 pi x / P), as ipcs_sim.plant applies them."""
+    """Cable spring and cogging on one cart: -k x - A sin(2 pi x / P), as ipcs_sim.plant applies them.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    position : numpy.ndarray
+        Cart positions, in m.
+
+    Returns
+    -------
+    numpy.ndarray
+        Forces, in N.
+    """
     imp = getattr(params.imperfections, axis)
     force = -imp.cable_spring_n_per_m * position
     if imp.cogging_amplitude_n:
@@ -97,7 +158,22 @@ def cart_spring_forces(params: RigParams, axis: str, position: np.ndarray) -> np
 
 
 def drive_side(params: RigParams, axis: str, volts: np.ndarray) -> np.ndarray:
-    """Sign of the drive force each command makes, held through zero (the side the backlash takes up)."""
+    """Sign of the drive force each command makes, held through zero (the side the backlash takes up).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    volts : numpy.ndarray
+        DAC commands, in V.
+
+    Returns
+    -------
+    numpy.ndarray
+        +1, -1, or 0 before the first non-zero drive.
+    """
     imp = getattr(params.imperfections, axis)
     sign = np.sign(driver_volts(imp, volts))
     idx = np.where(sign != 0, np.arange(len(sign)), 0)
@@ -106,7 +182,20 @@ def drive_side(params: RigParams, axis: str, volts: np.ndarray) -> np.ndarray:
 
 
 def driver_volts(imp, u: np.ndarray) -> np.ndarray:
-    """ipcs_model.actuator.driver_input_volts over an array (offset, then dead zone)."""
+    """ipcs_model.actuator.driver_input_volts over an array (offset, then dead zone).
+
+    Parameters
+    ----------
+    imp : AxisImperfections
+        The axis's offset and dead zone.
+    u : numpy.ndarray
+        DAC commands, in V.
+
+    Returns
+    -------
+    numpy.ndarray
+        Driver input, in V.
+    """
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
     return np.vectorize(lambda v: actuator.driver_input_volts(imp, v), otypes=[float])(u)
@@ -114,7 +203,26 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
 
 @dataclass
 class EquationError:
-    """The shared model's equation error on one recording (see the module docstring)."""
+    """The shared model's equation error on one recording (see the module docstring).
+
+    Attributes
+    ----------
+    rec : Recording
+        The recording.
+    params : RigParams
+        The model under test.
+    cart_half_width_s, angle_half_width_s : float
+        Kernel half-widths, in s.
+    channels : tuple of str
+        ("x", "y"), plus ("theta", "phi") when the recording has angles.
+    out : numpy.ndarray
+        Indices of the output samples (kernel and delay margins left out).
+
+    Raises
+    ------
+    ValueError
+        If the recording is shorter than the smoothing kernels.
+    """
 
     rec: Recording
     params: RigParams
@@ -123,6 +231,7 @@ class EquationError:
     channels: tuple = field(init=False)
 
     def __post_init__(self):
+        """Build the kernels and choose the output samples."""
         self.channels = ALL_CHANNELS if self.rec.has_angles else CART_CHANNELS
         dt = self.rec.dt
         self.kernels = {"cart": Kernel(dt, self.cart_half_width_s)}
@@ -140,18 +249,20 @@ class EquationError:
     # ------------------------------------------------------------------ per-sample state
     @cached_property
     def q(self) -> np.ndarray:
+        """Measured positions (n, channels), in m and rad."""
         cols = [self.rec.x, self.rec.y] + ([self.rec.theta, self.rec.phi] if self.rec.has_angles else [])
         return np.column_stack(cols)  # type: ignore[arg-type]  # has_angles: theta and phi are arrays
 
     @cached_property
     def qd(self) -> np.ndarray:
+        """Rates (n, channels) from short Savitzky-Golay fits, in m/s and rad/s."""
         windows = [CART_RATE_WINDOW] * 2 + [ANGLE_RATE_WINDOW] * (self.q.shape[1] - 2)
         return np.column_stack([savgol_filter(self.q[:, i], w, 2, deriv=1, delta=self.rec.dt, mode="interp")
                                 for i, w in enumerate(windows)])
 
     @cached_property
     def stuck(self) -> np.ndarray:
-        """(n, 2) bool: carts held by stiction (counts unchanged around the sample, or no speed)."""
+        """Carts held by stiction (n, 2), bool: counts unchanged around the sample, or no speed."""
         pos = self.q[:, :2]
         tol = 0.5 * sensors.cart_metres_per_count(self.params)
         still = np.zeros(pos.shape, bool)
@@ -160,11 +271,12 @@ class EquationError:
 
     @cached_property
     def friction_uncertainty(self) -> np.ndarray:
-        """(n_out, channels): how far the smoothed cart model may be off because the sign of a cart's
-        friction is unknown.  Below about one count per sample the quantised position cannot tell
-        when a cart reversed, stuck or broke away, and the friction can be anything within +-Ts;
-        every such sample adds its kernel weight times 2 Ts (a linear sum: the errors of one
-        event are the same error)."""
+        """How far the smoothed cart model may be off because the sign of a cart's friction is unknown.
+
+        (n_out, channels).  Below about one count per sample the quantised position cannot tell when
+        a cart reversed, stuck or broke away, and the friction can be anything within +-Ts; every such
+        sample adds its kernel weight times 2 Ts (a linear sum: the errors of one event are the same error).
+        """
         quantum = sensors.cart_metres_per_count(self.params) / self.rec.dt
         out = np.zeros((len(self.out), len(self.channels)))
         a_out = self.mass_terms[0][self.out]
@@ -181,9 +293,11 @@ class EquationError:
 
     @cached_property
     def on_stop(self) -> np.ndarray:
-        """(n_out,) bool: output samples whose kernel windows touch a sample with the rod at (or
-        within 0.1 deg of) its mechanical stop.  The stop's contact torque is in no model here, so
-        these samples are left out of every fit and score."""
+        """Output samples (n_out,) whose kernel windows touch the rod at its mechanical stop.
+
+        At (or within 0.1 deg of) the stop.  The stop's contact torque is in no model here, so these
+        samples are left out of every fit and score.
+        """
         if not self.rec.has_angles:
             return np.zeros(len(self.out), bool)
         limit = math.radians(self.params.pendulum.stop_angle_deg - 0.1)
@@ -192,7 +306,18 @@ class EquationError:
         return np.convolve(touching, np.ones(2 * n + 1), mode="same")[self.out] > 0
 
     def with_cart_positions(self, positions: np.ndarray) -> EquationError:
-        """The same analysis on corrected cart positions (n, 2); the mass terms do not depend on them."""
+        """The same analysis on corrected cart positions; the mass terms do not depend on them.
+
+        Parameters
+        ----------
+        positions : numpy.ndarray
+            Cart positions (n, 2), in m.
+
+        Returns
+        -------
+        EquationError
+            A new analysis.
+        """
         other = replace(self)
         q = self.q.copy()
         q[:, :2] = positions
@@ -217,8 +342,25 @@ class EquationError:
         return np.linalg.inv(mats), free
 
     def offset_derivative_terms(self, angle: str, step: float, stride: int = 4):
-        """Mass terms with the encoder of `angle` reading `step` high, to first order: the change is
-        a smooth function of the state, so it is evaluated every `stride` samples and interpolated."""
+        """Mass terms with the encoder of `angle` reading `step` high, to first order.
+
+        The change is a smooth function of the state, so it is evaluated every `stride` samples and
+        interpolated.
+
+        Parameters
+        ----------
+        angle : str
+            "theta" or "phi".
+        step : float
+            Offset, in rad.
+        stride : int
+            Evaluate every `stride` samples and interpolate.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            (A, b): A = M^-1 (n, c, c) and b = -M^-1 h (n, c) at every sample.
+        """
         rows = np.unique(np.concatenate([np.arange(0, self.rec.n, stride), [self.rec.n - 1]]))
         shifted = self.q.copy()
         shifted[:, 2 + ANGLES.index(angle)] -= step
@@ -236,10 +378,22 @@ class EquationError:
 
     @cached_property
     def mass_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """A = M^-1 and b = -M^-1 h at every sample, for the measured state."""
         return self._mass_terms(self.q)
 
     def mass_terms_with_offsets(self, offsets: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """Mass terms at the true angles when the encoders read true + offset."""
+        """Mass terms at the true angles when the encoders read true + offset.
+
+        Parameters
+        ----------
+        offsets : dict of str to float
+            Encoder offset per angle, in rad.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            (A, b): A = M^-1 (n, c, c) and b = -M^-1 h (n, c) at every sample.
+        """
         if not self.rec.has_angles or not any(offsets.values()):
             return self.mass_terms
         key = tuple(float(offsets.get(name, 0.0)) for name in ANGLES)
@@ -251,7 +405,20 @@ class EquationError:
         return cache[key]
 
     def mass_terms_with_cart_mass(self, axis: str, extra_kg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Mass terms with `extra_kg` more on one cart: M + dm e e^T, inverted by Sherman-Morrison."""
+        """Mass terms with `extra_kg` more on one cart: M + dm e e^T, inverted by Sherman-Morrison.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+        extra_kg : float
+            Added mass, in kg.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            (A, b): A = M^-1 (n, c, c) and b = -M^-1 h (n, c) at every sample.
+        """
         a, b = self.mass_terms
         i = AXES.index(axis)
         col = a[:, :, i]                                   # A e
@@ -262,11 +429,39 @@ class EquationError:
 
     # ------------------------------------------------------------------ filtering
     def smooth(self, x: np.ndarray, group: str = "cart") -> np.ndarray:
-        """K * x at the output samples for sampled signals x (..., n)."""
+        """K * x at the output samples for sampled signals x (..., n).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Signals, samples on the last axis.
+        group : str
+            The kernel: "cart" or "angle".
+
+        Returns
+        -------
+        numpy.ndarray
+            (..., n_out).
+        """
         return _correlate(x, self.kernels[group].k, self.out, self.kernels[group].n)
 
     def smooth_held(self, u: np.ndarray, group: str = "cart", delay_s: float = 0.0) -> np.ndarray:
-        """K * F for F holding u[k] over [t_k + delay, t_k + dt + delay); u is (..., n)."""
+        """K * F for F holding u[k] over [t_k + delay, t_k + dt + delay); u is (..., n).
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Held signals, samples on the last axis.
+        group : str
+            The kernel: "cart" or "angle".
+        delay_s : float
+            Input delay, in s.
+
+        Returns
+        -------
+        numpy.ndarray
+            (..., n_out).
+        """
         w, m0 = self.kernels[group].held_weights(delay_s)
         u = np.asarray(u, dtype=float)
         rows = u.reshape(-1, u.shape[-1])
@@ -275,8 +470,19 @@ class EquationError:
         return res.reshape(u.shape[:-1] + (len(self.out),))
 
     def measured_from(self, q: np.ndarray) -> dict[str, np.ndarray]:
-        """K'' * q per kernel group: (n_out, channels) for the carts' kernel on the cart columns,
-        and for the angles' kernel, all columns (the angle rows need every acceleration)."""
+        """K'' * q per kernel group.
+
+        Parameters
+        ----------
+        q : numpy.ndarray
+            Positions (n, channels).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            Per group, (n_out, channels) accelerations: the carts' kernel on the cart columns, the angles'
+            kernel on all columns (the angle rows need every acceleration).
+        """
         out = {}
         for group, cols in self.groups.items():
             k = self.kernels[group]
@@ -288,8 +494,7 @@ class EquationError:
 
     @cached_property
     def measured(self) -> np.ndarray:
-        """K'' * q: the smoothed measured accelerations, (n_out, channels), each column with its
-        own group's kernel."""
+        """K'' * q: the smoothed measured accelerations (n_out, channels), each column with its group's kernel."""
         m = self.measured_from(self.q)
         out = m["cart"].copy()
         if "angle" in m:
@@ -298,25 +503,76 @@ class EquationError:
 
     @cached_property
     def t(self) -> np.ndarray:
+        """Times of the output samples, in s."""
         return self.rec.t[self.out]
 
     # ------------------------------------------------------------------ model pieces
     def drive_force_samples(self, params: RigParams, axis: str) -> np.ndarray:
-        """The force the (imperfect) drive makes of each held command, as ipcs_model.actuator has it."""
+        """The force the (imperfect) drive makes of each held command, as ipcs_model.actuator has it.
+
+        Parameters
+        ----------
+        params : RigParams
+            The model.
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            Forces (n,), in N.
+        """
         imp = getattr(params.imperfections, axis)
         gain = params.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
         return gain * driver_volts(imp, self.rec.volts(axis))
 
     def velocity(self, axis: str) -> np.ndarray:
+        """One cart's rate estimate.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,), in m/s.
+        """
         return self.qd[:, AXES.index(axis)]
 
     def moving(self, axis: str) -> np.ndarray:
+        """Samples at which one cart slides (not held by stiction).
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) bool.
+        """
         return ~self.stuck[:, AXES.index(axis)]
 
     def positive_fraction(self, axis: str) -> np.ndarray:
-        """The part of each sample's interval [t_k - dt/2, t_k + dt/2] during which the cart moves
-        toward +axis, with the velocity interpolated linearly between samples.  A reversal inside an
-        interval then splits its friction instead of flipping it a whole sample early or late."""
+        """The part of each sample's interval during which the cart moves toward +axis.
+
+        Over [t_k - dt/2, t_k + dt/2], with the velocity interpolated linearly between samples.  A
+        reversal inside an interval then splits its friction instead of flipping it a whole sample early
+        or late.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) in [0, 1].
+        """
         cache = self.__dict__.setdefault("_fraction_cache", {})
         if axis not in cache:
             v = self.velocity(axis)
@@ -327,8 +583,20 @@ class EquationError:
         return cache[axis]
 
     def friction_samples(self, params: RigParams, axis: str) -> np.ndarray:
-        """Eq. (7) at the measured speed while sliding, with the direction from `positive_fraction`;
-        0 while stuck (see `stuck_friction`)."""
+        """Eq. (7) at the measured speed while sliding, with the direction from `positive_fraction`.
+
+        Parameters
+        ----------
+        params : RigParams
+            The model.
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,), in N; 0 while stuck (see `stuck_friction`).
+        """
         v = self.velocity(axis)
         fr = params.cart[axis].friction
         speed = np.abs(v)
@@ -339,7 +607,7 @@ class EquationError:
 
     @cached_property
     def angle_rate_noise(self) -> float:
-        """Std of the angle-rate estimate from the encoders' quantisation (rad/s)."""
+        """Std of the angle-rate estimate from the encoders' quantisation, in rad/s."""
         half = ANGLE_RATE_WINDOW // 2
         i = np.arange(-half, half + 1)
         coefficients = i / np.sum(i * i)
@@ -347,19 +615,59 @@ class EquationError:
                      * np.linalg.norm(coefficients) / self.rec.dt)
 
     def joint_sign(self, angle: str) -> np.ndarray:
-        """E[sgn(rate)] given the estimate: near zero the quantised angle cannot tell the sign."""
+        """E[sgn(rate)] given the estimate: near zero the quantised angle cannot tell the sign.
+
+        Parameters
+        ----------
+        angle : str
+            "theta" or "phi".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) in [-1, 1].
+        """
         rate = self.qd[:, 2 + ANGLES.index(angle)]
         return erf(rate / (math.sqrt(2.0) * self.angle_rate_noise))
 
     def joint_torque_samples(self, params: RigParams, angle: str) -> np.ndarray:
-        """Eq. (8) with ipcs_model.friction's constants; its sgn(rate) is the expectation above."""
+        """Eq. (8) with ipcs_model.friction's constants; its sgn(rate) is the expectation above.
+
+        Parameters
+        ----------
+        params : RigParams
+            The model.
+        angle : str
+            "theta" or "phi".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,), in N m.
+        """
         rate = self.qd[:, 2 + ANGLES.index(angle)]
         return (friction.joint_viscous_coefficient(params, angle) * rate
                 + friction.joint_coulomb_torque(params, angle) * self.joint_sign(angle))
 
     def stuck_friction(self, q_samples: np.ndarray, mass_terms, with_bias: bool = True) -> np.ndarray:
-        """Static friction (2, n) on stuck carts: whatever holds their acceleration at zero against
-        the forces `q_samples` (and the bias terms, if `with_bias`).  It is linear in the forces."""
+        """Static friction (2, n) on stuck carts: whatever holds their acceleration at zero.
+
+        Against the forces `q_samples` (and the bias terms, if `with_bias`).  It is linear in the forces.
+
+        Parameters
+        ----------
+        q_samples : numpy.ndarray
+            Generalised forces (channels, n), in N and N m.
+        mass_terms : tuple of numpy.ndarray
+            (A, b).
+        with_bias : bool
+            Include the bias terms b.
+
+        Returns
+        -------
+        numpy.ndarray
+            (2, n), in N; zero on moving carts.
+        """
         a, b = mass_terms
         free = np.einsum("nij,jn->ni", a, q_samples) + (b if with_bias else 0.0)
         stuck = self.stuck
@@ -374,7 +682,20 @@ class EquationError:
         return out.T
 
     def delayed(self, u: np.ndarray, delay_s: float) -> np.ndarray:
-        """The mean over each sample interval of a held signal delayed by delay_s (last axis = samples)."""
+        """The mean over each sample interval of a held signal delayed by delay_s (last axis = samples).
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Held signal, samples on the last axis.
+        delay_s : float
+            Delay, in s.
+
+        Returns
+        -------
+        numpy.ndarray
+            Same shape as `u`.
+        """
         if delay_s <= 0.0:
             return u
         whole, frac = divmod(delay_s / self.rec.dt, 1.0)
@@ -386,9 +707,26 @@ class EquationError:
         return (1.0 - frac) * ext[..., 1:n + 1] + frac * ext[..., :n]
 
     def force_samples(self, params: RigParams, extra: dict[str, np.ndarray] | None = None, mass_terms=None):
-        """Per-sample generalised forces: the drive (2, n, held, before its input delay), the static
-        friction of stuck carts (2, n, held, not delayed: it answers the force that arrives) and the
-        rest (channels, n, sampled)."""
+        """Per-sample generalised forces of the model.
+
+        Parameters
+        ----------
+        params : RigParams
+            The model.
+        extra : dict of str to numpy.ndarray or None
+            Extra forces per channel name, (n,), added to the sampled ones.
+        mass_terms : tuple of numpy.ndarray or None
+            (A, b) to use; None for `mass_terms`.
+
+        Returns
+        -------
+        drive : numpy.ndarray
+            (2, n), held, before its input delay, in N.
+        static : numpy.ndarray
+            (2, n) static friction of stuck carts, held, not delayed (it answers the force that arrives).
+        sampled : numpy.ndarray
+            (channels, n) the rest, sampled, in N and N m.
+        """
         drive = np.vstack([self.drive_force_samples(params, axis) for axis in AXES])
         sampled = np.zeros((len(self.channels), self.rec.n))
         for i, axis in enumerate(AXES):
@@ -411,8 +749,26 @@ class EquationError:
 
     def model(self, params: RigParams | None = None, extra: dict[str, np.ndarray] | None = None,
               mass_terms=None, groups=None) -> tuple[dict[str, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-        """Smoothed model accelerations for `params` (default: the nominal): ({group: (n_out,
-        channels)}, mass terms used); the angle group fills all columns; `groups` limits the work."""
+        """Smoothed model accelerations for `params`.
+
+        Parameters
+        ----------
+        params : RigParams or None
+            The model; None for the nominal one (`self.params`).
+        extra : dict of str to numpy.ndarray or None
+            Extra forces per channel name (see `force_samples`).
+        mass_terms : tuple of numpy.ndarray or None
+            (A, b) to use; None for `mass_terms`.
+        groups : Iterable of str or None
+            Kernel groups ("cart", "angle") to compute; None for all.
+
+        Returns
+        -------
+        accelerations : dict of str to numpy.ndarray
+            Per group, (n_out, channels); the angle group fills all columns.
+        mass_terms : tuple of numpy.ndarray
+            The (A, b) used.
+        """
         params = params or self.params
         if mass_terms is None:
             mass_terms = self.mass_terms_with_offsets(dict(params.imperfections.encoder_offset_rad))
@@ -438,7 +794,22 @@ class EquationError:
         Cart columns: measured minus model cart accelerations.  Angle columns: the angle rows of
         M (measured - model) = M qdd_measured + h - Q, i.e. the unexplained joint torque, which holds
         no cart force (friction and drive errors of the carts do not leak into it); divided by
-        `force_scale` so that every column converts to force the same way."""
+        `force_scale` so that every column converts to force the same way.
+
+        Parameters
+        ----------
+        params : RigParams or None
+            The model; None for the nominal one (`self.params`).
+        groups : Iterable of str or None
+            Kernel groups ("cart", "angle") to compute; None for all.
+        **kw
+            Passed to `model` (extra, mass_terms).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n_out, channels), in m/s^2 and rad/s^2 (columns of groups not computed are zero).
+        """
         models, mass_terms = self.model(params, groups=groups, **kw)
         measured = self._measured_groups
         r = np.zeros((len(self.out), len(self.channels)))
@@ -455,7 +826,18 @@ class EquationError:
         return self.measured_from(self.q)
 
     def mass_matrices_out(self, mass_terms) -> np.ndarray:
-        """M at the output samples (the inverse of A), cached per set of mass terms."""
+        """M at the output samples (the inverse of A), cached per set of mass terms.
+
+        Parameters
+        ----------
+        mass_terms : tuple of numpy.ndarray
+            (A, b).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n_out, c, c).
+        """
         cache = self.__dict__.setdefault("_m_cache", {})
         key = id(mass_terms[0])
         if key not in cache:
@@ -465,19 +847,39 @@ class EquationError:
 
     @cached_property
     def baseline(self) -> np.ndarray:
+        """The nominal model's residual (n_out, channels)."""
         return self.residual()
 
     @cached_property
     def inverse_mass_out(self) -> np.ndarray:
+        """A = M^-1 at the output samples (n_out, c, c), contiguous."""
         return np.ascontiguousarray(self.mass_terms[0][self.out])
 
     def response(self, sampled: np.ndarray | None = None, held: np.ndarray | None = None,
                  delay_s: float = 0.0, moving_only: bool = True, groups=None) -> np.ndarray:
-        """How extra generalised forces change the model side of `residual` (n_out, channels):
-        `sampled` (channels, n) and/or zero-order-held cart forces `held` (2, n).  Cart columns:
-        the accelerations A K*Q; angle columns: the smoothed generalised force on the angle rows
-        itself (a cart force never shows there).  With `moving_only`, a cart force on a stuck cart
-        is taken up by its static friction.  `groups` limits the work (other columns stay zero)."""
+        """How extra generalised forces change the model side of `residual` (n_out, channels).
+
+        Cart columns: the accelerations A K*Q; angle columns: the smoothed generalised force on the angle
+        rows itself (a cart force never shows there).
+
+        Parameters
+        ----------
+        sampled : numpy.ndarray or None
+            Sampled extra forces (channels, n), in N and N m.
+        held : numpy.ndarray or None
+            Zero-order-held extra cart forces (2, n), in N.
+        delay_s : float
+            Input delay of the held forces, in s.
+        moving_only : bool
+            A cart force on a stuck cart is taken up by its static friction.
+        groups : Iterable of str or None
+            Kernel groups ("cart", "angle") to compute; None for all.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n_out, channels); other groups' columns stay zero.
+        """
         a_out = self.inverse_mass_out
         out = np.zeros((len(self.out), len(self.channels)))
         inputs = []

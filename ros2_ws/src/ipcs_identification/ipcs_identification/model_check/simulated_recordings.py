@@ -30,7 +30,26 @@ SETPOINT_STEP_S = 0.02
 
 def multisine_setpoints(seconds: float, seed: int, amplitude_m: float = 0.03,
                         band_hz: tuple[float, float] = (0.1, 1.2), sines: int = 5):
-    """A piecewise-constant schedule [(t, (x, y)), ...] of a random-phase multisine per axis."""
+    """A piecewise-constant schedule [(t, (x, y)), ...] of a random-phase multisine per axis.
+
+    Parameters
+    ----------
+    seconds : float
+        Length, in s.
+    seed : int
+        Random seed of the frequencies and phases.
+    amplitude_m : float
+        Peak setpoint, in m.
+    band_hz : tuple of float
+        Frequency band of the sines, in Hz.
+    sines : int
+        Sines per axis.
+
+    Returns
+    -------
+    tuple
+        ((t_s, (x_m, y_m)), ...), one entry every SETPOINT_STEP_S.
+    """
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, seconds, SETPOINT_STEP_S)
     xy = []
@@ -43,6 +62,24 @@ def multisine_setpoints(seconds: float, seed: int, amplitude_m: float = 0.03,
 
 
 def balancing_scenario(params: RigParams, seconds: float, seed: int, amplitude_m: float = 0.03) -> Scenario:
+    """The pendulum balanced while the cart setpoint follows a multisine.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    seconds : float
+        Length, in s.
+    seed : int
+        Random seed (setpoints and the small initial angles).
+    amplitude_m : float
+        Peak setpoint, in m.
+
+    Returns
+    -------
+    Scenario
+        The run to simulate.
+    """
     rng = np.random.default_rng(seed + 1)
     start = (0.0, 0.0, *rng.uniform(-0.01, 0.01, 2), 0.0, 0.0, 0.0, 0.0)
     return Scenario(params=params, initial_state=start, setpoints=multisine_setpoints(seconds, seed, amplitude_m),
@@ -50,8 +87,19 @@ def balancing_scenario(params: RigParams, seconds: float, seed: int, amplitude_m
 
 
 class LqrBalancer:
-    """A plain discrete LQR per axis on the linear model of eq. (13), with Tustin friction
-    compensation: an excitation controller independent of the suite's hybrid controller."""
+    """A plain discrete LQR per axis on the linear model of eq. (13), with Tustin friction compensation.
+
+    An excitation controller independent of the suite's hybrid controller.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    q_diag : tuple of float
+        State weights on [x, v, Theta, Theta_dot].
+    r : float
+        Force weight.
+    """
 
     def __init__(self, params: RigParams, q_diag=(3000.0, 1.0, 50.0, 1.0), r: float = 0.05):
         dt = params.sample_time_s
@@ -69,6 +117,22 @@ class LqrBalancer:
         return f * min(1.0, abs(v) / self.band)
 
     def step(self, t, state, setpoint):
+        """One control step.
+
+        Parameters
+        ----------
+        t : float
+            Time, in s.
+        state : Sequence[float]
+            The state estimate [x, y, theta, phi, rates], in m, rad, m/s, rad/s.
+        setpoint : Sequence[float]
+            Cart setpoint (x, y), in m.
+
+        Returns
+        -------
+        list of float
+            Forces (Fx, Fy), in N.
+        """
         out = []
         for i, axis in enumerate(AXES):
             err = np.array([state[i] - setpoint[i], state[4 + i], state[2 + i], state[6 + i]])
@@ -77,9 +141,22 @@ class LqrBalancer:
 
 
 class VelocityLoop:
-    """Figure 4: a velocity loop per axis, F = Kv (v_cmd - v) (Kv = k0 / time constant), with the
-    nominal eq. (7) friction at v_cmd as feed-forward and a clamped integral term, so that slow
-    commands still break the cart away when the real stiction is higher than the nominal."""
+    """Figure 4: a velocity loop per axis, F = Kv (v_cmd - v) (Kv = k0 / time constant).
+
+    The nominal eq. (7) friction at v_cmd is the feed-forward, and a clamped integral term makes
+    slow commands still break the cart away when the real stiction is higher than the nominal.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    schedule : Iterable
+        ((t_s, (vx_m_s, vy_m_s)), ...), the commanded velocities.
+    time_constant_s : float
+        Closed-loop time constant, in s.
+    integral_time_s : float
+        Integral time, in s.
+    """
 
     def __init__(self, params: RigParams, schedule, time_constant_s: float = 0.05, integral_time_s: float = 0.3):
         self.params, self.schedule = params, tuple(schedule)
@@ -92,10 +169,38 @@ class VelocityLoop:
         self._dt = params.sample_time_s
 
     def command(self, t: float) -> tuple[float, float]:
+        """The commanded velocities at time t.
+
+        Parameters
+        ----------
+        t : float
+            Time, in s.
+
+        Returns
+        -------
+        tuple of float
+            (vx, vy), in m/s.
+        """
         i = max(int(np.searchsorted(self._times, t, side="right")) - 1, 0)
         return self.schedule[i][1]
 
     def step(self, t, state, setpoint):
+        """One control step.
+
+        Parameters
+        ----------
+        t : float
+            Time, in s.
+        state : Sequence[float]
+            The state estimate [x, y, theta, phi, rates], in m, rad, m/s, rad/s.
+        setpoint : Sequence[float]
+            Cart setpoint (x, y), in m (not used: the schedule sets the speeds).
+
+        Returns
+        -------
+        list of float
+            Forces (Fx, Fy), in N.
+        """
         v_cmd = self.command(t)
         out = []
         for i, a in enumerate(AXES):
@@ -108,8 +213,30 @@ class VelocityLoop:
 
 def speed_schedule(seed: int, speeds_m_s=(0.001, 0.002, 0.004, 0.008, 0.016, 0.03, 0.06), travel_m: float = 0.04,
                    ramp_m_s2: float = 0.5, min_hold_s: float = 0.6):
-    """Back-and-forth runs at each speed (both directions), ramped at `ramp_m_s2`; per axis in a
-    different random order.  Returns (schedule, seconds)."""
+    """Back-and-forth runs at each speed (both directions), ramped at `ramp_m_s2`.
+
+    Each axis runs the speeds in a different random order.
+
+    Parameters
+    ----------
+    seed : int
+        Random seed of each axis's order of speeds.
+    speeds_m_s : tuple of float
+        Speeds, in m/s.
+    travel_m : float
+        Travel of one run, in m.
+    ramp_m_s2 : float
+        Acceleration of the ramps, in m/s^2.
+    min_hold_s : float
+        Shortest time at one speed, in s.
+
+    Returns
+    -------
+    schedule : tuple
+        ((t_s, (vx_m_s, vy_m_s)), ...).
+    seconds : float
+        Length of the run, in s.
+    """
     rng = np.random.default_rng(seed)
     profiles = []
     for _ in AXES:
@@ -144,8 +271,26 @@ def speed_schedule(seed: int, speeds_m_s=(0.001, 0.002, 0.004, 0.008, 0.016, 0.0
 
 
 def friction_experiment(plant_params: RigParams, seed: int, controller_params: RigParams | None = None):
-    """Cart-only run: (scenario, controller, seconds).  The rod rests against both stops; the
-    controller knows only `controller_params` (default: the plant's)."""
+    """Cart-only run of Figure 4: the rod rests against both stops.
+
+    Parameters
+    ----------
+    plant_params : RigParams
+        The simulated rig.
+    seed : int
+        Random seed of the speed schedule.
+    controller_params : RigParams or None
+        What the controller knows (default: the plant's).
+
+    Returns
+    -------
+    scenario : Scenario
+        The run.
+    controller : VelocityLoop
+        Its controller.
+    seconds : float
+        Its length, in s.
+    """
     schedule, seconds = speed_schedule(seed)
     stop = math.radians(plant_params.pendulum.stop_angle_deg)
     scenario = Scenario(params=plant_params, initial_state=(0.0, 0.0, stop, stop, 0.0, 0.0, 0.0, 0.0),
@@ -154,7 +299,24 @@ def friction_experiment(plant_params: RigParams, seed: int, controller_params: R
 
 
 def recording_from_sim(result, params: RigParams, cart_only: bool = False, source: str = "simulation") -> Recording:
-    """The measured side of a run: counts in SI and the held DAC volts."""
+    """The measured side of a run: counts in SI and the held DAC volts.
+
+    Parameters
+    ----------
+    result : SimResult
+        The simulation.
+    params : RigParams
+        The rig.
+    cart_only : bool
+        Leave the angles out.
+    source : str
+        The recording's name.
+
+    Returns
+    -------
+    Recording
+        What a CSV or bag of the run would carry.
+    """
     si = np.array([sensors.counts_to_si(params, [int(c) for c in row]) for row in result.counts])
     return Recording(t=np.asarray(result.t, float), x=si[:, 0], y=si[:, 1],
                      theta=None if cart_only else si[:, 2], phi=None if cart_only else si[:, 3],
@@ -177,7 +339,31 @@ def _branches(params: RigParams, axis: str, **changes) -> RigParams:
 
 
 def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str | None, dict[str, float]]:
-    """A rig with `cause` hidden in it: (true params, axis, true values of the report's parameters)."""
+    """A rig with `cause` hidden in it, of a random realistic size.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    cause : str
+        One of causes.CAUSES, or "none".
+    seed : int
+        Random seed of the axis, sign and size.
+
+    Returns
+    -------
+    params : RigParams
+        The true rig.
+    axis : str or None
+        The axis the effect is on ("both" for rig-wide, None for "none").
+    values : dict of str to float
+        True values of the report's parameters.
+
+    Raises
+    ------
+    ValueError
+        On an unknown cause.
+    """
     rng = np.random.default_rng(seed)
     axis = AXES[int(rng.integers(2))]
     sign = 1.0 if rng.random() < 0.5 else -1.0
