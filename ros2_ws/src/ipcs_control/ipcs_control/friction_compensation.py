@@ -9,7 +9,8 @@ is ramped linearly from zero: comp = sgn(v) f(|v|) |v| / v_band. It is continuou
 larger than the full compensation, and zero while the cart is stuck (a stuck cart reads v = 0
 exactly, because the encoder does not count). v_band is a number of encoder counts per sample
 (default 1 count per sample = 0.625 mm/s): a single count of jitter makes the alpha-beta rate
-peak at 0.17 count/sample, so it moves the compensation by at most ~17 % of the stiction.
+peak at 0.17 count/sample (docs/model.md, section 4), so it moves the compensation by at most ~17 % of the
+stiction.
 """
 
 from __future__ import annotations
