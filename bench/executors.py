@@ -24,7 +24,9 @@ import time
 from pathlib import Path
 
 import psutil
-from loop_latency import RESULTS, percentiles
+from bench_stack import RESULTS
+
+from ipcs_common.histogram import percentiles
 
 TIMER_HZ = 10.0
 RATE_HZ = 500.0

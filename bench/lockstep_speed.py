@@ -10,7 +10,7 @@ sample is one full round trip: rig -> CAN -> driver -> DDS -> controller -> DDS 
 -> rig; the rig's `command_after_tick` (its tick -> the answer frame's arrival) and the driver's
 `answer_latency` (sample in -> command frame out) split it into the CAN hub's share and the rest.
 The pendulum starts near upright (the H-inf law, strategy hinf_tustin, balances it) and the controller runs with the
-priority of bench/loop_latency.py's Stack. Target: >= 2x.
+priority of bench/bench_stack.py's start_suite. Target: >= 2x.
 """
 
 from __future__ import annotations
@@ -21,28 +21,18 @@ import sys
 import time
 from pathlib import Path
 
-from loop_latency import (
-    CONTROLLER_STATUS,
-    DRIVER_STATUS,
-    DT,
-    NEAR_UPRIGHT,
-    RESULTS,
-    RIG_STATUS,
-    STRATEGY,
-    BenchNode,
-    Stack,
-    load_average,
-)
+import bench_stack as shared
+from bench_stack import BenchNode, start_suite, stop_suite
 
 
 def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 90.0) -> dict:
-    stack = Stack(mode="lockstep", rig={"initial_state": NEAR_UPRIGHT}, controller={"strategy": STRATEGY},
-                  driver={"auto_arm": True, "lockstep_controller_wait_s": 60.0},
-                  log_dir=RESULTS / "logs" / "lockstep_speed")
     bench = BenchNode(record_commands=False)
-    load_before = load_average()
+    load_before = shared.load_average()
+    stack = start_suite(bench, mode="lockstep", rig={"initial_state": shared.NEAR_UPRIGHT},
+                        controller={"strategy": shared.STRATEGY},
+                        driver={"auto_arm": True, "lockstep_controller_wait_s": 60.0},
+                        log_dir=shared.RESULTS / "logs" / "lockstep_speed")
     try:
-        stack.start(bench)
         deadline = time.monotonic() + 60.0
         while bench.first_armed_counter is None:
             stack.check_alive()
@@ -51,7 +41,7 @@ def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 
             time.sleep(0.01)
         with bench.lock:
             start_counter, start_wall = bench.last_state[0], time.monotonic()
-        target = start_counter + round(seconds / DT)
+        target = start_counter + round(seconds / shared.DT)
         limit = start_wall + wall_limit_s
         while True:
             stack.check_alive()
@@ -60,18 +50,20 @@ def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 
             if counter >= target or now > limit:
                 break
             time.sleep(0.005)
-        sim_s = (counter - start_counter) * DT
+        sim_s = (counter - start_counter) * shared.DT
         wall_s = now - start_wall
-        diag = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS, CONTROLLER_STATUS)}
+        statuses = (shared.DRIVER_STATUS, shared.RIG_STATUS, shared.CONTROLLER_STATUS)
+        diag = {name: bench.fresh_diag(name) for name in statuses}
         with bench.lock:
             max_angle = bench.max_angle_rad
             driver_state = bench.last_state[1]
     finally:
-        stack.stop()
+        stop_suite(stack)
     factor = sim_s / wall_s if wall_s > 0 else None
-    driver, rig, controller = diag[DRIVER_STATUS], diag[RIG_STATUS], diag[CONTROLLER_STATUS]
-    result = {"benchmark": "lockstep_speed", "date": time.strftime("%Y-%m-%d %H:%M"), "strategy": STRATEGY,
-              "load_average_1min": [load_before, load_average()],
+    driver, rig, controller = (diag[name] for name in statuses)
+    result = {"benchmark": "lockstep_speed", "date": time.strftime("%Y-%m-%d %H:%M"),
+              "strategy": shared.STRATEGY,
+              "load_average_1min": [load_before, shared.load_average()],
               "simulated_s": round(sim_s, 3), "wall_s": round(wall_s, 3),
               "x_real_time": round(factor, 2) if factor else None,
               "round_trip_ms": round(1e3 * wall_s / max(1, counter - start_counter), 3),
@@ -96,7 +88,7 @@ def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds to time")
-    parser.add_argument("--out", type=Path, default=RESULTS / "lockstep_speed.json")
+    parser.add_argument("--out", type=Path, default=shared.RESULTS / "lockstep_speed.json")
     args = parser.parse_args(argv)
     result = run(args.seconds, args.out)
     print(f"full stack in lockstep: {result['x_real_time']}x real time ({result['simulated_s']} s simulated in "

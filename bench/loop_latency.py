@@ -21,7 +21,8 @@ the two legs' share.
 A late cycle is an answer after 1 ms; a deadline miss an answer that comes after the next
 sample's first frame (the card applies it one sample late) or never comes.
 
-The module also holds the pieces the other benchmarks share (Stack, BenchNode, CanTap).
+The frames are read with the card protocol's own decoders (ipcs_bringup.can_tap); the suite starts
+through bench/bench_stack.py (ipcs_bringup.stack.Stack underneath).
 """
 
 from __future__ import annotations
@@ -33,340 +34,35 @@ import math
 import os
 import statistics
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
-ROOT = Path(__file__).resolve().parent.parent
-RESULTS = ROOT / "results" / "bench"
-SRC = ROOT / "ros2_ws" / "src"
-
-from ipcs_bringup.launcher import child_specs  # noqa: E402
-from ipcs_bringup.processes import (  # noqa: E402
-    DomainLease,
-    ProcessGroup,
-    can_hub_command,
-    ros_environment,
-    wait_for_port,
+from bench_stack import (
+    CONTROLLER_PRIORITY,
+    CONTROLLER_STATUS,
+    DRIVER_STATUS,
+    FIFO,
+    PARAMS,
+    RESULTS,
+    RIG_STATUS,
+    STRATEGY,
+    BenchNode,
+    load_average,
+    start_suite,
+    stop_suite,
 )
-from ipcs_bringup.suite import SuiteOptions, build_suite, fifo_allowed, package_config  # noqa: E402
-from ipcs_card.protocol import CardProtocolConfig  # noqa: E402
-from ipcs_model.actuator import force_to_volts, volts_to_code  # noqa: E402
-from ipcs_model.params import load_rig_params  # noqa: E402
+from process_memory import MemoryWatch
 
-PARAMS = load_rig_params()
-DT = PARAMS.sample_time_s
-PROTOCOL = CardProtocolConfig()
-DRIVER_STATUS = "ipcs_driver: card and safety"
-RIG_STATUS = "ipcs_rig: simulated card and plant"
-CONTROLLER_STATUS = "controller: hybrid control"
-DRIVER_ARMED = 2
+from ipcs_bringup.can_tap import CanTap, command_frames, sample_frames
+from ipcs_bringup.stack import Stack
+from ipcs_common.histogram import percentiles
+from ipcs_model.actuator import force_to_volts, volts_to_code
+
 LATE_S = 1e-3
-# Balancing without the disturbance observer: with the card's one-sample hold the DOB of the default
-# "hybrid" strategy drives both axes into a saturated limit cycle (docs/performance.md), which would end
-# every run at a soft limit; timing, not control, is measured here.
-STRATEGY = "hinf_tustin"
 # A rig or hub stall on this shared machine trips the default 20 ms sample timeout several times a
 # minute; the run reports those gaps (sample_gaps_at_the_hub) instead of ending at the first. The
 # watchdog (the controller's side) keeps its default.
 SAMPLE_TIMEOUT_S = 0.2
-NEAR_UPRIGHT = [0.0, 0.0, math.radians(0.5), math.radians(-0.3), 0.0, 0.0, 0.0, 0.0]   # H-inf catches it at once
-CONFIG_FILES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
-                "controller": ("ipcs_control", "controller")}
-OVERLAY_NODE = {"rig": "/**", "driver": "/**", "controller": "controller"}
-
-
-FIFO = fifo_allowed(1)
-
-
-def set_fifo(priority: int) -> None:
-    """SCHED_FIFO for the calling thread when the OS allows it (the bench's CAN tap, like the rig's threads)."""
-    if FIFO and priority:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-
-
-def load_average() -> float:
-    return round(os.getloadavg()[0], 2)
-
-
-# ---------------------------------------------------------------- the suite's processes
-
-@dataclass
-class Stack:
-    """Hub, controller, rig and driver started in this order (the rig holds the pendulum until the driver
-    enables the card, so nothing moves before the controller is up). Parameters: the packages' files plus
-    one overlay per node. `hub_priority`: SCHED_FIFO for the hub, which stands in for a CAN wire;
-    `controller_priority`: the controller's realtime_priority (SCHED_FIFO for its executor and DDS threads;
-    25, its default, is between the rig's 20 and the driver's 30); 0 runs it with normal scheduling."""
-
-    mode: str = "realtime"
-    rig: dict = field(default_factory=dict)
-    driver: dict = field(default_factory=dict)
-    controller: dict = field(default_factory=dict)
-    log_dir: Path | None = None
-    hub_priority: int = 10
-    controller_priority: int = 25    # the controller's realtime_priority parameter
-    nodes: tuple[str, ...] = ("controller", "rig", "driver")
-
-    def start(self, bench: BenchNode | None = None, wait_s: float = 60.0) -> None:
-        self.lease = DomainLease()
-        self.env = ros_environment(self.lease.domain_id)
-        os.environ["ROS_DOMAIN_ID"] = str(self.lease.domain_id)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self.log_dir = Path(self.log_dir or RESULTS / "logs")
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        files = {}
-        for name, (package, executable) in CONFIG_FILES.items():
-            values = {"rig": self.rig, "driver": self.driver,
-                      "controller": {"realtime_priority": self.controller_priority, **self.controller}}[name]
-            overlay = self.log_dir / f"{name}_overlay.yaml"
-            overlay.write_text(yaml.safe_dump({OVERLAY_NODE[name]: {"ros__parameters": values}}))
-            files[name] = tuple(f for f in (package_config(package, executable), str(overlay)) if f)
-        # The bench sets the hub's priority itself, in either mode (the suite's own only applies in real time).
-        self.suite = build_suite(SuiteOptions(mode=self.mode, params_files=files, hub_priority=0))
-        self.specs = {spec.name: spec for spec in child_specs(self.suite)}
-        self.group = ProcessGroup(env=self.env, log_dir=self.log_dir)
-        hub = can_hub_command(self.suite.hub.port, self.suite.hub.channel, self.hub_priority if FIFO else 0)
-        self.children = {"can_hub": self.group.start("can_hub", hub)}
-        wait_for_port(self.suite.hub.port, timeout=30.0)
-        self.bench = bench
-        if bench is not None:
-            bench.open(self.lease.domain_id)
-        for name in self.nodes:
-            self.children[name] = self.group.start(name, self.specs[name].command)
-            if name == "controller" and bench is not None:
-                bench.wait_publisher("/ipcs/command", wait_s, self)
-            if name == "rig" and bench is not None:
-                bench.wait_publisher("/ipcs/rig/true_state", wait_s, self)
-            if name == "driver" and bench is not None and self.driver.get("autostart") is False:
-                bench.start_driver(self, wait_s)
-
-    @property
-    def channel(self) -> str:
-        return self.suite.hub.url
-
-    def pids(self) -> dict[str, int]:
-        return {name: child.process.pid for name, child in self.children.items()}
-
-    def check_alive(self) -> None:
-        for name, child in self.children.items():
-            code = child.process.poll()
-            if code is not None:
-                raise RuntimeError(f"{name} exited with code {code}:\n{self.group.log_tail(child, 15)}")
-
-    def stop(self) -> None:
-        try:
-            self.group.stop_all()
-        finally:
-            if self.bench is not None:
-                self.bench.close()
-            self.lease.release()
-
-
-# ---------------------------------------------------------------- the bench's ROS node
-
-class BenchNode:
-    """Commands, states and diagnostics as they arrive, in a thread of its own."""
-
-    def __init__(self, record_commands: bool = True, record_states: bool = True) -> None:
-        self.record_commands = record_commands
-        self.record_states = record_states
-        self.lock = threading.Lock()
-        self.commands: list[tuple[int, float, float, float]] = []    # (state_sample_counter, fx, fy, wall)
-        self.states = 0
-        self.first_armed_counter: int | None = None
-        self.last_state: tuple[int, int] | None = None                # (counter, driver_state)
-        self.max_angle_rad = 0.0                                       # while armed
-        self.armed_states = 0
-        self.diagnostics: dict[str, dict[str, str]] = {}
-        self.node = None
-
-    def open(self, domain_id: int) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-        from ipcs_msgs.msg import ActuatorCommand, PendulumState
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:  # pragma: no cover
-            EventsExecutor = None
-
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_bench", context=self.context, start_parameter_services=False)
-        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.VOLATILE)
-        if self.record_commands:
-            self.node.create_subscription(ActuatorCommand, "/ipcs/command", self._on_command, deep)
-        self._state_sub = (self.node.create_subscription(PendulumState, "/ipcs/state", self._on_state, deep)
-                           if self.record_states else None)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, reliable)
-        self.executor = (EventsExecutor(context=self.context) if EventsExecutor is not None
-                         else SingleThreadedExecutor(context=self.context))
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="bench-ros", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        # Normal scheduling: the bench must not take CPU from the suite (its figures come from the hub's
-        # timestamps and the nodes' own diagnostics, not from when this process gets to run).
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
-                if self._running:
-                    raise
-
-    def stop_states(self) -> None:
-        """Stop following the 500 Hz states (once armed: the CAN tap gives the angles, at less cost)."""
-        if self._state_sub is not None:
-            self.node.destroy_subscription(self._state_sub)
-            self._state_sub = None
-
-    def _on_command(self, msg) -> None:
-        with self.lock:
-            self.commands.append((msg.state_sample_counter, msg.force_x, msg.force_y, time.time()))
-
-    def _on_state(self, msg) -> None:
-        with self.lock:
-            self.states += 1
-            self.last_state = (msg.sample_counter, msg.driver_state)
-            if msg.driver_state == DRIVER_ARMED:
-                self.armed_states += 1
-                if self.first_armed_counter is None:
-                    self.first_armed_counter = msg.sample_counter
-                self.max_angle_rad = max(self.max_angle_rad, abs(msg.theta), abs(msg.phi))
-
-    def _on_diagnostics(self, msg) -> None:
-        with self.lock:
-            for status in msg.status:
-                self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
-
-    def diag(self, name: str) -> dict[str, str]:
-        with self.lock:
-            return dict(self.diagnostics.get(name, {}))
-
-    def fresh_diag(self, name: str, timeout: float = 3.0) -> dict[str, str]:
-        with self.lock:
-            self.diagnostics.pop(name, None)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            values = self.diag(name)
-            if values:
-                return values
-            time.sleep(0.02)
-        return {}
-
-    def wait_publisher(self, topic: str, timeout: float, stack: Stack | None = None) -> None:
-        deadline = time.monotonic() + timeout
-        while self.node.count_publishers(topic) == 0:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"no publisher of {topic} after {timeout:g} s")
-            if stack is not None:
-                stack.check_alive()
-            time.sleep(0.05)
-
-    def start_driver(self, stack: Stack | None = None, timeout: float = 30.0) -> None:
-        """configure + activate the driver (started with autostart: false) once the controller follows it,
-        so that the card is enabled (and the rig lets the pendulum go) when a controller already answers."""
-        from lifecycle_msgs.srv import ChangeState
-        deadline = time.monotonic() + timeout
-        while not any(info.node_name == "controller" for info in self.node.get_subscriptions_info_by_topic(
-                "/ipcs/state")) or self.node.count_subscribers("/ipcs/command") == 0:
-            if time.monotonic() > deadline:
-                raise RuntimeError("the controller and the driver did not match within the timeout")
-            if stack is not None:
-                stack.check_alive()
-            time.sleep(0.05)
-        # The graph shows both endpoints before the two processes have matched each other: a controller
-        # that answers late lets the pendulum fall before the driver can arm.
-        time.sleep(2.5)
-        client = self.node.create_client(ChangeState, "/ipcs_driver/change_state")
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise RuntimeError("the driver's lifecycle service did not appear")
-            for transition in (1, 3):      # configure, activate
-                request = ChangeState.Request()
-                request.transition.id = transition
-                future = client.call_async(request)
-                end = time.monotonic() + timeout
-                while not future.done():
-                    if time.monotonic() > end:
-                        raise RuntimeError(f"the driver did not answer transition {transition}")
-                    time.sleep(0.01)
-                if not future.result().success:
-                    raise RuntimeError(f"the driver refused transition {transition}")
-        finally:
-            self.node.destroy_client(client)
-
-    def arm_driver(self, timeout: float = 5.0) -> bool:
-        from std_srvs.srv import Trigger
-        client = self.node.create_client(Trigger, "/ipcs/driver/arm")
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                return False
-            future = client.call_async(Trigger.Request())
-            deadline = time.monotonic() + timeout
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            return future.done() and future.result().success
-        finally:
-            self.node.destroy_client(client)
-
-    def close(self) -> None:
-        if self.node is None:
-            return
-        import rclpy
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self.node = None
-
-
-# ---------------------------------------------------------------- the CAN tap
-
-class CanTap:
-    """Every frame on the hub: (hub timestamp, our arrival time, id, data), in a thread of its own."""
-
-    def __init__(self, channel: str, priority: int = 0) -> None:
-        import can
-        self.bus = can.Bus(interface="remote", channel=channel)
-        self.frames: list[tuple[float, float, int, bytes]] = []
-        self.priority = priority
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="can-tap", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        set_fifo(self.priority)
-        append = self.frames.append
-        while not self._stop.is_set():
-            try:
-                msg = self.bus.recv(0.1)
-            except Exception:
-                return
-            if msg is not None:
-                append((msg.timestamp, time.time(), msg.arbitration_id, bytes(msg.data)))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        try:
-            self.bus.shutdown()
-        except Exception:
-            pass
 
 
 # ---------------------------------------------------------------- analysis
@@ -383,38 +79,14 @@ def driver_codes(force_x: float, force_y: float) -> tuple[int, int] | None:
     return codes[0], codes[1]
 
 
-def percentiles(values: list[float], scale: float = 1e6) -> dict[str, float]:
-    if not values:
-        return {"n": 0}
-    ordered = sorted(values)
-
-    def q(p: float) -> float:
-        return ordered[min(len(ordered) - 1, int(math.ceil(p * len(ordered))) - 1)] * scale
-
-    return {"n": len(ordered), "p50": round(q(0.50), 1), "p99": round(q(0.99), 1), "p999": round(q(0.999), 1),
-            "max": round(ordered[-1] * scale, 1), "mean": round(statistics.fmean(ordered) * scale, 1)}
+def tapped_samples(frames) -> list[tuple[float, int]]:
+    """(hub time of the first half, rig sample index) of each sample the driver would decode."""
+    return [(sample.hub_time_s, sample.index) for sample in sample_frames(frames)]
 
 
-def sample_frames(frames) -> list[tuple[float, int]]:
-    """(hub time, rig sample index) of each sample's first frame; the index unwraps the u8 counter."""
-    out, index, last = [], None, None
-    for hub_t, _arrival, can_id, data in frames:
-        if can_id != PROTOCOL.sample_xy_id or len(data) != 8:
-            continue
-        counter = data[6]
-        index = counter if index is None else index + (((counter - last) & 0xFF) or 256)
-        last = counter
-        out.append((hub_t, index))
-    return out
-
-
-def command_frames(frames) -> list[tuple[float, tuple[int, int], bool]]:
-    out = []
-    for hub_t, _arrival, can_id, data in frames:
-        if can_id == PROTOCOL.command_id and len(data) == 6:
-            codes = (int.from_bytes(data[0:2], "little", signed=True), int.from_bytes(data[2:4], "little", signed=True))
-            out.append((hub_t, codes, bool(data[5] & 1)))
-    return out
+def tapped_commands(frames) -> list[tuple[float, tuple[int, int], bool]]:
+    """(hub time, codes, output enabled) of each command frame the card would accept."""
+    return [(command.hub_time_s, command.codes, command.output_enabled) for command in command_frames(frames)]
 
 
 def index_offset(samples, commands) -> int | None:
@@ -441,8 +113,8 @@ def index_offset(samples, commands) -> int | None:
 
 def answer_latencies(frames, commands, armed_from: int | None = None) -> dict:
     """Match every sample to the command frame answering it; the latencies and the misses."""
-    samples = sample_frames(frames)
-    cmd_frames = command_frames(frames)
+    samples = tapped_samples(frames)
+    cmd_frames = tapped_commands(frames)
     offset = index_offset(samples, commands)
     if offset is None:
         return {"error": "no sample or no command recorded"}
@@ -505,21 +177,16 @@ def answer_latencies(frames, commands, armed_from: int | None = None) -> dict:
 
 
 def max_angle_deg(frames, start: float, end: float) -> float | None:
-    """The largest |theta|, |phi| in the angle frames between hub times start and end (0.05 deg per count)."""
+    """The largest |theta|, |phi| of the samples whose first half the hub saw between start and end."""
     per_count = 360.0 / PARAMS.hardware.angle_counts_per_rev
-    worst = None
-    for hub_t, _arrival, can_id, data in frames:
-        if can_id != PROTOCOL.sample_angles_id or len(data) != 8 or not start <= hub_t <= end:
-            continue
-        for raw in (data[0:3], data[3:6]):
-            counts = int.from_bytes(raw, "little", signed=True)
-            worst = max(worst or 0.0, abs(counts) * per_count)
-    return worst
+    angles = [max(abs(s.sample.theta), abs(s.sample.phi)) * per_count
+              for s in sample_frames(frames) if start <= s.hub_time_s <= end]
+    return max(angles) if angles else None
 
 
 def sample_gaps(frames) -> dict:
     """Gaps between consecutive samples as the hub saw them: what the driver's sample timeout sees."""
-    times = [t for t, _index in sample_frames(frames)]
+    times = [t for t, _index in tapped_samples(frames)]
     gaps = [b - a for a, b in zip(times, times[1:])]
     if not gaps:
         return {}
@@ -536,7 +203,7 @@ def diag_number(values: dict, key: str, default=None):
 
 # ---------------------------------------------------------------- the run
 
-def start_armed(make_stack, record_commands: bool = True, attempts: int = 5, arm_within_s: float = 5.0,
+def start_armed(start, record_commands: bool = True, attempts: int = 5, arm_within_s: float = 5.0,
                 max_angle_deg: float = 2.0, progress=print) -> tuple[Stack, BenchNode, list[str]]:
     """A started stack whose driver armed with the pendulum still within `max_angle_deg` of upright.
 
@@ -545,16 +212,16 @@ def start_armed(make_stack, record_commands: bool = True, attempts: int = 5, arm
     and a controller that answers late lets the pendulum fall before the driver arms."""
     notes = []
     for attempt in range(1, attempts + 1):
-        stack, bench = make_stack(), BenchNode(record_commands=record_commands)
+        bench = BenchNode(record_commands=record_commands)
+        stack = start(bench)
         try:
-            stack.start(bench)
             deadline = time.monotonic() + arm_within_s
             while bench.first_armed_counter is None and time.monotonic() < deadline:
                 stack.check_alive()
                 time.sleep(0.02)
             time.sleep(0.3)
         except BaseException:
-            stack.stop()
+            stop_suite(stack)
             raise
         driver = bench.diag(DRIVER_STATUS)
         if bench.first_armed_counter is None:
@@ -567,29 +234,28 @@ def start_armed(make_stack, record_commands: bool = True, attempts: int = 5, arm
         else:
             return stack, bench, notes
         progress("loop latency: " + notes[-1] + "; starting again")
-        stack.stop()
+        stop_suite(stack)
     raise RuntimeError("; ".join(notes))
 
 
 def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: float = -0.3,
-        memory: bool = True, progress=print, controller_priority: int = 25, strategy: str = STRATEGY,
+        memory: bool = True, progress=print, controller_priority: int = CONTROLLER_PRIORITY, strategy: str = STRATEGY,
         sample_timeout_s: float = SAMPLE_TIMEOUT_S, dump: Path | None = None) -> dict:
-    from node_memory import MemoryWatch
-
     initial = [0.0, 0.0, math.radians(theta0_deg), math.radians(phi0_deg), 0.0, 0.0, 0.0, 0.0]
     driver_params = {"auto_arm": True, "autostart": False, "safety.sample_timeout_s": sample_timeout_s}
 
-    def make_stack() -> Stack:
-        return Stack(rig={"initial_state": initial}, driver=driver_params, controller={"strategy": strategy},
-                     log_dir=RESULTS / "logs" / "loop_latency", controller_priority=controller_priority)
+    def start(bench: BenchNode) -> Stack:
+        return start_suite(bench, rig={"initial_state": initial}, driver=driver_params,
+                           controller={"strategy": strategy}, log_dir=RESULTS / "logs" / "loop_latency",
+                           controller_priority=controller_priority)
 
     tap = None
     watch = None
     load_before = load_average()
-    stack, bench, notes = start_armed(make_stack, progress=progress)
+    stack, bench, notes = start_armed(start, progress=progress)
     ended_early = ""
     try:
-        tap = CanTap(stack.channel)
+        tap = CanTap(stack.channel, priority=0)
         bench.stop_states()
         watch = MemoryWatch(stack.pids()) if memory else None
         before = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS)}
@@ -623,7 +289,7 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
     finally:
         if tap is not None:
             tap.close()
-        stack.stop()
+        stop_suite(stack)
     result = {"benchmark": "loop_latency", "date": time.strftime("%Y-%m-%d %H:%M"), "seconds": seconds,
               "ended_early": ended_early, "start_notes": notes,
               "load_average_1min": [load_before, load_average()], "fifo_priorities": FIFO,
@@ -672,7 +338,7 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
     return result
 
 
-def soak(seconds: float, out: Path | None, progress=print, controller_priority: int = 25) -> dict:
+def soak(seconds: float, out: Path | None, progress=print, controller_priority: int = CONTROLLER_PRIORITY) -> dict:
     """The default watchdog over `seconds` of real time: false trips, re-arming after each.
 
     The pendulum rests on its 18 deg stop and the controller (strategy hinf_only: no swing-up, so law
@@ -686,12 +352,13 @@ def soak(seconds: float, out: Path | None, progress=print, controller_priority: 
     and the rig's `command_after_tick` (its tick -> the next command frame at the card, both hub legs;
     a frame later than a tick counts from the next one). The load averages are os.getloadavg() (as
     `uptime` shows them) before and after."""
-    def make_stack() -> Stack:
-        return Stack(driver={"auto_arm": True, "autostart": False}, controller={"strategy": "hinf_only"},
-                     log_dir=RESULTS / "logs" / "soak", controller_priority=controller_priority)
+    def start(bench: BenchNode) -> Stack:
+        return start_suite(bench, driver={"auto_arm": True, "autostart": False},
+                           controller={"strategy": "hinf_only"}, log_dir=RESULTS / "logs" / "soak",
+                           controller_priority=controller_priority)
 
     load_before = [round(v, 2) for v in os.getloadavg()]
-    stack, bench, notes = start_armed(make_stack, record_commands=False, max_angle_deg=90.0, progress=progress)
+    stack, bench, notes = start_armed(start, record_commands=False, max_angle_deg=90.0, progress=progress)
     trips: list[dict] = []
     try:
         bench.stop_states()
@@ -717,7 +384,7 @@ def soak(seconds: float, out: Path | None, progress=print, controller_priority: 
         time.sleep(1.2)
         after = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS)}
     finally:
-        stack.stop()
+        stop_suite(stack)
     driver, rig = after[DRIVER_STATUS], after[RIG_STATUS]
     counters = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faults", "can_errors", "fall_trips",
                 "limit_trips", "over_stop_trips")

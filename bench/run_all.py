@@ -33,7 +33,7 @@ BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH))
 
 import loop_latency  # noqa: E402
-from loop_latency import RESULTS, load_average  # noqa: E402
+from bench_stack import FIFO, RESULTS, load_average  # noqa: E402
 
 PYTHON = sys.executable
 PROTOCOL_LIMIT = 32767
@@ -233,7 +233,7 @@ def summary_markdown(results: dict, started: float) -> str:
         f"Run {time.strftime('%Y-%m-%d %H:%M')} on {platform.node() or 'this machine'}: {os.cpu_count()} CPUs, "
         f"{platform.system()} {platform.release()}, Python {platform.python_version()}; load average at the "
         f"start {results.get('load_before')}, at the end {load_average()}; took {time.monotonic() - started:.0f} s. "
-        f"SCHED_FIFO granted: {loop_latency.FIFO}.", "",
+        f"SCHED_FIFO granted: {FIFO}.", "",
         "| figure | measured | target | |", "|---|---|---|---|", *rows, "",
         "Definitions: see docs/performance.md. Raw figures: results/bench/*.json.", ""]
     return "\n".join(header)

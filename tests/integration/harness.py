@@ -1,8 +1,8 @@
-"""What the rig, driver and fault tests share (test_rig_driver.py, test_faults.py): the processes and the probe.
+"""What the rig, driver and fault tests share (test_rig_driver.py, test_faults.py): the probe.
 
-`Stack` starts the CAN hub and the nodes (rig, driver, controller) one by one, from the installed
-workspace with the packages' parameter files plus `-p` overrides; `Probe` is the test's own ROS
-node: it records states, ground truth, the card's DAC output, the controller's commands and the
+The processes come from ipcs_bringup.stack.Stack (the one start-up of the suite, also the benchmarks'
+and the experiments'), in the test's `processes` group; `Probe` is the test's own ROS node: it
+records states, ground truth, the card's DAC output, the controller's commands and the
 diagnostics, and can act as the controller. The `probe` fixture (conftest.py) makes probes and
 closes them. Imported as a plain module: conftest.py puts this directory on sys.path (pytest runs
 with --import-mode=importlib, which does not).
@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,7 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ipcs_bringup.processes import can_hub_command, free_tcp_port, remote_can_channel, wait_for_port
+from ipcs_bringup.stack import HUB_PRIORITY, Stack
 from ipcs_bringup.suite import fifo_allowed
 from ipcs_common import names, qos
 from ipcs_common.realtime import freeze_startup_objects
@@ -34,45 +33,8 @@ try:
 except ImportError:  # pragma: no cover
     EventsExecutor = None
 
-ROOT = Path(__file__).resolve().parents[2]
-SRC = ROOT / "ros2_ws" / "src"
-CONFIG = {"rig": SRC / "ipcs_sim" / "config" / "rig.yaml", "driver": SRC / "ipcs_driver" / "config" / "driver.yaml",
-          "controller": SRC / "ipcs_control" / "config" / "controller.yaml"}
-EXECUTABLES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
-               "controller": ("ipcs_control", "controller")}
-RIG_STATUS = "ipcs_rig: simulated card and plant"
-DRIVER_STATUS = "ipcs_driver: card and safety"
 PROBE_PRIORITY = 10               # SCHED_FIFO of the probe's executor: a test controller answers in time
-HUB_PRIORITY = 10                 # the hub stands in for the CAN wire
-
-
 FIFO_ALLOWED = fifo_allowed(max(PROBE_PRIORITY, HUB_PRIORITY))
-
-
-def installed(package: str, name: str) -> str:
-    for prefix in os.environ["AMENT_PREFIX_PATH"].split(":"):
-        path = Path(prefix) / "lib" / package / name
-        if path.exists():
-            return str(path)
-    raise FileNotFoundError(f"{package}/{name} is not installed")
-
-
-def ros_args(params: dict, params_file: Path | None) -> list[str]:
-    args = ["--ros-args"] + (["--params-file", str(params_file)] if params_file else [])
-    for key, value in params.items():
-        if isinstance(value, bool):
-            text = "true" if value else "false"
-        elif isinstance(value, (list, tuple)):
-            text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
-        else:
-            text = str(value)
-        args += ["-p", f"{key}:={text}"]
-    return args
-
-
-def _keep_last(depth: int, reliable: bool, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, durability=durability,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
 
 
 def stamp_s(msg) -> float:
@@ -83,41 +45,9 @@ def codes_of(msg) -> tuple[int, int]:
     return (msg.dac_code_x, msg.dac_code_y)
 
 
-class Stack:
-    """The hub and the nodes of one test in one ProcessGroup, started one by one with the packages' files.
-
-    Every node asks for its own SCHED_FIFO priority (realtime_priority: rig 20, controller 25, driver 30);
-    the hub, which has no such parameter, runs under chrt when the OS allows it."""
-
-    def __init__(self, processes, port: int | None = None, hub_channel: str = "ipcs") -> None:
-        self.processes = processes
-        self.port = port or free_tcp_port()
-        self.channel = remote_can_channel(self.port)
-        self.hub_channel = hub_channel
-        self.children = {}
-        self.hub_starts = 0
-
-    def start_hub(self):
-        self.hub_starts += 1
-        command = can_hub_command(self.port, self.hub_channel, HUB_PRIORITY if FIFO_ALLOWED else 0)
-        label = "can_hub" if self.hub_starts == 1 else f"can_hub_{self.hub_starts}"
-        self.children["can_hub"] = self.processes.start(label, command)
-        wait_for_port(self.port)
-        return self.children["can_hub"]
-
-    def start(self, name: str, params: dict | None = None, label: str | None = None):
-        params = dict(params or {})
-        if name in ("rig", "driver"):
-            params = {"can_channel": self.channel, **params}
-        command = [installed(*EXECUTABLES[name]), *ros_args(params, CONFIG[name])]
-        self.children[name] = self.processes.start(label or name, command)
-        return self.children[name]
-
-    def check_alive(self) -> None:
-        for name, child in self.children.items():
-            code = child.process.poll()
-            if code is not None:
-                raise AssertionError(f"{name} exited with {code}:\n{self.processes.log_tail(child)}")
+def _keep_last(depth: int, reliable: bool, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, durability=durability,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
 
 
 class TestNode:

@@ -14,12 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from harness import TestNode, installed
+from harness import TestNode
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from ipcs_bringup.launcher import find_executable
+from ipcs_bringup.suite import NODES
 from ipcs_common import names, qos
+from ipcs_control.controller_node import DIAGNOSTIC_NAME
 from ipcs_control.design import controller_config
 from ipcs_model.actuator import force_to_volts, volts_to_code
 from ipcs_model.linear import linear_axis_model
@@ -31,7 +34,6 @@ pytestmark = pytest.mark.integration
 
 CONTROLLER_YAML = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "ipcs_control" / "config" / \
     "controller.yaml"
-DIAGNOSTIC_NAME = "controller: hybrid control"
 PARAMS = load_rig_params()
 CONFIG = controller_config()
 T = PARAMS.sample_time_s
@@ -145,7 +147,7 @@ def start_controller(processes, **params):
     args = ["--ros-args", "--params-file", str(CONTROLLER_YAML), "-p", "use_sim_time:=true"]
     for key, value in params.items():
         args += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
-    return processes.start("controller", [installed("ipcs_control", "controller"), *args])
+    return processes.start("controller", [find_executable(*NODES["controller"]), *args])
 
 
 def check_command(command: ActuatorCommand, state: PendulumState) -> None:
@@ -291,7 +293,7 @@ def test_bad_parameters_exit_2_with_one_line(ros_env, tmp_path):
         for case, (text, _) in BAD_PARAMS.items():
             path = tmp_path / f"{case.replace(' ', '_')}.yaml"
             path.write_text(text)
-            running[case] = subprocess.Popen([installed("ipcs_control", "controller"), "--ros-args",
+            running[case] = subprocess.Popen([find_executable(*NODES["controller"]), "--ros-args",
                                               "--params-file", str(path)], env=ros_env, stdout=subprocess.PIPE,
                                              stderr=subprocess.PIPE, text=True, start_new_session=True)
         for case, process in running.items():

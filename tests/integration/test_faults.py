@@ -16,7 +16,6 @@ import math
 import os
 import signal
 import subprocess
-import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -24,22 +23,28 @@ from pathlib import Path
 import can
 import pytest
 import yaml
-from harness import DRIVER_STATUS, EXECUTABLES, RIG_STATUS, SRC, Probe, Stack, codes_of, installed, stamp_s
+from harness import Probe, codes_of, stamp_s
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from std_srvs.srv import Trigger
 
+from ipcs_bringup.can_tap import CanTap, command_frames, sample_frames
+from ipcs_bringup.launcher import find_executable
+from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import NODES
 from ipcs_card.protocol import CardProtocolConfig
 from ipcs_common import names
+from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS
 from ipcs_control.design import DEFAULT_CONFIG
+from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
 from ipcs_model.actuator import force_to_code, volts_to_code
-from ipcs_model.params import load_rig_params
+from ipcs_model.params import default_params_path, load_rig_params
 from ipcs_msgs.msg import PendulumState
+from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
 pytestmark = pytest.mark.integration
 
-PAPER_YAML = SRC / "ipcs_model" / "ipcs_model" / "config" / "paper.yaml"
-CONTROLLER_STATUS = "controller: hybrid control"
+PAPER_YAML = default_params_path()
 PARAMS = load_rig_params()
 DT = PARAMS.sample_time_s
 WATCHDOG_S = 0.05                 # the driver's default (driver.yaml)
@@ -57,49 +62,12 @@ TRIP_COUNTERS = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_
                  "limit_trips", "over_stop_trips", "fall_trips", "bad_samples")
 
 
-class CanClient:
-    """A third client on the hub: records every frame with the hub's timestamp; can send."""
-
-    def __init__(self, channel: str) -> None:
-        self.bus = can.Bus(interface="remote", channel=channel)
-        self.frames: list[tuple[float, int, bytes]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                msg = self.bus.recv(0.1)
-            except Exception:
-                return
-            if msg is not None:
-                self.frames.append((msg.timestamp, msg.arbitration_id, bytes(msg.data)))
-
-    def commands(self) -> list[tuple[float, tuple[int, int], bool]]:
-        """(hub time, codes, output enabled) of every command frame."""
-        out = []
-        for t, can_id, data in list(self.frames):
-            if can_id == PROTOCOL.command_id and len(data) == 6:
-                out.append((t, (int.from_bytes(data[0:2], "little", signed=True),
-                                int.from_bytes(data[2:4], "little", signed=True)), bool(data[5] & 1)))
-        return out
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        try:
-            self.bus.shutdown()
-        except Exception:
-            pass
-
-
 @pytest.fixture
 def can_clients():
     clients = []
 
     def make(channel):
-        clients.append(CanClient(channel))
+        clients.append(CanTap(channel))
         return clients[-1]
 
     yield make
@@ -113,7 +81,7 @@ def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
     pendulum within a degree of upright (real time, the defaults otherwise). The controller runs with
     the SCHED_FIFO priority the driver's and the rig's threads take (when the OS grants it): on a
     loaded machine a controller with normal scheduling is preempted for tens of ms at a time."""
-    stack = Stack(processes, hub_channel="faults")
+    stack = Stack(group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("controller", {"strategy": STRATEGY})     # SCHED_FIFO 25: its realtime_priority default
     p.wait_for(lambda: p.node.count_publishers(names.COMMAND) > 0, 60, "the controller", stack)
@@ -189,11 +157,11 @@ def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processe
     zero_at = next(i for i, m in enumerate(changes) if codes_of(m) == (0, 0) and stamp_s(m) > killed_at - 0.1)
     zero, last_live = changes[zero_at], changes[zero_at - 1]
     assert codes_of(last_live) != (0, 0) and stamp_s(last_live) < killed_at + 0.02, "driven until the kill"
-    frames = tap.commands()
+    wire = tap.snapshot()
+    frames = [(c.hub_time_s, c.codes, c.output_enabled) for c in command_frames(wire)]
     z = next(i for i, (t, c, live) in enumerate(frames) if t > killed_at - 0.1 and (c == (0, 0) or not live))
     zero_frame_t = frames[z][0]
-    samples = [(t, data[6]) for t, can_id, data in list(tap.frames)
-               if can_id == PROTOCOL.sample_xy_id and len(data) == 8 and t < zero_frame_t]
+    samples = [(s.hub_time_s, s.sample.counter) for s in sample_frames(wire) if s.hub_time_s < zero_frame_t]
     answer_t = None
     for counter, fx, fy in reversed(commands[-50:]):       # the latest command the driver wrote a frame for
         codes = (force_to_code(PARAMS, "x", fx), force_to_code(PARAMS, "y", fy))
@@ -210,7 +178,7 @@ def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processe
     print(f"killed controller: the last answer's tick -> 0 V at the card {at_card * 1e3:.2f} ms; last answer frame "
           f"-> zero frame on the bus {on_bus * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
     print("frames around the last answer and the zero (hub time after the zero frame, id, data):")
-    for t, can_id, data in list(tap.frames):
+    for t, _arrival, can_id, data in wire:
         if -6e-3 < t - zero_frame_t < 4e-3 or -3e-3 < t - answer_t < 3e-3:
             print(f"  {1e3 * (t - zero_frame_t):+8.3f} ms  {can_id:#05x} {data.hex()}")
     print(f"  the last answer took effect at {1e3 * (took_effect - zero_frame_t):+8.3f} ms; the card's output: "
@@ -346,7 +314,7 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
     frames = malformed_frames(1000)
     assert len(frames) == 1000
     p = probe(answer=lambda m: (0.0, 0.0))
-    stack = Stack(processes, hub_channel="faults")
+    stack = Stack(group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
     # Frames are under test, not timing: generous timeouts keep a loaded machine from tripping the driver.
@@ -392,7 +360,7 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
               ("sane", (0.2, 1.0))]
     current = {"forces": (0.0, 0.0)}
     p = probe(answer=lambda m: current["forces"])
-    stack = Stack(processes, hub_channel="faults")
+    stack = Stack(group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")                  # at rest on the 18 deg stop; the clipped forces cannot move it
     stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5,
@@ -438,7 +406,7 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     forces = (0.4, 2.0)                 # below the breakaway: the DAC is live, nothing moves
     code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
     p = probe(answer=lambda m: forces)
-    stack = Stack(processes, hub_channel="faults")
+    stack = Stack(group=processes, hub_channel="faults")
     hub = stack.start_hub()
     stack.start("rig")
     stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5})
@@ -456,7 +424,7 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     assert int(diag["can_errors"]) >= 1, diag
 
     del stack.children["can_hub"], stack.children["rig"]
-    stack.processes.stop(next(c for c in stack.processes.children if c.name == "rig"))
+    stack.group.stop(next(c for c in stack.group.children if c.name == "rig"))
     stack.start_hub()                   # the same port
     with p.lock:
         p.rig_dac.clear()
@@ -485,11 +453,11 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     loses at most a sample or two and decodes every sample after it (card_protocol.md: a bad frame costs
     one frame, not every frame after it)."""
     p = probe(answer=lambda m: (0.0, 0.0))
-    stack = Stack(processes, hub_channel="faults")
-    stack.start_hub()
     # Lockstep: what is tested is the decoding, not this shared machine's real-time timing.
-    stack.start("rig", {"mode": "lockstep"})
-    stack.start("driver", {"auto_arm": True, "use_sim_time": True})
+    stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
+    stack.start_hub()
+    stack.start("rig")
+    stack.start("driver", {"auto_arm": True})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     intruder = can_clients(stack.channel)
@@ -536,7 +504,7 @@ def bad_parameter_cases(tmp_path: Path) -> list[tuple[str, list[str], str, list[
     negative = _rig_file_with(tmp_path, "rig_negative_mass.yaml", ("pendulum", "head_mass_kg"), -0.25)
     cases = []
     for node, program in (("rig", "ipcs_rig"), ("driver", "ipcs_driver"), ("controller", "controller")):
-        exe = installed(*EXECUTABLES[node])
+        exe = find_executable(*NODES[node])
         if node != "controller":       # the controller's own test covers its parameter file
             cases.append((f"{node}: parameter file not YAML", [exe, "--ros-args", "--params-file", str(bad_params)],
                           f"{program}: error: ", [bad_params.name, "YAML"]))
@@ -544,8 +512,8 @@ def bad_parameter_cases(tmp_path: Path) -> list[tuple[str, list[str], str, list[
                       f"{program}: error: ", ["rig_params_file", bad_rig.name, "YAML"]))
         cases.append((f"{node}: rig file non-physical", [exe, "--ros-args", "-p", f"rig_params_file:={negative}"],
                       f"{program}: error: ", ["pendulum.head_mass_kg", "-0.25"]))
-    launch = installed("ipcs_bringup", "launch")
-    record = installed("ipcs_tools", "record")
+    launch = find_executable("ipcs_bringup", "launch")
+    record = find_executable("ipcs_tools", "record")
     cases += [
         ("launcher: unknown mode", [launch, "mode:=fast", "--dry-run"], "launch: error: ", ["mode", "fast"]),
         ("launcher: missing parameter file", [launch, "rig_params_files:=/nonexistent/rig.yaml", "--dry-run"],

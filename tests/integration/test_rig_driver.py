@@ -12,12 +12,15 @@ import time
 
 import can
 import pytest
-from harness import DRIVER_STATUS, RIG_STATUS, Probe, Stack, installed, ros_args
+from harness import Probe, codes_of
 from lifecycle_msgs.msg import Transition
-from std_srvs.srv import Trigger
 
+from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
+from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import NodeSpec
 from ipcs_common import names
+from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
 from ipcs_model.actuator import force_to_code
 from ipcs_model.estimation import StateEstimator
 from ipcs_model.params import load_rig_params
@@ -25,6 +28,7 @@ from ipcs_model.sensors import quantise, resolutions
 from ipcs_msgs.msg import PendulumState
 from ipcs_msgs.srv import ApplyDisturbance
 from ipcs_sim.plant import RigPlant
+from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
 pytestmark = pytest.mark.integration
 
@@ -32,10 +36,11 @@ STOP = math.radians(18.0)
 
 
 class Bench(Stack):
-    """The hub, the rig and the driver (harness.Stack)."""
+    """The hub, the rig and the driver (ipcs_bringup.stack.Stack) in the test's process group."""
 
-    def __init__(self, processes, rig: dict | None = None, driver: dict | None = None, start_driver: bool = True):
-        super().__init__(processes, hub_channel="rigtest")
+    def __init__(self, processes, rig: dict | None = None, driver: dict | None = None, start_driver: bool = True,
+                 mode: str = "realtime"):
+        super().__init__(mode=mode, group=processes, hub_channel="rigtest")
         self.hub = self.start_hub()
         self.rig = self.start("rig", rig)
         self.driver = None
@@ -190,9 +195,9 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
         return (force if start <= m.sample_counter < start + length else 0.0, 0.0)
 
     p = probe(answer=answer, truth=True)
-    bench = Bench(processes, rig={"mode": "lockstep"}, start_driver=False)
+    bench = Bench(processes, mode="lockstep", start_driver=False)
     follow_truth(p, bench)
-    bench.start_driver({"auto_arm": True, "use_sim_time": True})
+    bench.start_driver({"auto_arm": True})
     p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
     states, truth, dac = p.snapshot()
     changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for m in dac)
@@ -227,37 +232,37 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
 
 
 def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
-    """Commands stop: the card's DAC reads 0 V one watchdog period later (measured from the rig's output)."""
+    """Lockstep: the controller answers every sample before L and then falls silent; the card's DAC reads 0 V
+    from the first tick past the 50 ms watchdog, counted in samples (in lockstep the driver's supervisor time
+    is the sample index times T, so the count does not depend on how busy the machine is). The answer to
+    sample L - 1 acts from tick L; the deadline is (L - 1) T + watchdog; the zero acts from the tick after it.
+    How long the zero takes in real time is `make bench`'s (bench/loop_latency.py --soak) and test_faults'."""
     forces = (0.4, 2.0)           # below the breakaway on both axes: the DAC is live, nothing moves
     code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
-    answering = {"on": True}
-    p = probe(answer=lambda m: forces if answering["on"] else None, truth=False)
-    bench = Bench(processes, driver={"auto_arm": True, "safety.sample_timeout_s": 0.5})   # the watchdog is tested
-    for _attempt in range(3):      # a false trip under load spoils an attempt, not the test
-        p.wait_for(lambda: p.rig_dac and (p.rig_dac[-1].dac_code_x, p.rig_dac[-1].dac_code_y) == code,
-                   20, "the commanded output at the card", bench)
-        time.sleep(1.0)
-        live = (p.rig_dac[-1].dac_code_x, p.rig_dac[-1].dac_code_y) == code
-        if live:
-            changes_before = len(p.rig_dac)
-            answering["on"] = False
-            break
-        assert p.call(Trigger, "/ipcs/driver/arm").success
-    else:
-        raise AssertionError("the driver tripped on its own three times while commands flowed")
-    p.wait_for(lambda: len(p.rig_dac) > changes_before, 2.0, "the output to change", bench)
-    last_command = p.last_command_wall
-    zero = p.rig_dac[changes_before]
-    assert (zero.dac_code_x, zero.dac_code_y) == (0, 0)
-    delay = zero.header.stamp.sec + 1e-9 * zero.header.stamp.nanosec - last_command
-    print(f"last command -> 0 V at the card: {delay * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
-    assert WATCHDOG_S - DT <= delay <= WATCHDOG_S + 2 * DT
+    silent_from = 400             # L: the first sample the controller does not answer
+    p = probe(answer=lambda m: forces if m.sample_counter < silent_from else None)
+    bench = Bench(processes, mode="lockstep", driver={"auto_arm": True})
+
+    def zeroed_after_silence():
+        with p.lock:
+            return any(codes_of(m) == (0, 0) and m.state_sample_counter > silent_from for m in p.rig_dac)
+
+    # A hang guard, not a timing: the driver waits up to 0.2 s of wall time for each of the first five
+    # unanswered samples, then stops waiting.
+    p.wait_for(zeroed_after_silence, 60, "0 V at the card after the controller fell silent", bench)
+    with p.lock:
+        changes = sorted(p.rig_dac, key=lambda m: m.state_sample_counter)
+    live = [m for m in changes if codes_of(m) == code]
+    assert live and live[-1].state_sample_counter < silent_from, "the commanded output reached the card"
+    zero = next(m for m in changes if codes_of(m) == (0, 0) and m.state_sample_counter > live[-1].state_sample_counter)
+    watchdog_samples = round(WATCHDOG_S / DT)
+    print(f"last answered sample {silent_from - 1}; 0 V at the card from tick {zero.state_sample_counter} "
+          f"(watchdog {watchdog_samples} samples)")
+    assert zero.state_sample_counter == silent_from + watchdog_samples, \
+        "0 V from the first tick past the watchdog, not a tick later or earlier"
+    assert all(codes_of(m) == (0, 0) for m in changes if m.state_sample_counter >= zero.state_sample_counter)
     diag = p.fresh_diag(DRIVER_STATUS)
-    assert diag["state"] == "fault" and "no command" in diag["reason"]
-    assert int(diag["watchdog_trips"]) >= 1
-    p.wait_for(lambda: p.states[-1].driver_state == PendulumState.DRIVER_FAULT, 2, "FAULT in the state", bench)
-    rig = p.fresh_diag(RIG_STATUS)
-    assert (rig["dac_code_x"], rig["dac_code_y"]) == ("0", "0") and rig["card_watchdog_trips"] == "0"
+    assert diag["state"] == "fault" and "no command" in diag["reason"] and diag["watchdog_trips"] == "1", diag
 
 
 def test_malformed_frames_are_rejected_counted_and_survived(processes, probe):
@@ -309,11 +314,11 @@ def _lockstep_recording(tmp_path, seed):
     group = ProcessGroup(env=ros_environment(lease.domain_id), log_dir=tmp_path / f"seed{seed}-{lease.domain_id}")
     p = Probe(answer=answer, truth=True, name=f"rig_test_seed_{seed}", domain_id=lease.domain_id)
     try:
-        bench = Bench(group, rig={"mode": "lockstep", "seed": seed, "encoder_noise_counts": 0.4,
-                                  "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]},
-                      start_driver=False)
+        bench = Bench(group, mode="lockstep", start_driver=False, rig={
+            "seed": seed, "encoder_noise_counts": 0.4,
+            "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]})
         follow_truth(p, bench)
-        bench.start_driver({"auto_arm": True, "use_sim_time": True})
+        bench.start_driver({"auto_arm": True})
         p.wait_for(lambda: len(p.states) > 1500, 30, "1500 lockstep samples", bench)
         states, truth, _ = p.snapshot()
         misses = int(p.fresh_diag(DRIVER_STATUS)["controller_misses"])
@@ -355,7 +360,8 @@ BAD_PARAMETERS = [
 def test_bad_parameters_stop_a_node_with_one_line_and_exit_2(ros_env, node, params, message):
     package, program = ("ipcs_driver", "ipcs_driver") if node == "driver" else ("ipcs_sim", "ipcs_rig")
     # No parameter file: rcl lets a file's value win over a -p of another type, and the defaults are the code's.
-    result = subprocess.run([installed(package, node), *ros_args(params, None)], env=ros_env,
+    result = subprocess.run([find_executable(package, node),
+                             *NodeSpec(node, package, node, parameters=tuple(params.items())).ros_args()], env=ros_env,
                             capture_output=True, text=True, timeout=30)
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert result.returncode == 2, result.stderr

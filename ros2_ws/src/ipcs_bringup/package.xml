@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ipcs_common</exec_depend>
+  <exec_depend>ipcs_card</exec_depend>
   <exec_depend>ipcs_msgs</exec_depend>
   <exec_depend>ipcs_driver</exec_depend>
   <exec_depend>ipcs_control</exec_depend>

@@ -36,7 +36,7 @@ NODES = {
 CAN_NODES = ("rig", "driver")            # the two ends of the CAN bus
 SIM_TIME_NODES = ("driver", "controller")  # follow the rig's /clock in lockstep
 
-ParamValue = bool | int | float | str
+ParamValue = bool | int | float | str | tuple | list     # a list: of numbers (sent as doubles) or of strings
 
 
 class SuiteError(ValueError):
@@ -118,7 +118,12 @@ class SuiteOptions:
 
 
 def render_value(value: ParamValue) -> str:
-    """A parameter value as `-p key:=VALUE` text that rcl parses back to the same type."""
+    """A parameter value as `-p key:=VALUE` text that rcl parses back to the same type.
+
+    A list of numbers becomes a double array (the rig's initial_state, ...), a list of strings a string array."""
+    if isinstance(value, (list, tuple)):
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        return "[" + ", ".join(render_value(float(v)) if numeric else render_value(v) for v in value) + "]"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -159,12 +164,14 @@ def safe_load_or_none(text: str):
 
 
 def parse_value(text: str) -> ParamValue:
-    """`key:=text` as rcl reads it: YAML scalars (true, 3, 0.5), anything else a string."""
+    """`key:=text` as rcl reads it: YAML scalars (true, 3, 0.5), lists of them ([0.0, 0.1]), else a string."""
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError:
         return text
     if isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, list) and value and all(isinstance(v, (bool, int, float, str)) for v in value):
         return value
     return text
 
@@ -210,25 +217,53 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
     for name in NODES:       # fixed start order, whatever order the options list them in
         if name not in options.nodes:
             continue
-        package, executable = NODES[name]
+        files = None
         if name in options.params_files:
             files = tuple(str(f) for f in options.params_files[name])
             missing = [f for f in files if not Path(f).is_file()]
             if missing:
                 raise SuiteError(f"{name} parameter file '{missing[0]}': no such file")
-        else:
-            default = package_config(package, executable, prefixes)
-            files = (default,) if default else ()
-        parameters: dict[str, ParamValue] = {}
-        if name in CAN_NODES:
-            parameters["can_channel"] = hub.url
-        if name == "rig":
-            parameters["mode"] = options.mode
-        if lockstep and name in SIM_TIME_NODES:
-            parameters["use_sim_time"] = True
-        parameters.update(options.overrides.get(name, {}))
-        nodes.append(NodeSpec(name, package, executable, files, tuple(parameters.items())))
+        nodes.append(node_spec(name, options.mode, hub.url, files, options.overrides.get(name, {}), prefixes))
     return Suite(mode=options.mode, hub=hub, nodes=tuple(nodes))
+
+
+def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[str] | None = None,
+              overrides: Mapping[str, ParamValue] | None = None, prefixes: Sequence[str] | None = None) -> NodeSpec:
+    """One node of a suite run in `mode` on the hub at `hub_url`.
+
+    Parameters
+    ----------
+    name : str
+        A key of NODES.
+    mode : str
+        "lockstep" or "realtime": the rig's mode; in lockstep the driver and the controller use sim time.
+    hub_url : str | None
+        The CAN hub's URL, the rig's and the driver's can_channel; None: their files' (or overrides').
+    params_files : Sequence[str] | None
+        Parameter files; None: the package's config/<executable>.yaml (if installed).
+    overrides : Mapping[str, ParamValue] | None
+        Parameters applied last, after the mode's own.
+    prefixes : Sequence[str] | None
+        Install prefixes to find the package's file in (default: AMENT_PREFIX_PATH).
+
+    Returns
+    -------
+    NodeSpec
+        The node's package, executable, files and parameters.
+    """
+    package, executable = NODES[name]
+    if params_files is None:
+        default = package_config(package, executable, prefixes)
+        params_files = (default,) if default else ()
+    parameters: dict[str, ParamValue] = {}
+    if name in CAN_NODES and hub_url is not None:
+        parameters["can_channel"] = hub_url
+    if name == "rig":
+        parameters["mode"] = mode
+    if mode == "lockstep" and name in SIM_TIME_NODES:
+        parameters["use_sim_time"] = True
+    parameters.update(overrides or {})
+    return NodeSpec(name, package, executable, tuple(str(f) for f in params_files), tuple(parameters.items()))
 
 
 # Launch arguments (name, default, description), shared by the launcher and the launch file.

@@ -1,6 +1,58 @@
-"""Durations in fixed bins, for the nodes' since-start latency figures in /diagnostics."""
+"""Quantiles of durations: exact ones of a list, and binned ones for the nodes' since-start figures.
+
+The one quantile definition of the suite (the nodes' diagnostics, the benchmarks): the nearest rank,
+the smallest value with at least q of all values at or below it.
+"""
 
 from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Sequence
+
+
+def quantile(sorted_values: Sequence[float], q: float) -> float:
+    """The nearest-rank q-quantile of values sorted ascending.
+
+    Parameters
+    ----------
+    sorted_values : Sequence[float]
+        At least one value, in ascending order.
+    q : float
+        The quantile, 0..1.
+
+    Returns
+    -------
+    float
+        The smallest value with at least a share q of all values at or below it.
+    """
+    rank = max(1, math.ceil(q * len(sorted_values)))
+    return sorted_values[min(len(sorted_values) - 1, rank - 1)]
+
+
+def percentiles(values: Sequence[float], scale: float = 1e6, digits: int = 1) -> dict[str, float]:
+    """n, p50, p99, p99.9, max and mean of `values` times `scale` (1e6: seconds to us), rounded.
+
+    Parameters
+    ----------
+    values : Sequence[float]
+        The values, in any order.
+    scale : float
+        Factor applied to each figure (not to n).
+    digits : int
+        Decimal places kept.
+
+    Returns
+    -------
+    dict[str, float]
+        {"n": 0} for no values, else the keys n, p50, p99, p999, max, mean.
+    """
+    if not values:
+        return {"n": 0}
+    ordered = sorted(values)
+    return {"n": len(ordered), **{label: round(quantile(ordered, q) * scale, digits)
+                                  for label, q in (("p50", 0.50), ("p99", 0.99), ("p999", 0.999))},
+            "max": round(ordered[-1] * scale, digits), "mean": round(statistics.fmean(ordered) * scale, digits)}
 
 
 class Histogram:

@@ -31,6 +31,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
+from ipcs_common.histogram import quantile
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
@@ -40,8 +41,8 @@ from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setp
 from ipcs_msgs.srv import SetStrategy
 
 from .design import DEFAULT_CONFIG
-from .strategies import STRATEGIES
 from .hybrid_controller import HybridController
+from .strategies import STRATEGIES
 
 PROGRAM = "controller"
 NODE_NAME = "controller"
@@ -114,13 +115,10 @@ def check_override_types(node: Node, specs: list[ParamSpec]) -> None:
                                  f"got {got} {given.value!r}{hint}")
 
 
-def quantile(sorted_values: list[float], q: float) -> float:
-    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
-
-
 class ControllerNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        super().__init__(NODE_NAME, **node_options)
         specs = NODE_SPECS + CONFIG_SPECS
         check_override_types(self, specs)
         values = declare_parameters(self, specs)

@@ -33,7 +33,7 @@ from ipcs_card.node_params import (
 )
 from ipcs_card.protocol import CardState, NmtCommand
 from ipcs_common import names, qos
-from ipcs_common.histogram import Histogram
+from ipcs_common.histogram import Histogram, quantile
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import StartupError, run_node
@@ -45,6 +45,7 @@ from .safety import SafetyConfig, SafetyConfigError, SafetyState
 
 PROGRAM = "ipcs_driver"
 NODE_NAME = "ipcs_driver"
+DIAGNOSTIC_NAME = f"{NODE_NAME}: card and safety"     # its /diagnostics status
 _STATE_CODES = {SafetyState.UNCONFIGURED: PendulumState.DRIVER_UNCONFIGURED,
                 SafetyState.DISARMED: PendulumState.DRIVER_DISARMED,
                 SafetyState.ARMED: PendulumState.DRIVER_ARMED,
@@ -121,8 +122,9 @@ def safety_config_from(values: dict, params) -> SafetyConfig:
 
 
 class DriverNode(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        super().__init__(NODE_NAME, **node_options)
         values = declare_parameters(self, SPECS)
         self.values = values
         self.rig = load_params_file(values["rig_params_file"])
@@ -570,10 +572,10 @@ class DriverNode(LifecycleNode):
                 values[f"answer_latency_total_{label}_us"] = round(total.quantile(q) * 1e6, 1)
         if latencies:
             for label, q in (("p50", 0.5), ("p99", 0.99), ("max", 1.0)):
-                values[f"answer_latency_{label}_us"] = round(_quantile(latencies, q) * 1e6, 1)
+                values[f"answer_latency_{label}_us"] = round(quantile(latencies, q) * 1e6, 1)
         status = DiagnosticStatus()
         status.level = DiagnosticStatus.ERROR if self._bus_lost else _LEVELS[sup.state]
-        status.name = f"{NODE_NAME}: card and safety"
+        status.name = DIAGNOSTIC_NAME
         status.hardware_id = f"{self.values['can_interface']}:{self.values['can_channel']}"
         status.message = f"{values['state']}" + (f": {values['reason']}" if values["reason"] != "-" else "")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
@@ -581,10 +583,6 @@ class DriverNode(LifecycleNode):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self.diag_pub.publish(array)
-
-
-def _quantile(sorted_values: list[float], q: float) -> float:
-    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
 
 
 def main(argv=None) -> int:

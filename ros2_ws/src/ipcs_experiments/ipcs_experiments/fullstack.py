@@ -1,7 +1,7 @@
 """The full-stack backend: an Experiment on the suite as users run it, recorded, and read back.
 
-The CAN hub, the simulated rig, the driver and the controller run as separate processes (the
-launcher's suite description, ipcs_bringup.suite), talking DDS on loopback in a ROS domain of
+The CAN hub, the simulated rig, the driver and the controller run as separate processes
+(ipcs_bringup.stack.Stack, the one start-up of the suite), talking DDS on loopback in a ROS domain of
 their own and CAN through the hub; `record` writes every suite topic to a rosbag2. A small node
 in this process (the conductor) follows the driver's samples, applies the experiment's
 disturbances through the rig's ApplyDisturbance service and publishes its setpoints at their
@@ -29,9 +29,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ipcs_bringup.launcher import child_specs, find_executable
-from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port
-from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
+from ipcs_bringup.launcher import find_executable
+from ipcs_bringup.processes import ProcessGroup
+from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import SuiteOptions
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
 
@@ -87,8 +88,8 @@ def _write_yaml(path: Path, node: str, values: dict) -> Path:
     return path
 
 
-def suite_options(experiment: Experiment, run_dir: Path) -> SuiteOptions:
-    """The suite for one experiment: the packages' parameter files plus an overlay per node."""
+def overlay_files(experiment: Experiment, run_dir: Path) -> dict[str, tuple[Path]]:
+    """One parameter file per node for one experiment, applied over the package's own."""
     run_dir.mkdir(parents=True, exist_ok=True)
     rig_values = {"initial_state": [float(v) for v in experiment.initial_state],
                   "inclination_rad": [float(v) for v in experiment.inclination_rad],
@@ -98,20 +99,14 @@ def suite_options(experiment: Experiment, run_dir: Path) -> SuiteOptions:
         dump_rig_params(experiment.plant_params, plant_file)
         rig_values["rig_params_file"] = str(plant_file)
     controller_values = {"strategy": experiment.strategy, "auto_arm": True, **_plain(experiment.controller_config)}
-    overlays = {
-        "rig": _write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),
+    return {
+        "rig": (_write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),),
         # The conductor drives the driver's lifecycle (configure, activate) once everyone is matched; the
         # driver then arms itself as soon as the controller talks.
-        "driver": _write_yaml(run_dir / "driver_overlay.yaml", "/**",
-                              {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),
-        "controller": _write_yaml(run_dir / "controller_overlay.yaml", "controller", controller_values),
+        "driver": (_write_yaml(run_dir / "driver_overlay.yaml", "/**",
+                               {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),),
+        "controller": (_write_yaml(run_dir / "controller_overlay.yaml", "controller", controller_values),),
     }
-    files = {}
-    for name, (package, executable) in (("rig", ("ipcs_sim", "rig")), ("driver", ("ipcs_driver", "driver")),
-                                        ("controller", ("ipcs_control", "controller"))):
-        default = package_config(package, executable)
-        files[name] = tuple(f for f in (default, str(overlays[name])) if f)
-    return SuiteOptions(mode=experiment.mode, params_files=files)
 
 
 def _plain(tree) -> dict:
@@ -346,27 +341,25 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
     say = progress or (lambda _m: None)
     started = time.monotonic()
 
-    options = suite_options(experiment, out_dir / "params")
-    suite = build_suite(options)
-    specs = {spec.name: spec for spec in child_specs(suite)}
-    lease = DomainLease()
-    env = ros_environment(lease.domain_id)
-    group = ProcessGroup(env=env, log_dir=log_dir)
+    # The hub at SCHED_FIFO (where allowed) in real time only, as the launcher runs it.
+    hub_priority = SuiteOptions().hub_priority if experiment.mode == "realtime" else 0
+    stack = Stack(mode=experiment.mode, log_dir=log_dir, hub_priority=hub_priority,
+                  params_files=overlay_files(experiment, out_dir / "params"))
+    group = stack.group
     conductor = None
     saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
     ended_early = ""
     try:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
-        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {lease.domain_id}, "
-            f"CAN hub {suite.hub.url})")
-        group.start("can_hub", specs["can_hub"].command)
-        wait_for_port(suite.hub.port, timeout=30.0)
-        conductor = Conductor(experiment, lease.domain_id)
+        os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
+        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
+            f"CAN hub {stack.channel})")
+        stack.start_hub()
+        conductor = Conductor(experiment, stack.domain_id)
         # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
         # the driver's first sample waits for it; in real time the driver must wait for it.
-        group.start("controller", specs["controller"].command)
-        group.start("rig", specs["rig"].command)
+        stack.start("controller")
+        stack.start("rig")
         names = conductor.names
         # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
         # a Python callback per message); lockstep records everything.
@@ -377,7 +370,7 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
                              "the recorder following the rig")
         conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
         conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
-        group.start("driver", specs["driver"].command)
+        stack.start("driver")
         # Everyone listens to the driver before its first sample: nothing of the start is missed.
         conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
                              "the recorder following the driver")
@@ -398,10 +391,9 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
         log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
                "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
     finally:
-        group.stop_all()
+        stack.stop()
         if conductor is not None:
             conductor.close()
-        lease.release()
         for key, value in saved_env.items():
             if value is None:
                 os.environ.pop(key, None)

@@ -50,6 +50,7 @@ from .plant import DEFAULT_SUBSTEPS, RigPlant
 
 PROGRAM = "ipcs_rig"
 NODE_NAME = "ipcs_rig"
+DIAGNOSTIC_NAME = f"{NODE_NAME}: simulated card and plant"     # its /diagnostics status
 RIG_DAC = names.RIG_DAC
 LATE_TICK_S = 0.5e-3               # a tick this late counts as late in the diagnostics
 _RESYNC_PERIODS = 10               # further behind than this: restart the deadlines from now
@@ -104,8 +105,9 @@ SPECS = [
 
 
 class RigNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        super().__init__(NODE_NAME, **node_options)
         v = declare_parameters(self, SPECS)
         self.values = v
         self.params = load_params_file(v["rig_params_file"])
@@ -367,7 +369,7 @@ class RigNode(Node):
                     values[f"{label}_{name}_us"] = round(histogram.quantile(q) * 1e6, 1)
                 values[f"{label}_max_us"] = round(histogram.max * 1e6, 1)
         status = DiagnosticStatus()
-        status.name = f"{NODE_NAME}: simulated card and plant"
+        status.name = DIAGNOSTIC_NAME
         status.hardware_id = f"{self.values['can_interface']}:{self.values['can_channel']}"
         status.level = DiagnosticStatus.ERROR if self._bus_lost else DiagnosticStatus.OK
         status.message = f"{values['mode']}, card {values['card_state']}, sample {values['sample']}"
