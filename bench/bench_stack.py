@@ -98,6 +98,35 @@ def start_suite(bench: BenchNode | None, mode: str = "realtime", rig: dict | Non
     return stack
 
 
+def start_composed(bench: BenchNode | None, mode: str = "realtime", rig: dict | None = None,
+                   driver: dict | None = None, controller: dict | None = None, log_dir: Path | None = None,
+                   controller_priority: int = CONTROLLER_PRIORITY, wait_s: float = 60.0) -> Stack:
+    """The rig, the driver and the controller composed in one process (`ros2 run ipcs_bringup composed`).
+
+    The same parameters as start_suite's; no hub (python-can's virtual bus inside the process). With a
+    driver started with `autostart: false`, `bench` configures and activates it once the controller
+    follows it. Returns a Stack whose one child is the composed process; stop it with `stop_suite`.
+    """
+    stack = Stack(mode=mode, log_dir=Path(log_dir or RESULTS / "logs"))
+    os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    params = {"rig": dict(rig or {}), "driver": dict(driver or {}),
+              "controller": {"realtime_priority": controller_priority, **(controller or {})}}
+    stack.bench = bench
+    try:
+        if bench is not None:
+            bench.open(stack.domain_id)
+        stack.start_composed(params)
+        if bench is not None:
+            bench.wait_publisher(names.COMMAND, wait_s, stack)
+            if params["driver"].get("autostart") is False:
+                bench.start_driver(stack, wait_s)
+    except BaseException:
+        stop_suite(stack)
+        raise
+    return stack
+
+
 def stop_suite(stack: Stack) -> None:
     """Stop the processes, then the benchmark's node, and give the domain back."""
     try:

@@ -1,16 +1,16 @@
 """Benchmark (not a test): how fast the full stack runs in lockstep, in multiples of real time.
 
-    python bench/lockstep_speed.py [--seconds 20] [--out results/bench/lockstep_speed.json]
+    python bench/lockstep_speed.py [--seconds 20] [--composed] [--out results/bench/lockstep_speed.json]
 
 Hub, rig (mode lockstep: one sample per driver answer, /clock), driver and controller (use_sim_time)
-as separate processes; the hybrid controller swings the pendulum up from its 18 deg rest and
-balances it. The factor is simulated time / wall time between the first ARMED sample and
-`--seconds` of simulated time later, from the sample counters of the driver's states. Every
+as separate processes, or (`--composed`) the three nodes in one process on python-can's virtual bus
+(`ros2 run ipcs_bringup composed`). The factor is simulated time / wall time between the first ARMED
+sample and `--seconds` of simulated time later, from the sample counters of the driver's states. Separate, every
 sample is one full round trip: rig -> CAN -> driver -> DDS -> controller -> DDS -> driver -> CAN
 -> rig; the rig's `command_after_tick` (its tick -> the answer frame's arrival) and the driver's
 `answer_latency` (sample in -> command frame out) split it into the CAN hub's share and the rest.
-The pendulum starts near upright (the H-inf law, strategy hinf_tustin, balances it) and the controller runs with the
-priority of bench/bench_stack.py's start_suite. Target: >= 2x.
+The pendulum starts near upright (the H-inf law, strategy hinf_tustin, balances it) and the controller
+runs with the priority of bench/bench_stack.py's start_suite. Targets: >= 2x separate, >= 5x composed.
 """
 
 from __future__ import annotations
@@ -22,16 +22,19 @@ import time
 from pathlib import Path
 
 import bench_stack as shared
-from bench_stack import BenchNode, start_suite, stop_suite
+from bench_stack import BenchNode, start_composed, start_suite, stop_suite
 
 
-def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 90.0) -> dict:
+def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 90.0,
+        composed: bool = False) -> dict:
+    """`seconds` of simulated time in lockstep, separate processes or (`composed`) one composed process."""
     bench = BenchNode(record_commands=False)
     load_before = shared.load_average()
-    stack = start_suite(bench, mode="lockstep", rig={"initial_state": shared.NEAR_UPRIGHT},
-                        controller={"strategy": shared.STRATEGY},
-                        driver={"auto_arm": True, "lockstep_controller_wait_s": 60.0},
-                        log_dir=shared.RESULTS / "logs" / "lockstep_speed")
+    start = start_composed if composed else start_suite
+    stack = start(bench, mode="lockstep", rig={"initial_state": shared.NEAR_UPRIGHT},
+                  controller={"strategy": shared.STRATEGY},
+                  driver={"auto_arm": True, "lockstep_controller_wait_s": 60.0},
+                  log_dir=shared.RESULTS / "logs" / ("lockstep_speed_composed" if composed else "lockstep_speed"))
     try:
         deadline = time.monotonic() + 60.0
         while bench.first_armed_counter is None:
@@ -62,7 +65,7 @@ def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 
     factor = sim_s / wall_s if wall_s > 0 else None
     driver, rig, controller = (diag[name] for name in statuses)
     result = {"benchmark": "lockstep_speed", "date": time.strftime("%Y-%m-%d %H:%M"),
-              "strategy": shared.STRATEGY,
+              "configuration": "composed" if composed else "separate", "strategy": shared.STRATEGY,
               "load_average_1min": [load_before, shared.load_average()],
               "simulated_s": round(sim_s, 3), "wall_s": round(wall_s, 3),
               "x_real_time": round(factor, 2) if factor else None,
@@ -89,10 +92,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds to time")
     parser.add_argument("--out", type=Path, default=shared.RESULTS / "lockstep_speed.json")
+    parser.add_argument("--composed", action="store_true", help="one composed process instead of four")
     args = parser.parse_args(argv)
-    result = run(args.seconds, args.out)
-    print(f"full stack in lockstep: {result['x_real_time']}x real time ({result['simulated_s']} s simulated in "
-          f"{result['wall_s']} s; {result['round_trip_ms']} ms per sample)")
+    result = run(args.seconds, args.out, composed=args.composed)
+    print(f"full stack in lockstep ({result['configuration']}): {result['x_real_time']}x real time "
+          f"({result['simulated_s']} s simulated in {result['wall_s']} s; {result['round_trip_ms']} ms per sample)")
     print(json.dumps(result, indent=2))
     return 0
 

@@ -48,6 +48,7 @@ from bench_stack import (
     STRATEGY,
     BenchNode,
     load_average,
+    start_composed,
     start_suite,
     stop_suite,
 )
@@ -240,14 +241,21 @@ def start_armed(start, record_commands: bool = True, attempts: int = 5, arm_with
 
 def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: float = -0.3,
         memory: bool = True, progress=print, controller_priority: int = CONTROLLER_PRIORITY, strategy: str = STRATEGY,
-        sample_timeout_s: float = SAMPLE_TIMEOUT_S, dump: Path | None = None) -> dict:
+        sample_timeout_s: float = SAMPLE_TIMEOUT_S, dump: Path | None = None, composed: bool = False) -> dict:
+    """`seconds` of real-time balancing, separate processes or (`composed`) the one composed process.
+
+    Separate: the latency from the CAN traffic at the hub (module docstring). Composed (no hub: the
+    virtual bus is inside the process): the driver's own figure, sample in -> its answer's frame out
+    (`answer_latency_total_*`, since the driver's start), and its late answers (written after the next
+    sample: the card applies them a sample late), which the separate run reports too, for comparison."""
     initial = [0.0, 0.0, math.radians(theta0_deg), math.radians(phi0_deg), 0.0, 0.0, 0.0, 0.0]
     driver_params = {"auto_arm": True, "autostart": False, "safety.sample_timeout_s": sample_timeout_s}
+    label = "loop_latency_composed" if composed else "loop_latency"
 
     def start(bench: BenchNode) -> Stack:
-        return start_suite(bench, rig={"initial_state": initial}, driver=driver_params,
-                           controller={"strategy": strategy}, log_dir=RESULTS / "logs" / "loop_latency",
-                           controller_priority=controller_priority)
+        return (start_composed if composed else start_suite)(
+            bench, rig={"initial_state": initial}, driver=driver_params, controller={"strategy": strategy},
+            log_dir=RESULTS / "logs" / label, controller_priority=controller_priority)
 
     tap = None
     watch = None
@@ -255,8 +263,9 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
     stack, bench, notes = start_armed(start, progress=progress)
     ended_early = ""
     try:
-        tap = CanTap(stack.channel, priority=0)
-        bench.stop_states()
+        if not composed:             # the composed process has no hub to tap; the angles come from the states
+            tap = CanTap(stack.channel, priority=0)
+            bench.stop_states()
         watch = MemoryWatch(stack.pids()) if memory else None
         before = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS)}
         progress(f"loop latency: armed; running {seconds:g} s in real time (load average {load_before})")
@@ -282,7 +291,8 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
         time.sleep(1.2)                  # one more diagnostics period covers the end
         after = {name: bench.fresh_diag(name) for name in (DRIVER_STATUS, RIG_STATUS, CONTROLLER_STATUS)}
         memory_mb = watch.peaks() if watch is not None else {}
-        tap.close()
+        if tap is not None:
+            tap.close()
         with bench.lock:
             commands = list(bench.commands)
             start_angle = bench.max_angle_rad
@@ -290,17 +300,21 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
         if tap is not None:
             tap.close()
         stop_suite(stack)
-    result = {"benchmark": "loop_latency", "date": time.strftime("%Y-%m-%d %H:%M"), "seconds": seconds,
-              "ended_early": ended_early, "start_notes": notes,
+    result = {"benchmark": label, "configuration": "composed" if composed else "separate",
+              "date": time.strftime("%Y-%m-%d %H:%M"), "seconds": seconds, "ended_early": ended_early,
+              "start_notes": notes,
               "load_average_1min": [load_before, load_average()], "fifo_priorities": FIFO,
               "controller_priority": controller_priority if FIFO else 0, "strategy": strategy,
               "driver_overrides": driver_params, "initial_angles_deg": [theta0_deg, phi0_deg],
               "machine_cpu_during_run": cpu}
-    if dump is not None:
+    if dump is not None and tap is not None:
         import pickle
         dump.write_bytes(pickle.dumps({"frames": tap.frames, "commands": commands}))
-    result.update(answer_latencies(tap.frames, commands, armed_from=None))
-    result["sample_gaps_at_the_hub"] = sample_gaps(tap.frames)
+    if tap is not None:
+        result.update(answer_latencies(tap.frames, commands, armed_from=None))
+        result["sample_gaps_at_the_hub"] = sample_gaps(tap.frames)
+    else:
+        result["max_abs_angle_while_armed_deg"] = round(math.degrees(start_angle), 3)
     driver, rig, controller = after[DRIVER_STATUS], after[RIG_STATUS], after[CONTROLLER_STATUS]
     safety_keys = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faults", "can_errors", "fall_trips",
                    "limit_trips", "over_stop_trips", "bad_samples")
@@ -313,6 +327,9 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
         "command_gaps_over_10ms": diag_number(driver, "command_gaps_over_10ms"),
         "answer_latency_last_period_us": {k: diag_number(driver, f"answer_latency_{k}_us") for k in
                                           ("p50", "p99", "max")},
+        "answer_latency_since_start_us": {k: diag_number(driver, f"answer_latency_total_{k}_us")
+                                          for k in ("p50", "p99", "p999", "max")},
+        "answers_timed": diag_number(driver, "answers_timed"), "late_answers": diag_number(driver, "late_answers"),
         **{k: diag_number(driver, k) for k in safety_keys},
     }
     result["rig"] = {
@@ -453,6 +470,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS / "loop_latency.json")
     parser.add_argument("--controller-priority", type=int, default=25,
                         help="the controller's realtime_priority (0: normal scheduling)")
+    parser.add_argument("--composed", action="store_true", help="the composed process (ipcs_bringup composed)")
     parser.add_argument("--dump", type=Path, help="also write the raw frames and commands (pickle) here")
     parser.add_argument("--soak", action="store_true", help="the soak instead (default watchdog, --seconds of real "
                         "time, results/bench/soak.json)")
@@ -461,7 +479,8 @@ def main(argv=None) -> int:
         out = args.out if args.out != RESULTS / "loop_latency.json" else RESULTS / "soak.json"
         print(json.dumps(soak(args.seconds, out, controller_priority=args.controller_priority), indent=2))
         return 0
-    result = run(args.seconds, args.out, controller_priority=args.controller_priority, dump=args.dump)
+    result = run(args.seconds, args.out, controller_priority=args.controller_priority, dump=args.dump,
+                 composed=args.composed)
     print(describe(result))
     print(json.dumps(result, indent=2))
     return 0

@@ -208,10 +208,23 @@ def summary_markdown(results: dict, started: float) -> str:
             rig_alone_result["card_and_plant_x_real_time"] >= 50)
         for case, factor in rig_alone_result.get("plant_alone_x_real_time", {}).items():
             row(f"plant alone, {case}", f"{factor}x real time", ">= 50x", factor >= 50)
-    lock = results.get("lockstep_speed", {})
-    if lock.get("x_real_time"):
-        row("full stack in lockstep", f"{lock['x_real_time']}x real time ({lock['round_trip_ms']} ms per sample)",
-            ">= 2x", lock["x_real_time"] >= 2.0)
+    for name, label, target in (("lockstep_speed", "separate processes", 2.0),
+                                ("lockstep_speed_composed", "composed process", 5.0)):
+        lock = results.get(name, {})
+        if lock.get("x_real_time"):
+            row(f"full stack in lockstep, {label}", f"{lock['x_real_time']}x real time ({lock['round_trip_ms']} ms "
+                f"per sample)", f">= {target:g}x", lock["x_real_time"] >= target)
+    for name in ("loop_latency", "loop_latency_composed"):
+        run = results.get(name, {})
+        driver = run.get("driver", {})
+        since_start = driver.get("answer_latency_since_start_us") or {}
+        if since_start.get("p99") is not None and driver.get("answers_timed"):
+            late = 100.0 * (driver.get("late_answers") or 0) / driver["answers_timed"]
+            row(f"{run.get('configuration')}: sample in -> its answer's frame out, at the driver, since its start, "
+                f"p50 / p99 / max; answers after the next sample",
+                f"{since_start.get('p50')} / {since_start.get('p99')} / {since_start.get('max')} us; "
+                f"{late:.3f} % of {_fmt(driver['answers_timed'], digits=0)}",
+                "p99 <= 1 ms, <= 0.1 % (composed)", since_start["p99"] <= 1000.0 and late <= 0.1)
     mc = results.get("model_check", {})
     if mc.get("missing"):
         row("model check", mc["missing"], "<= 20 s for 60 s", None)
@@ -239,7 +252,8 @@ def summary_markdown(results: dict, started: float) -> str:
     return "\n".join(header)
 
 
-STEPS = ("control_step", "rig_alone", "executors", "loop_latency", "lockstep_speed", "model_check")
+STEPS = ("control_step", "rig_alone", "executors", "loop_latency", "loop_latency_composed", "lockstep_speed",
+         "lockstep_speed_composed", "model_check")
 
 
 def main(argv=None) -> int:
@@ -273,12 +287,14 @@ def main(argv=None) -> int:
     import executors
     step("executors", executors.run, 3.0 if args.quick else 6.0, ["single", "events", "multi"], None)
     step("loop_latency", loop_latency.run, 15.0 if args.quick else 60.0, None)
+    step("loop_latency_composed", loop_latency.run, 15.0 if args.quick else 60.0, None, composed=True)
     if "loop_latency" in results and results["loop_latency"].get("memory_peak_rss_mb"):
         (RESULTS / "node_memory.json").write_text(json.dumps(
             {"benchmark": "node_memory", "date": results["loop_latency"]["date"],
              "during": "loop_latency", "processes": results["loop_latency"]["memory_peak_rss_mb"]}, indent=2))
     import lockstep_speed
     step("lockstep_speed", lockstep_speed.run, 10.0 if args.quick else 20.0, None)
+    step("lockstep_speed_composed", lockstep_speed.run, 10.0 if args.quick else 20.0, None, composed=True)
     step("model_check", model_check, args.full)
     if args.soak:
         step("soak", loop_latency.soak, 600.0, None)

@@ -21,5 +21,6 @@ setup(
     maintainer_email="developers@ipcs-lab.org",
     description="Starting the ipcs suite: launch file, configs and the launcher fallback.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["launch = ipcs_bringup.launcher:main"]},
+    entry_points={"console_scripts": ["launch = ipcs_bringup.launcher:main",
+                                    "composed = ipcs_bringup.composed:main"]},
 )

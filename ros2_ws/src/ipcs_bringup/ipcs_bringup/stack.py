@@ -28,7 +28,7 @@ from .processes import (
     ros_environment,
     wait_for_port,
 )
-from .suite import MODES, NODES, ParamValue, SuiteError, fifo_allowed, node_spec, package_config
+from .suite import MODES, NODES, ParamValue, SuiteError, fifo_allowed, node_spec, package_config, render_value
 
 HUB_PRIORITY = 10          # SCHED_FIFO of the hub where allowed: it stands in for the CAN wire
 HUB_LABEL = "can_hub"
@@ -134,6 +134,26 @@ class Stack:
         """Start node `name` ("rig", "driver", "controller") with `params` as overrides."""
         self.children[name] = self.group.start(label or name, self.command(name, params))
         return self.children[name]
+
+    def composed_command(self, params: Mapping[str, Mapping[str, ParamValue]] | None = None,
+                         nodes: Sequence[str] = tuple(NODES)) -> list[str]:
+        """The command line of the composed process (ipcs_bringup.composed) of `nodes`, in this stack's mode.
+
+        Each node gets the package's file, this stack's further files for it, and `params[node]`."""
+        command = [find_executable("ipcs_bringup", "composed"), f"mode:={self.mode}", f"nodes:={','.join(nodes)}"]
+        for name in nodes:
+            package, executable = NODES[name]
+            files = [str(f) for f in (package_config(package, executable), *self.params_files.get(name, ())) if f]
+            if files:
+                command.append(f"{name}_params_files:={','.join(files)}")
+            command += [f"{name}.{key}:={render_value(value)}" for key, value in (params or {}).get(name, {}).items()]
+        return command
+
+    def start_composed(self, params: Mapping[str, Mapping[str, ParamValue]] | None = None,
+                       nodes: Sequence[str] = tuple(NODES), label: str = "composed") -> Child:
+        """Start `nodes` composed in one process (no hub needed in simulation: python-can's virtual bus)."""
+        self.children[label] = self.group.start(label, self.composed_command(params, nodes))
+        return self.children[label]
 
     def pids(self) -> dict[str, int]:
         return {name: child.process.pid for name, child in self.children.items()}

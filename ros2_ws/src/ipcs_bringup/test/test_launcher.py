@@ -171,9 +171,9 @@ def test_rendered_values_read_back_as_the_same_value_and_type(value):
     assert read == value
 
 
-def test_parse_value_reads_scalars_like_rcl():
-    assert [parse_value(t) for t in ("true", "3", "-0.5", "ws://127.0.0.1:1/", "hinf", "[1, 2]")] == \
-        [True, 3, -0.5, "ws://127.0.0.1:1/", "hinf", "[1, 2]"]
+def test_parse_value_reads_scalars_and_lists_like_rcl():
+    assert [parse_value(t) for t in ("true", "3", "-0.5", "ws://127.0.0.1:1/", "hinf", "[1, 2]", "{a: 1}")] == \
+        [True, 3, -0.5, "ws://127.0.0.1:1/", "hinf", [1, 2], "{a: 1}"]
 
 
 def test_launcher_accepts_only_this_launch_file():

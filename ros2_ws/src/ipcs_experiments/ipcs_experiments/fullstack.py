@@ -303,7 +303,8 @@ class Conductor:
                 _check_children(group)
                 time.sleep(0.01)
             if not future.result().success:
-                tail = group.log_tail(next(c for c in group.children if c.name == "driver"), 5)
+                driver = next(c for c in group.children if c.name in ("driver", "composed"))
+                tail = group.log_tail(driver, 5)
                 raise FullStackError(f"the driver refused '{label}'" + (f":\n{tail}" if tail else ""))
 
     def close(self) -> None:
@@ -329,8 +330,15 @@ def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
 # ---------------------------------------------------------------- the run
 
 def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | None = None,
-                  label: str | None = None) -> FullStackRun:
-    """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag)."""
+                  label: str | None = None, composed: bool | None = None) -> FullStackRun:
+    """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag).
+
+    `composed`: the rig, the driver and the controller in one process (ipcs_bringup composed: one
+    executor, python-can's virtual bus, no hub). Default: composed in lockstep, where the configuration
+    does not change what is measured (the rig and the driver give the same states for a seed either way:
+    tests/integration/test_composed.py), only how fast it runs; separate processes in real time, where
+    the processes' timing is part of what is measured."""
+    composed = experiment.mode == "lockstep" if composed is None else composed
     out_dir = Path(out_dir)
     bag = out_dir / "rosbag2"
     if bag.exists():
@@ -353,13 +361,17 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
         say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
-            f"CAN hub {stack.channel})")
-        stack.start_hub()
+            + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
+        if not composed:
+            stack.start_hub()
         conductor = Conductor(experiment, stack.domain_id)
-        # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
-        # the driver's first sample waits for it; in real time the driver must wait for it.
-        stack.start("controller")
-        stack.start("rig")
+        if composed:     # the driver without autostart: nothing moves before the conductor activates it
+            stack.start_composed()
+        else:
+            # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
+            # the driver's first sample waits for it; in real time the driver must wait for it.
+            stack.start("controller")
+            stack.start("rig")
         names = conductor.names
         # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
         # a Python callback per message); lockstep records everything.
@@ -370,7 +382,8 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
                              "the recorder following the rig")
         conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
         conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
-        stack.start("driver")
+        if not composed:
+            stack.start("driver")
         # Everyone listens to the driver before its first sample: nothing of the start is missed.
         conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
                              "the recorder following the driver")
@@ -404,7 +417,8 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
     say(f"{label}: reading the bag")
     trace, diagnostics, counts = load_bag(bag, experiment, log)
     wall = time.monotonic() - started
-    meta = {"experiment": experiment.name, "mode": experiment.mode, "wall_time_s": wall, **log}
+    meta = {"experiment": experiment.name, "mode": experiment.mode, "wall_time_s": wall,
+            "configuration": "composed" if composed else "separate", **log}
     trace.meta.update(meta)
     (out_dir / "run.json").write_text(json.dumps(meta, indent=2, default=str))
     return FullStackRun(experiment, trace, bag, diagnostics, wall, ended_early, log_dir, counts)

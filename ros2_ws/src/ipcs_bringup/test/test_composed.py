@@ -1,0 +1,33 @@
+"""ipcs_bringup.composed: each composed node's own arguments (no process is started here)."""
+
+import pytest
+
+from ipcs_bringup.composed import composed_arguments
+from ipcs_bringup.suite import SuiteError, SuiteOptions
+
+
+def _pairs(args):
+    return [args[i + 1] for i, arg in enumerate(args) if arg == "-p"]
+
+
+def test_in_simulation_the_rig_and_the_driver_share_one_virtual_bus_and_the_controller_has_none():
+    args = composed_arguments(SuiteOptions(mode="lockstep"), channel="ipcs-composed-test")
+    assert list(args) == ["rig", "driver", "controller"]
+    bus = ["can_interface:=virtual", "can_channel:=ipcs-composed-test"]
+    assert _pairs(args["rig"]) == ["mode:=lockstep", *bus]
+    assert _pairs(args["driver"]) == ["use_sim_time:=true", *bus]
+    assert _pairs(args["controller"]) == ["use_sim_time:=true"]
+
+
+def test_the_real_rig_variant_keeps_the_drivers_own_bus_and_takes_overrides():
+    options = SuiteOptions(mode="realtime", nodes=("driver", "controller"),
+                           overrides={"controller": {"strategy": "hinf"}})
+    args = composed_arguments(options)
+    assert list(args) == ["driver", "controller"]
+    assert not any("can_" in pair for pair in _pairs(args["driver"]))
+    assert _pairs(args["controller"]) == ["strategy:=hinf"]
+
+
+def test_an_unknown_node_is_one_clear_error():
+    with pytest.raises(SuiteError, match="node 'plant'"):
+        composed_arguments(SuiteOptions(nodes=("plant",)))
