@@ -32,7 +32,6 @@ import bisect
 import json
 import math
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -90,25 +89,32 @@ def tapped_commands(frames) -> list[tuple[float, tuple[int, int], bool]]:
     return [(command.hub_time_s, command.codes, command.output_enabled) for command in command_frames(frames)]
 
 
-def index_offset(samples, commands) -> int | None:
-    """driver index - rig index (a multiple of 256): the one that puts each command just after its sample."""
-    if not samples or not commands:
+def index_offset(samples, commands, cmd_frames) -> int | None:
+    """driver index - rig index (a multiple of 256): the one under which most of the controller's answers
+    show up, as the codes the driver makes of them, among the first command frames after their sample.
+
+    Matched by codes, not by when the bench received the commands: at load 18 its DDS callbacks ran
+    seconds behind the wire, and the earlier timing rule picked an offset three wraps off."""
+    if not samples or not commands or not cmd_frames:
         return None
     by_index = {index: t for t, index in samples}
-    lo, hi = samples[0][1], samples[-1][1]
-    start, end = samples[0][0], samples[-1][0]
-    probe = [c for c in commands if start <= c[3] <= end][:300]
-    if not probe:
-        return None
+    frame_times = [t for t, _codes, _live in cmd_frames]
+    probe = [(k, driver_codes(fx, fy)) for k, fx, fy, _wall in commands[len(commands) // 2:][:300]]
+    ks = [k for k, _codes in probe]
+    lo = (min(ks) - samples[-1][1]) // 256 - 1
+    hi = (max(ks) - samples[0][1]) // 256 + 2
     best = None
-    for wraps in range(-((hi - lo) // 256) - 2, (hi - lo) // 256 + 3):
+    for wraps in range(lo, hi):
         offset = 256 * wraps
-        delays = [wall - by_index[k - offset] for k, _fx, _fy, wall in probe if (k - offset) in by_index]
-        if len(delays) < len(probe) // 2:
-            continue
-        delay = statistics.median(delays)
-        if delay >= 0 and (best is None or delay < best[0]):
-            best = (delay, offset)
+        hits = 0
+        for k, codes in probe:
+            t = by_index.get(k - offset)
+            if t is None:
+                continue
+            j = bisect.bisect_right(frame_times, t)
+            hits += any(cmd_frames[m][1] == codes for m in range(j, min(j + 3, len(cmd_frames))))
+        if hits and (best is None or hits > best[0]):
+            best = (hits, offset)
     return None if best is None else best[1]
 
 
@@ -116,7 +122,7 @@ def answer_latencies(frames, commands, armed_from: int | None = None) -> dict:
     """Match every sample to the command frame answering it; the latencies and the misses."""
     samples = tapped_samples(frames)
     cmd_frames = tapped_commands(frames)
-    offset = index_offset(samples, commands)
+    offset = index_offset(samples, commands, cmd_frames)
     if offset is None:
         return {"error": "no sample or no command recorded"}
     expected = {k: driver_codes(fx, fy) for k, fx, fy, _wall in commands}

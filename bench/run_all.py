@@ -224,7 +224,8 @@ def summary_markdown(results: dict, started: float) -> str:
                 f"p50 / p99 / max; answers after the next sample",
                 f"{since_start.get('p50')} / {since_start.get('p99')} / {since_start.get('max')} us; "
                 f"{late:.3f} % of {_fmt(driver['answers_timed'], digits=0)}",
-                "p99 <= 1 ms, <= 0.1 % (composed)", since_start["p99"] <= 1000.0 and late <= 0.1)
+                *(("p99 <= 1 ms, <= 0.1 %", since_start["p99"] <= 1000.0 and late <= 0.1)
+                  if name.endswith("composed") else ("-", None)))
     mc = results.get("model_check", {})
     if mc.get("missing"):
         row("model check", mc["missing"], "<= 20 s for 60 s", None)

@@ -265,6 +265,23 @@ def ros_domain() -> tuple[int, DomainLease | None]:
     return lease.domain_id, lease
 
 
+def run_composed(arguments: dict[str, str], args) -> int:
+    """composed:=true: one child, `composed` with the same arguments (no hub)."""
+    command = [find_executable("ipcs_bringup", "composed"),
+               *(f"{name}:={value}" for name, value in arguments.items() if name != "composed")]
+    if args.dry_run:
+        print(shlex.join(command))
+        return 0
+    domain, lease = ros_domain()
+    try:
+        print(f"[{PROGRAM}] composed, ROS_DOMAIN_ID={domain} (localhost only)", file=sys.stderr, flush=True)
+        return supervise([ChildSpec("composed", command)], ros_environment(domain), args.log_dir,
+                         stop_timeout=args.stop_timeout)
+    finally:
+        if lease is not None:
+            lease.release()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -281,7 +298,11 @@ def main(argv: list[str] | None = None) -> int:
         print("'NODE.PARAM': one parameter of one node, e.g. controller.strategy:=hinf")
         return 0
     try:
-        suite = build_suite(options_from_arguments(split_arguments(args.arguments)))
+        arguments = split_arguments(args.arguments)
+        options = options_from_arguments(arguments)
+        if options.composed:
+            return run_composed(arguments, args)
+        suite = build_suite(options)
         if args.dry_run:
             print(shlex.join(suite.hub.command()))
             for node in suite.nodes:

@@ -115,6 +115,7 @@ class SuiteOptions:
     params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     # node -> extra parameter overrides, applied last
     overrides: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict)
+    composed: bool = False             # the nodes in one process (ipcs_bringup composed), no hub
 
 
 def render_value(value: ParamValue) -> str:
@@ -273,6 +274,8 @@ LAUNCH_ARGUMENTS = (
     ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
     ("hub_priority", "15", "SCHED_FIFO priority of the CAN hub in real time, where allowed (0: normal scheduling)"),
     ("nodes", ",".join(NODES), "comma-separated nodes to run, of: " + ", ".join(NODES)),
+    ("composed", "false", "true: the nodes in one process, one executor, python-can's virtual bus for the rig and "
+     "the driver, no hub (`ros2 run ipcs_bringup composed`)"),
     *((f"{name}_params_files", "", f"parameter files for the {name} (comma-separated), instead of the package's "
        f"config/{NODES[name][1]}.yaml") for name in NODES),
 )
@@ -308,5 +311,9 @@ def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) ->
     nodes = tuple(n.strip() for n in values["nodes"].split(",") if n.strip())
     params_files = {name: tuple(f.strip() for f in values[f"{name}_params_files"].split(",") if f.strip())
                     for name in NODES if values[f"{name}_params_files"].strip()}
+    composed = parse_value(values["composed"])
+    if not isinstance(composed, bool):
+        raise SuiteError(f"composed: must be true or false, got '{values['composed']}'")
     return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"],
-                        hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides)
+                        hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides,
+                        composed=composed)

@@ -10,7 +10,7 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.event_handlers import OnProcessIO
 from launch_ros.actions import Node
 
-from ipcs_bringup.suite import LAUNCH_ARGUMENTS, build_suite, options_from_arguments
+from ipcs_bringup.suite import LAUNCH_ARGUMENTS, NODES, build_suite, options_from_arguments
 
 
 def generate_launch_description():
@@ -20,7 +20,15 @@ def generate_launch_description():
 
 
 def launch_setup(context, *_args, **_kwargs):
-    suite = build_suite(options_from_arguments(dict(context.launch_configurations), strict=False))
+    configurations = dict(context.launch_configurations)
+    options = options_from_arguments(configurations, strict=False)
+    if options.composed:       # one process: ipcs_bringup composed with the same arguments
+        known = {name for name, _, _ in LAUNCH_ARGUMENTS} - {"composed"}
+        arguments = [f"{key}:={value}" for key, value in configurations.items()
+                     if key in known or key.split(".", 1)[0] in NODES and "." in key]
+        return [Node(package="ipcs_bringup", executable="composed", output="screen", arguments=arguments,
+                     on_exit=Shutdown(reason="composed exited"))]
+    suite = build_suite(options)
     hub = ExecuteProcess(cmd=suite.hub.command(), name=suite.hub.name, output="screen",
                          on_exit=Shutdown(reason=f"{suite.hub.name} exited"))
     nodes = [Node(package=node.package, executable=node.executable, output="screen",

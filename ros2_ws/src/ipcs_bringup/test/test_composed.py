@@ -31,3 +31,11 @@ def test_the_real_rig_variant_keeps_the_drivers_own_bus_and_takes_overrides():
 def test_an_unknown_node_is_one_clear_error():
     with pytest.raises(SuiteError, match="node 'plant'"):
         composed_arguments(SuiteOptions(nodes=("plant",)))
+
+
+def test_the_launch_option_composed_is_read_as_a_boolean_and_refuses_other_text():
+    from ipcs_bringup.suite import options_from_arguments
+    assert options_from_arguments({"composed": "true"}).composed is True
+    assert options_from_arguments({}).composed is False
+    with pytest.raises(SuiteError, match="composed: must be true or false, got 'maybe'"):
+        options_from_arguments({"composed": "maybe"})
