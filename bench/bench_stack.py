@@ -41,6 +41,17 @@ def load_average() -> float:
     return round(os.getloadavg()[0], 2)
 
 
+def _new_stack(bench, mode, log_dir, hub_priority, rig, driver, controller, controller_priority):
+    """A Stack in a domain of its own (this process's ROS environment follows it) and each node's overrides."""
+    stack = Stack(mode=mode, log_dir=Path(log_dir or RESULTS / "logs"), hub_priority=hub_priority)
+    os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    stack.bench = bench
+    params = {"rig": dict(rig or {}), "driver": dict(driver or {}),
+              "controller": {"realtime_priority": controller_priority, **(controller or {})}}
+    return stack, params
+
+
 def start_suite(bench: BenchNode | None, mode: str = "realtime", rig: dict | None = None,
                 driver: dict | None = None, controller: dict | None = None, log_dir: Path | None = None,
                 controller_priority: int = CONTROLLER_PRIORITY, hub_priority: int = HUB_PRIORITY,
@@ -72,12 +83,7 @@ def start_suite(bench: BenchNode | None, mode: str = "realtime", rig: dict | Non
     Stack
         Started; stop it with `stop_suite`.
     """
-    stack = Stack(mode=mode, log_dir=Path(log_dir or RESULTS / "logs"), hub_priority=hub_priority)
-    os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    params = {"rig": dict(rig or {}), "driver": dict(driver or {}),
-              "controller": {"realtime_priority": controller_priority, **(controller or {})}}
-    stack.bench = bench
+    stack, params = _new_stack(bench, mode, log_dir, hub_priority, rig, driver, controller, controller_priority)
     try:
         stack.start_hub()
         if bench is not None:
@@ -107,12 +113,7 @@ def start_composed(bench: BenchNode | None, mode: str = "realtime", rig: dict | 
     driver started with `autostart: false`, `bench` configures and activates it once the controller
     follows it. Returns a Stack whose one child is the composed process; stop it with `stop_suite`.
     """
-    stack = Stack(mode=mode, log_dir=Path(log_dir or RESULTS / "logs"))
-    os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    params = {"rig": dict(rig or {}), "driver": dict(driver or {}),
-              "controller": {"realtime_priority": controller_priority, **(controller or {})}}
-    stack.bench = bench
+    stack, params = _new_stack(bench, mode, log_dir, HUB_PRIORITY, rig, driver, controller, controller_priority)
     try:
         if bench is not None:
             bench.open(stack.domain_id)
