@@ -330,15 +330,13 @@ def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
 # ---------------------------------------------------------------- the run
 
 def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | None = None,
-                  label: str | None = None, composed: bool | None = None) -> FullStackRun:
+                  label: str | None = None, composed: bool = False) -> FullStackRun:
     """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag).
 
     `composed`: the rig, the driver and the controller in one process (ipcs_bringup composed: one
-    executor, python-can's virtual bus, no hub). Default: composed in lockstep, where the configuration
-    does not change what is measured (the rig and the driver give the same states for a seed either way:
-    tests/integration/test_composed.py), only how fast it runs; separate processes in real time, where
-    the processes' timing is part of what is measured."""
-    composed = experiment.mode == "lockstep" if composed is None else composed
+    executor, python-can's virtual bus, no hub). Off by default: in lockstep it ran faster than the
+    recorder records (44.8 % and 68.7 % of the samples in the bag for swing_up and rapid_shift,
+    2026-12-17 at load ~15), so it changes what an experiment measures until the recorder keeps up."""
     out_dir = Path(out_dir)
     bag = out_dir / "rosbag2"
     if bag.exists():
