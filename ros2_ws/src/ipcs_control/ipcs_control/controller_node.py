@@ -31,6 +31,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
+from ipcs_common.histogram import quantile
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
@@ -114,10 +115,6 @@ def check_override_types(node: Node, specs: list[ParamSpec]) -> None:
                                  f"got {got} {given.value!r}{hint}")
 
 
-def quantile(sorted_values: list[float], q: float) -> float:
-    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
-
-
 class ControllerNode(Node):
     """The `controller` node: answers each PendulumState with one ActuatorCommand.
 
@@ -125,8 +122,9 @@ class ControllerNode(Node):
     value raises ParameterError with a one-line message naming the parameter.
     """
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        super().__init__(NODE_NAME, **node_options)
         specs = NODE_SPECS + CONFIG_SPECS
         check_override_types(self, specs)
         values = declare_parameters(self, specs)
