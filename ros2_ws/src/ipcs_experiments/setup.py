@@ -25,5 +25,6 @@ setup(
     entry_points={"console_scripts": [
         "experiments = ipcs_experiments.experiments:main",
         "demo = ipcs_experiments.demo:main",
+        "identify = ipcs_experiments.identification:main",
     ]},
 )

@@ -19,7 +19,11 @@ setup(
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
-    description="Offline identification of the rig from measured data: the model check (ROS-free).",
+    description=("Offline identification of the rig from measured data: the model check and the friction "
+                 "identification of Section 3 (ROS-free)."),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["model_check = ipcs_identification.model_check.cli:main"]},
+    entry_points={"console_scripts": [
+        "model_check = ipcs_identification.model_check.cli:main",
+        "identify_fit = ipcs_identification.rig_friction.cli:main",
+    ]},
 )

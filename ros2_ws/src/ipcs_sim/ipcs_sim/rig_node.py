@@ -81,6 +81,8 @@ SPECS = [
               "(real time: the pendulum is held by hand until the driver starts)"),
     ParamSpec("inclination_rad", [0.0, 0.0], "table tilt [about y: +x end up, about x: +y end up] (rad)",
               lambda v: len(v) == 2 and all(abs(e) < 0.5 for e in v), "must be two angles within +-0.5 rad"),
+    ParamSpec("pendulum_hanging", False, "the pendulum hangs below the joint (the joint-friction test of the "
+              "identification): gravity reversed in table axes; inclination_rad must then be [0, 0]"),
     ParamSpec("substeps", DEFAULT_SUBSTEPS, "integration substeps per sample (default: the plant's)",
               lambda v: isinstance(v, int) and 1 <= v <= 100, "must be an integer in [1, 100]"),
     ParamSpec("encoder_noise_counts", 0.0, "std of the encoder noise (counts)", lambda v: 0.0 <= v <= 100.0,
@@ -119,7 +121,12 @@ class RigNode(Node):
         try:
             plant = RigPlant(self.params, seed=v["seed"], substeps=v["substeps"],
                              stop_restitution=v["stop_restitution"], encoder_noise_counts=v["encoder_noise_counts"])
-            plant.set_inclination(*v["inclination_rad"])
+            if v["pendulum_hanging"]:
+                if any(v["inclination_rad"]):
+                    raise ValueError("parameter 'pendulum_hanging': needs inclination_rad [0, 0]")
+                plant.set_inclination(math.pi, 0.0)
+            else:
+                plant.set_inclination(*v["inclination_rad"])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         try:

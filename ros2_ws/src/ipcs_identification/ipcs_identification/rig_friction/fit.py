@@ -26,13 +26,14 @@ from ..model_check.data import Recording
 BLOCK_S = 0.05                 # steady-state blocks
 MIN_STEADY_BLOCKS = 4          # a run of at least this many blocks (its ends are dropped)
 STEADY_TOLERANCE = 0.05        # relative change of block velocity allowed inside a run
+MIN_MAP_POINTS = 5
+ROD_STILL_RAD = math.radians(0.2)   # map points only where the rod does not move (on its stops or removed)
 STRIBECK_LIMIT_VS = 3.0        # eq. (5) above this many v_s (with the Stribeck tail taken off)
 MIN_RAMP_S = 1.0               # a breakaway ramp lasts at least this long at rest (a map step is shorter)
 MAX_RAMP_V_PER_S = 1.0         # slower than this is a ramp
 MIN_OSCILLATION_DEG = 1.0      # joint analysis: turning points at least this far out
 MIN_HALF_CYCLES = 6
 CART_STILL_M = 1e-4            # joint analysis: carts within this during a half cycle
-CART_WORK_SCALE = 1.0
 DIRECTION_NAMES = {1: "+", -1: "-"}
 
 
@@ -130,7 +131,10 @@ def steady_points(rec: Recording, params: RigParams, axis: str) -> tuple[np.ndar
             # blocks are not aligned with the steps: the leading 40 % may hold the step's transient
             # and the last one the start of the next step
             first, last = b + max(1, int(0.4 * (e - b + 1))), e - 1
-            if last - first >= 1:
+            seg = slice(starts[first], starts[last] + n + 1)
+            # eq. (3) is the cart alone: the rod must lie still on its stops (or be removed)
+            rod_still = not rec.has_angles or max(np.ptp(rec.theta[seg]), np.ptp(rec.phi[seg])) <= ROD_STILL_RAD
+            if last - first >= 1 and rod_still:
                 span = (last - first + 1) * n * dt
                 v_ss = (x[starts[last] + n] - x[starts[first]]) / span
                 acceleration = float(np.polyfit(np.arange(first, last + 1) * n * dt, v[first:last + 1], 1)[0])
@@ -159,9 +163,9 @@ def fit_branch(axis: str, sign: int, v: np.ndarray, f: np.ndarray, stiction: Est
     name = f"{axis}{DIRECTION_NAMES[sign]}"
     mask = np.sign(v) == sign
     va, fa = np.abs(v[mask]), sign * f[mask]
-    if len(va) < 5:
+    if len(va) < MIN_MAP_POINTS:
         raise IdentificationInputError(
-            f"{name}: only {len(va)} steady-state point(s) in the friction-velocity map (need 5): "
+            f"{name}: only {len(va)} steady-state point(s) in the friction-velocity map (need {MIN_MAP_POINTS}): "
             "no steady state reached in the velocity-loop steps")
     order = np.argsort(va)
     va, fa = va[order], fa[order]
@@ -303,10 +307,11 @@ def joint_decay(rec: Recording, params: RigParams, angle: str) -> JointFit | Non
         return None
     k1g = params.k1 * params.gravity_m_s2
     rows = []
-    for (i0, t0, a0), (i1, t1, a1) in zip(points[:-1], points[1:]):
+    for (i0, _t0, a0), (i1, _t1, a1) in zip(points[:-1], points[1:]):
         seg = slice(i0, i1 + 1)
+        other = rec.position(AXES[1 - AXES.index(axis)])
         ok = (np.sign(a0) != np.sign(a1) and min(abs(a0), abs(a1)) > min_amp
-              and np.ptp(x[seg]) < CART_STILL_M and np.ptp(rec.position(AXES[1 - AXES.index(axis)])[seg]) < CART_STILL_M)
+              and np.ptp(x[seg]) < CART_STILL_M and np.ptp(other[seg]) < CART_STILL_M)
         rows.append((ok, abs(a0), abs(a1), seg))
     # every run of at least 3 usable half cycles in a row (a release; its first one may still be settling)
     runs, run = [], []
@@ -331,7 +336,8 @@ def joint_decay(rec: Recording, params: RigParams, angle: str) -> JointFit | Non
         s1 = a0 + a1
         lost = k1g * (math.cos(a1) - math.cos(a0))
         qs = q[seg]
-        cart_work = CART_WORK_SCALE * params.k1 * float(np.trapezoid(xdot[seg] * (acc[seg] * np.cos(qs) - rate[seg] ** 2 * np.sin(qs)),
+        # the work the cart does on the rod, -k1 int(cos q x'' q'), integrated by parts (q' = 0 at both ends)
+        cart_work = params.k1 * float(np.trapezoid(xdot[seg] * (acc[seg] * np.cos(qs) - rate[seg] ** 2 * np.sin(qs)),
                                                    dx=dt))
         a_rows.append((s2, s1))
         b_rows.append(lost + cart_work)
@@ -349,8 +355,8 @@ def joint_decay(rec: Recording, params: RigParams, angle: str) -> JointFit | Non
     r = params.pendulum.joint_radius_m
     amplitudes = np.degrees([row[1] for row in best])
     stop = math.asin(min(1.0, tau / k1g)) / math.radians(360.0 / params.hardware.angle_counts_per_rev)
-    return JointFit(angle, Estimate.from_sigma(tau / r, sigma[1] / r), Estimate.from_sigma(c / r ** 2, sigma[0] / r ** 2),
-                    len(best), amplitudes, math.sqrt(s2), stop)
+    return JointFit(angle, Estimate.from_sigma(tau / r, sigma[1] / r),
+                    Estimate.from_sigma(c / r ** 2, sigma[0] / r ** 2), len(best), amplitudes, math.sqrt(s2), stop)
 
 
 # ---------------------------------------------------------------- everything
@@ -387,6 +393,11 @@ def identify(recordings: list[Recording], params: RigParams, breakaway_counts: i
         v, f = np.concatenate(vs_all), np.concatenate(fs_all)
         for sign in (1, -1):
             name = f"{axis}{DIRECTION_NAMES[sign]}"
+            steady = int(np.sum(np.sign(v) == sign))
+            if steady < MIN_MAP_POINTS:
+                raise IdentificationInputError(
+                    f"{name}: only {steady} steady-state point(s) in the friction-velocity map (need "
+                    f"{MIN_MAP_POINTS}): no steady state reached in the velocity-loop steps")
             if not events[sign]:
                 raise IdentificationInputError(f"{name}: no breakaway ramp in the data (T_s cannot be identified)")
             forces = np.array([e[0] for e in events[sign]])

@@ -270,6 +270,7 @@ class JointSession:
         self._home: tuple[float, float] | None = None
         self._hist: list[tuple[float, float, float, float]] = []
         self._angle = ""
+        self._amplitude_cache: dict[tuple[int, float], tuple[int, float]] = {}
 
     def _samples(self, seconds: float) -> int:
         return max(1, int(round(seconds / self.dt)))
@@ -282,9 +283,14 @@ class JointSession:
         return 0.0 if n <= 0 else (self._hist[-1][j] - self._hist[-1 - n][j]) / (n * self.dt)
 
     def _amplitude(self, j: int, seconds: float = 1.0) -> float:
-        """Largest |angle| over the last `seconds` (1 s: more than half a period)."""
-        window = self._hist[-self._samples(seconds):]
-        return max(abs(h[j]) for h in window)
+        """Largest |angle| over the last `seconds` (1 s: more than half a period), refreshed every 10 samples."""
+        key = (j, seconds)
+        cached = self._amplitude_cache.get(key)
+        if cached is None or self.k - cached[0] >= 10:
+            window = self._hist[-self._samples(seconds):]
+            cached = (self.k, max(abs(h[j]) for h in window))
+            self._amplitude_cache[key] = cached
+        return cached[1]
 
     def step(self, q4) -> tuple[float, float]:
         """One sample: the measured (x, y, theta, phi) in, the volts to hold out."""
