@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -297,6 +298,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--decay-s", type=float, default=JointPlan().decay_s, help="free oscillation per release")
     args = parser.parse_args(argv)
     started = time.monotonic()
+
+    def stop(_signum, _frame):
+        raise KeyboardInterrupt   # SIGTERM too stops the hub, rig, driver and recorder (finally blocks)
+
+    signal.signal(signal.SIGTERM, stop)
     try:
         if args.rig_params:
             load_rig_params(args.rig_params)
@@ -309,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     except FullStackError as exc:
         print(f"{PROGRAM}: run failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"{PROGRAM}: interrupted; the processes were stopped", file=sys.stderr)
+        return 130
     for name, b in data["branches"].items():
         print(f"{name}: Tc {b['coulomb_n']['value']:.4g} N, Ts {b['stiction_n']['value']:.4g} N, "
               f"v_s {b['stribeck_velocity_m_s']['value'] * 1e3:.3g} mm/s, "
