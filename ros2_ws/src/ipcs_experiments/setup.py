@@ -26,5 +26,6 @@ setup(
     entry_points={"console_scripts": [
         "experiments = ipcs_experiments.experiments_cli:main",
         "demo = ipcs_experiments.demo:main",
+        "identify = ipcs_experiments.identification:main",
     ]},
 )
