@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+from typing import NoReturn
 
 from ipcs_model.params import RigParamsError, default_params_path, load_rig_params
 
@@ -21,12 +22,24 @@ PROGRAM = "identify_fit"
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
+    def error(self, message: str) -> NoReturn:
         print(f"{PROGRAM}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `identify_fit`: load the recordings, fit them, write the parameter file and report.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments without the program name (default: `sys.argv[1:]`).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (one `identify_fit: error:` line on stderr), 1 on an internal error.
+    """
     parser = _Parser(prog=PROGRAM, description="Fit eqs. (5)-(8) to recordings of the identification sequence "
                      "(CSV t,x,y,theta,phi,u_x,u_y or rosbag2 with /ipcs/state and /ipcs/command).")
     parser.add_argument("data", nargs="+", help="recordings: the cart session and the joint session, any order")

@@ -51,11 +51,52 @@ class Estimate:
 
     @classmethod
     def from_sigma(cls, value: float, sigma: float) -> Estimate:
+        """The estimate `value` +- 1.96 `sigma` (a normal 95 % interval).
+
+        Parameters
+        ----------
+        value : float
+            The fitted value, in its parameter's unit.
+        sigma : float
+            Its standard deviation, in the same unit.
+
+        Returns
+        -------
+        Estimate
+        """
         return cls(float(value), float(value - 1.96 * sigma), float(value + 1.96 * sigma))
 
 
 @dataclass
 class BranchFit:
+    """Eqs. (5)-(6) fitted for one axis and direction of motion.
+
+    Forces are magnitudes in that direction (N), speeds are magnitudes (m/s).
+
+    Attributes
+    ----------
+    axis : str
+        "x" or "y".
+    sign : int
+        +1 or -1: the direction of motion.
+    coulomb_n, viscous_n_s_per_m : Estimate
+        T_c (N) and T_d (N s/m) of eq. (5), from the points above `line_limit_m_s`.
+    stribeck_velocity_m_s : Estimate
+        v_s of eq. (6), m/s.
+    stiction_n : Estimate
+        T_s, N: the mean of the breakaway forces.
+    line_limit_m_s : float
+        `STRIBECK_LIMIT_VS` v_s: eq. (5) was fitted above this speed.
+    points_v, points_f : numpy.ndarray
+        The steady-state points used (|v| in m/s ascending, force in N).
+    line_residual_rms_n : float
+        Residual of the eq. (5) line, N.
+    stribeck_residual_rms : float
+        Weighted residual of the log-linear eq. (6) fit (dimensionless, log of the force ratio).
+    breakaways_n : list of float
+        Every breakaway force found for this branch, N.
+    """
+
     axis: str
     sign: int
     coulomb_n: Estimate
@@ -71,11 +112,32 @@ class BranchFit:
 
     @property
     def name(self) -> str:
+        """The branch as "x+", "x-", "y+" or "y-"."""
         return f"{self.axis}{DIRECTION_NAMES[self.sign]}"
 
 
 @dataclass
 class JointFit:
+    """Eq. (8) fitted for one joint from free oscillations.
+
+    Attributes
+    ----------
+    angle : str
+        "theta" or "phi".
+    coulomb_n : Estimate
+        jc, N (Coulomb torque divided by the joint radius).
+    viscous_kg_per_s : Estimate
+        jd, kg/s (viscous coefficient divided by the joint radius squared).
+    half_cycles : int
+        Number of half cycles in the fit.
+    amplitudes_deg : numpy.ndarray
+        Starting amplitude of each half cycle used, deg.
+    residual_rms_j : float
+        RMS residual of the energy balance, J.
+    stop_band_counts : float
+        The angle r jc / (k1 g) at which Coulomb friction holds the rod, in encoder counts.
+    """
+
     angle: str
     coulomb_n: Estimate            # jc
     viscous_kg_per_s: Estimate     # jd
@@ -87,6 +149,18 @@ class JointFit:
 
 @dataclass
 class Identification:
+    """Everything `identify` found.
+
+    Attributes
+    ----------
+    branches : dict
+        (axis, sign) -> `BranchFit`.
+    joints : dict
+        angle name -> `JointFit`.
+    sources : list of str
+        The recordings fitted.
+    """
+
     branches: dict[tuple[str, int], BranchFit] = field(default_factory=dict)
     joints: dict[str, JointFit] = field(default_factory=dict)
     sources: list[str] = field(default_factory=list)
@@ -100,13 +174,21 @@ def steady_points(rec: Recording, params: RigParams, axis: str) -> tuple[np.ndar
     Parameters
     ----------
     rec : Recording
+        Any recording; only its steady runs of cart motion are used.
     params : RigParams
-        Servo gain (volts -> N) and the moved mass (to remove a residual acceleration).
+        Servo gain (volts -> N), the encoder count, and the moved mass k0 (to remove a residual
+        acceleration from the force).
     axis : str
+        "x" or "y".
 
     Returns
     -------
-    v, f : arrays (m/s, N)
+    v : numpy.ndarray
+        Mean velocity of each steady run, m/s (signed).
+    f : numpy.ndarray
+        Mean servo force of each run (outliers beyond 3 median deviations dropped), less k0 times
+        the run's fitted acceleration, N. Both are empty when no run is steady for
+        `MIN_STEADY_BLOCKS` blocks of `BLOCK_S` s or the rod moves during it.
     """
     dt = rec.dt
     n = max(2, int(round(BLOCK_S / dt)))
@@ -133,7 +215,8 @@ def steady_points(rec: Recording, params: RigParams, axis: str) -> tuple[np.ndar
             first, last = b + max(1, int(0.4 * (e - b + 1))), e - 1
             seg = slice(starts[first], starts[last] + n + 1)
             # eq. (3) is the cart alone: the rod must lie still on its stops (or be removed)
-            rod_still = not rec.has_angles or max(np.ptp(rec.theta[seg]), np.ptp(rec.phi[seg])) <= ROD_STILL_RAD
+            rod_still = (not rec.has_angles
+                         or max(np.ptp(rec.angle("theta")[seg]), np.ptp(rec.angle("phi")[seg])) <= ROD_STILL_RAD)
             if last - first >= 1 and rod_still:
                 span = (last - first + 1) * n * dt
                 v_ss = (x[starts[last] + n] - x[starts[first]]) / span
@@ -148,6 +231,7 @@ def steady_points(rec: Recording, params: RigParams, axis: str) -> tuple[np.ndar
 
 
 def _line_fit(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least squares f = c0 + c1 v: (coefficients, their standard deviations, residual RMS)."""
     a = np.column_stack([np.ones_like(v), v])
     coef, *_ = np.linalg.lstsq(a, f, rcond=None)
     resid = f - a @ coef
@@ -159,7 +243,39 @@ def _line_fit(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, flo
 
 def fit_branch(axis: str, sign: int, v: np.ndarray, f: np.ndarray, stiction: Estimate, breakaways: list[float],
                vs_guess: float) -> BranchFit:
-    """Eq. (5) above the Stribeck region, eq. (6) below it, for one axis and direction."""
+    """Eq. (5) above the Stribeck region, eq. (6) below it, for one axis and direction.
+
+    The line of eq. (5) is fitted to the points above `STRIBECK_LIMIT_VS` v_s (at least the 3
+    fastest), less the Stribeck tail still present there; v_s then comes from a weighted
+    log-linear fit of eq. (6) to the points below. The two are iterated (up to 12 times) until
+    v_s changes by less than 1e-4 of itself.
+
+    Parameters
+    ----------
+    axis : str
+        "x" or "y".
+    sign : int
+        +1 or -1: the direction to fit; points of the other sign are ignored.
+    v, f : numpy.ndarray
+        Steady-state points of both directions (m/s, N), as from `steady_points`.
+    stiction : Estimate
+        T_s, N: the breakaway level the Stribeck term falls from.
+    breakaways : list of float
+        The breakaway forces behind `stiction`, N (kept in the result).
+    vs_guess : float
+        Starting Stribeck velocity, m/s.
+
+    Returns
+    -------
+    BranchFit
+
+    Raises
+    ------
+    IdentificationInputError
+        Fewer than `MIN_MAP_POINTS` points in this direction, a breakaway level not above the
+        fitted Coulomb level, fewer than 2 points in the Stribeck region, or a friction that does
+        not fall with speed there.
+    """
     name = f"{axis}{DIRECTION_NAMES[sign]}"
     mask = np.sign(v) == sign
     va, fa = np.abs(v[mask]), sign * f[mask]
@@ -215,13 +331,35 @@ def fit_branch(axis: str, sign: int, v: np.ndarray, f: np.ndarray, stiction: Est
 
 # ---------------------------------------------------------------- breakaway
 
-def breakaway_events(rec: Recording, params: RigParams, axis: str, threshold_counts: int = 2):
+def breakaway_events(rec: Recording, params: RigParams, axis: str, threshold_counts: int = 2,
+                     ) -> tuple[dict[int, list[tuple[float, float]]], list[str]]:
     """Breakaway forces found in the data, per direction, and ramps that never broke away.
+
+    A ramp is a run of samples where the command keeps one sign, its magnitude does not fall (by
+    more than half a DAC code) and rises no faster than `MAX_RAMP_V_PER_S`, lasting at least
+    `MIN_RAMP_S` with the cart within `threshold_counts` of where it began. It breaks away when
+    the cart has moved `threshold_counts` in the ramp's direction within the 5 samples after it.
+
+    Parameters
+    ----------
+    rec : Recording
+        Any recording (command in volts, position in m).
+    params : RigParams
+        Servo gain (volts -> N), encoder count and DAC resolution.
+    axis : str
+        "x" or "y".
+    threshold_counts : int
+        Breakaway threshold, encoder counts (the paper: 2).
 
     Returns
     -------
-    events : dict sign -> list of (force_n, resolution_n)
+    events : dict
+        sign (+1, -1) -> list of (force_n, resolution_n): the force midway between the last
+        command read at rest and the command at the move, and half that interval plus half a DAC
+        code, both N.
     failures : list of str
+        One line for each ramp whose command fell below half its last level within 5 samples
+        with the cart still not moved.
     """
     count = params.hardware.ball_screw_pitch_m / params.hardware.cart_counts_per_rev
     gain = params.cart[axis].servo_gain_n_per_v
@@ -269,13 +407,14 @@ def breakaway_events(rec: Recording, params: RigParams, axis: str, threshold_cou
 # ---------------------------------------------------------------- joint friction
 
 def _turning_points(t: np.ndarray, q: np.ndarray, rate: np.ndarray, half: int) -> list[tuple[int, float, float]]:
+    """(sample, time in s, angle in rad) of each turning point of `q`, from a parabola over +-`half` samples."""
     idx = np.flatnonzero(np.sign(rate[1:]) != np.sign(rate[:-1]))
     out = []
     last = -10 * half
     for i in idx:
         if i - last < half:
             continue
-        lo, hi = max(0, i - half), min(len(q), i + half + 1)
+        lo, hi = max(0, int(i) - half), min(len(q), int(i) + half + 1)
         c = np.polyfit(t[lo:hi] - t[i], q[lo:hi], 2)
         if c[0] == 0:
             continue
@@ -288,7 +427,34 @@ def _turning_points(t: np.ndarray, q: np.ndarray, rate: np.ndarray, half: int) -
 
 
 def joint_decay(rec: Recording, params: RigParams, angle: str) -> JointFit | None:
-    """eq. (8) from a free oscillation of `angle` with the carts still; None if there is none."""
+    """Eq. (8) from a free oscillation of `angle` with the carts still; None if there is none.
+
+    Between consecutive turning points (opposite signs, both beyond `MIN_OSCILLATION_DEG`, both
+    carts within `CART_STILL_M`) the potential energy lost, plus the work the cart did on the
+    rod, is set equal to c int(rate^2) + tau (|a0| + |a1|); c and tau are fitted by least
+    squares over every run of at least 3 such half cycles (each run's first one dropped).
+
+    Parameters
+    ----------
+    rec : Recording
+        Any recording; a cart-only one gives None.
+    params : RigParams
+        k1, gravity, the joint radius r and the angle encoder resolution.
+    angle : str
+        "theta" (with the X cart) or "phi" (with the Y cart).
+
+    Returns
+    -------
+    JointFit or None
+        jc = tau / r (N) and jd = c / r^2 (kg/s); None with fewer than 3 turning points, none
+        beyond `MIN_OSCILLATION_DEG`, or fewer than `MIN_HALF_CYCLES` usable half cycles.
+
+    Raises
+    ------
+    IdentificationInputError
+        The amplitude falls by less than 4 encoder counts over the usable half cycles, or the
+        fitted viscous or Coulomb term is not positive.
+    """
     if not rec.has_angles:
         return None
     q = np.array(rec.angle(angle), float)
@@ -370,16 +536,25 @@ def identify(recordings: list[Recording], params: RigParams, breakaway_counts: i
         Cart session(s) and joint session(s), in any order.
     params : RigParams
         The base rig (masses, servo gains, k1, joint radius; friction only as a starting guess).
+    breakaway_counts : int
+        Breakaway threshold, encoder counts.
 
     Returns
     -------
     Identification
+        Every (axis, sign) branch and every angle; for a joint, the fit with the most half cycles.
+
+    Raises
+    ------
+    IdentificationInputError
+        A ramp that never broke away, too few steady-state points or no breakaway ramp for a
+        branch, no free oscillation for an angle, or any error of `fit_branch` and `joint_decay`.
     """
     result = Identification(sources=[r.source for r in recordings])
     for axis in AXES:
         vs_all, fs_all = [], []
-        events = {1: [], -1: []}
-        failures = []
+        events: dict[int, list[tuple[float, float]]] = {1: [], -1: []}
+        failures: list[str] = []
         for rec in recordings:
             v, f = steady_points(rec, params, axis)
             vs_all.append(v)

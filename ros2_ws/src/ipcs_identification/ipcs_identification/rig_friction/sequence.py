@@ -47,6 +47,7 @@ class CartPlan:
     rest_s: float = 0.5                     # between phases, output 0
 
     def ramp_v_per_s(self, sample_rate_hz: float) -> float:
+        """The breakaway ramp's slope, V/s, at a sample rate of `sample_rate_hz` Hz."""
         return self.ramp_v_per_sample * sample_rate_hz
 
 
@@ -108,8 +109,10 @@ class CartSession:
         self._directions = [1, -1]
 
     def _map_steps(self) -> dict[str, list[tuple[int, int, float]]]:
-        """Per axis: (first sample, end sample, speed) of each step; the negative sweep first, then
-        the positive one back, so that the cart ends near where it began."""
+        """Per axis: (first sample, end sample, speed in m/s) of each step of the map.
+
+        The negative sweep comes first, then the positive one back, so that the cart ends near where it began.
+        """
         plan = self.plan
         out = {}
         for a in AXES:
@@ -212,6 +215,21 @@ class CartSession:
     # ---------------------------------------------------------------- breakaway
 
     def ramp_start_v(self, axis: str, sign: int) -> float:
+        """The voltage a breakaway ramp starts from.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+        sign : int
+            +1 or -1: the ramp's direction.
+
+        Returns
+        -------
+        float
+            `ramp_start_fraction` of the lowest positive force the map measured in that direction,
+            in V (the magnitude); 0 V without such a force or with a fraction of 0.
+        """
         forces = [f for f in self.map_forces[(axis, sign)] if f > 0.0]
         if not forces or self.plan.ramp_start_fraction <= 0.0:
             return 0.0
@@ -268,7 +286,7 @@ class JointSession:
         self.failures: list[str] = []
         self._phase_start = 0
         self._home: tuple[float, float] | None = None
-        self._hist: list[tuple[float, float, float, float]] = []
+        self._hist: list[tuple[float, ...]] = []    # measured (x, y, theta, phi) of the last samples
         self._angle = ""
         self._amplitude_cache: dict[tuple[int, float], tuple[int, float]] = {}
 
@@ -311,6 +329,7 @@ class JointSession:
         return max(-self.plan.pump_amplitude_m, min(self.plan.pump_amplitude_m, gain * self._rate(j, 20)))
 
     def _hold(self, q, offsets=(0.0, 0.0)) -> list[float]:
+        assert self._home is not None, "step() sets the home position before it commands"
         out = []
         for i, a in enumerate(AXES):
             force = self.kp[a] * (self._home[i] + offsets[i] - q[i]) - self.kd[a] * self._rate(i)
