@@ -778,14 +778,30 @@ def fit_candidates(f: Fitter, progress: Callable[[str], None] = lambda s: None) 
 
 
 def refit(f: Fitter, like: Candidate) -> Candidate:
-    """Fit the cause of `like` again on the samples `f` selects (the intervals' per-block fits):
-    a secondary nonlinear parameter (Stribeck velocity, cogging period) is kept at `like`'s value,
-    a main nonlinear one (delay, dead zone) is searched near it."""
+    """Fit the cause of `like` again on the samples `f` selects (the intervals' per-block fits).
+
+    A secondary nonlinear parameter (Stribeck velocity, cogging period) is kept at `like`'s value,
+    a main nonlinear one (delay, dead zone) is searched near it.
+
+    Parameters
+    ----------
+    f : Fitter
+        The fitter whose samples and weights the fit uses (e.g. one block).
+    like : Candidate
+        The candidate fitted on the whole training half; gives the cause, axis and start values.
+
+    Returns
+    -------
+    Candidate
+        The same cause fitted on `f`'s samples.
+    """
     cause, axis, values = like.cause, like.axis, like.values
     if cause == "input_delay":
         return fit_input_delay(f, near=values["delay_s"])
     if cause == "encoder_offset":
         return next(c for c in fit_encoder_offsets(f) if c.axis == axis)
+    if axis is None:
+        raise ValueError(f"{cause}: a per-axis cause without an axis")
     if cause == "joint_friction":
         return fit_joint_friction(f, axis)
     if cause == "stribeck":
@@ -798,13 +814,28 @@ def refit(f: Fitter, like: Candidate) -> Candidate:
 
 
 def judged_parameters(cause: str, axis: str | None) -> tuple[str, ...]:
-    """The physical parameters whose move away from nominal names the cause."""
+    """The physical parameters whose move away from nominal names the cause.
+
+    Parameters
+    ----------
+    cause : str
+        The candidate's cause (one of CAUSES).
+    axis : str or None
+        Its axis ("x", "y", "theta", "phi"), None for a cause of both axes.
+
+    Returns
+    -------
+    tuple of str
+        The parameter names (keys of the candidate's `values`).
+    """
     if cause == "encoder_offset":
-        return {"theta": ("theta_offset_rad",), "phi": ("phi_offset_rad",)}.get(axis, ("theta_offset_rad",
-                                                                                      "phi_offset_rad"))
+        return (f"{axis}_offset_rad",) if axis in ANGLES else ("theta_offset_rad", "phi_offset_rad")
     if cause == "coulomb_asymmetry":
         return ("tc_pos_n", "tc_neg_n")
-    return (MAIN_PARAMETER[cause],)
+    main = MAIN_PARAMETER[cause]
+    if main is None:
+        raise ValueError(f"{cause}: no main parameter")
+    return (main,)
 
 
 def nominal_values(cause: str, axis: str | None, params: RigParams) -> dict[str, float]:
@@ -812,19 +843,25 @@ def nominal_values(cause: str, axis: str | None, params: RigParams) -> dict[str,
 
     Parameters
     ----------
-    cause, axis : the candidate's cause and axis.
-    params : the model the candidate extends.
+    cause : str
+        The candidate's cause (one of CAUSES).
+    axis : str or None
+        Its axis, None for a cause of both axes.
+    params : RigParams
+        The model the candidate extends.
 
     Returns
     -------
     dict
-        parameter name -> its nominal value, for the names of `judged_parameters`.
+        Parameter name -> its nominal value, for the names of `judged_parameters`.
     """
     imp = params.imperfections
     if cause == "input_delay":
         return {"delay_s": imp.input_delay_s}
     if cause == "encoder_offset":
         return {f"{a}_offset_rad": imp.encoder_offset_rad.get(a, 0.0) for a in ANGLES}
+    if axis is None:
+        raise ValueError(f"{cause}: a per-axis cause without an axis")
     if cause == "joint_friction":
         return {"jc_n": params.pendulum.joint_coulomb_n[axis]}
     fr = params.cart[axis].friction

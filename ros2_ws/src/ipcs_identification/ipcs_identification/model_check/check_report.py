@@ -78,8 +78,19 @@ def gain_of(result: CheckResult, c: Candidate | None) -> dict:
 
 
 def named_causes(result: CheckResult) -> list[dict]:
-    """Every named cause, ranked by its held-out gain: each one's parameters, intervals and gain
-    (the second one's gain measured against the model extended by the first)."""
+    """Every named cause, ranked by its held-out gain.
+
+    Parameters
+    ----------
+    result : CheckResult
+        The check; a further cause hangs on `result.further`.
+
+    Returns
+    -------
+    list of dict
+        Per cause: its parameters, intervals, main parameter and gain (the second one's gain
+        measured against the model extended by the first).
+    """
     out, step = [], result
     while step is not None and step.chosen is not None:
         c = step.chosen

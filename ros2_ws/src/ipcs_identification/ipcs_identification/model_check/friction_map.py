@@ -691,7 +691,10 @@ class DynamicModels:
 
 
 def _first_order_lag(x: np.ndarray, t: np.ndarray, tau_s: float) -> np.ndarray:
-    """y' = (x - y) / tau, exact for x held over each sample step (y starts at x[0])."""
+    """Filter `x` through the first-order lag dy/dt = (x - y) / tau.
+
+    Exact for x held over each sample step; y starts at x[0].
+    """
     if tau_s <= 0:
         return x.copy()
     decay = np.exp(-np.diff(t) / tau_s)

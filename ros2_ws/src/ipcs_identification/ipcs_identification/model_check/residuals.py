@@ -325,19 +325,22 @@ class EquationError:
         return other
 
     def with_params(self, params: RigParams) -> EquationError:
-        """The same recording against other parameters, sharing the per-sample mass terms when the
-        masses and geometry are the same (a second check on top of a first cause).
+        """The same recording against other parameters (a second check on top of a first cause).
+
+        The per-sample mass terms are shared when the masses and geometry are the same.
 
         Parameters
         ----------
-        params : the model to evaluate.
+        params : RigParams
+            The model to evaluate.
 
         Returns
         -------
         EquationError
+            The residual of the recording against `params`.
         """
         other = EquationError(self.rec, params, self.cart_half_width_s, self.angle_half_width_s)
-        shared = {"q": self.q, "qd": self.qd}
+        shared: dict[str, object] = {"q": self.q, "qd": self.qd}
         if dynamics.LumpedMasses.of(params) == dynamics.LumpedMasses.of(self.params) and \
                 params.pendulum == self.params.pendulum:
             shared["mass_terms"] = self.mass_terms

@@ -50,12 +50,25 @@ def record(truth, nominal, seed: int, kind: str):
             controller = HybridController(nominal)
         else:
             controller = simulated_recordings.LqrBalancer(nominal)
-    result = simulate(controller, scenario, seconds, seed)
+    # HybridController.step is typed for a Sequence state; simulate() passes an ndarray, which it indexes alike
+    result = simulate(controller, scenario, seconds, seed)  # type: ignore[arg-type]
     return simulated_recordings.recording_from_sim(result, nominal, cart_only=kind == "cart_only",
                                                    source=f"{kind} seed {seed}")
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the sweep and print one line per recording and a total.
+
+    Parameters
+    ----------
+    argv : list of str or None
+        Command-line arguments (sys.argv[1:] if None).
+
+    Returns
+    -------
+    int
+        0 if every recording was judged right, 1 otherwise.
+    """
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clean", type=int, default=0, help="number of clean recordings")
     ap.add_argument("--cause", choices=CAUSES, help="a cause to plant")
@@ -84,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
             total += 1
             ok += right
             key = MAIN_PARAMETER.get(args.cause)
-            found = f"{first.label} {key}={first.values.get(key)}" if first else "none"
+            value = first.values.get(key) if first is not None and key is not None else None
+            found = f"{first.label} {key}={value}" if first else "none"
             print(f"{args.cause}/{axis} {true} seed {seed}: {found}", flush=True)
     print(f"{ok} of {total} right")
     return 0 if ok == total else 1
