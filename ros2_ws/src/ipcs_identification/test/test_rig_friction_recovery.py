@@ -188,9 +188,6 @@ def test_the_default_controller_balances_the_rig_with_the_identified_file(balanc
     assert angles.max() < controller_config()["switching"]["hinf_enter_deg"]
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the check names coulomb_asymmetry on y (Tc -/+ corrected by "
-                   "0.6 %, score 0.031 against its 0.02 threshold, 25 % of the y residual): it resolves the 0.9 % "
-                   "error of the fitted y- Tc on this seed (docs/identification.md)")
 def test_the_model_check_finds_nothing_left_with_the_identified_file(balancing):
     from ipcs_identification.model_check.analysis import check
 
