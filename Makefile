@@ -8,7 +8,7 @@ BUILD_INPUTS := $(shell find ros2_ws/src -name package.xml -o -name setup.py -o 
 	tools/cmake/drop_missing_include_dirs.cmake
 ENV := source tools/env.sh &&
 
-.PHONY: setup build test lint unit integration demo bench clean
+.PHONY: setup build test lint unit integration demo bench mutation clean
 
 setup:
 	@tools/setup.sh
@@ -44,6 +44,10 @@ demo: build
 
 bench: build
 	@$(ENV) python bench/run_all.py
+
+# Mutation score of the safety and control core (docs/mutation.md): results/mutation/mutation.{json,md}.
+mutation: build
+	@$(ENV) python tools/mutation.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log

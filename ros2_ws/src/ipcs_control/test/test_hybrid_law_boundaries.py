@@ -1,0 +1,184 @@
+"""The hybrid controller's law selection exactly at each threshold and one step past it, on both axes,
+and the force clamp on both signs of both axes (each axis has its own DAC force range).
+
+Contract (module docstring of ipcs_control.hybrid_controller, thresholds from controller.yaml's switching
+section: hinf_enter 3.0, hinf_exit 3.5, fl_max 12.0, fault 12.5 deg, swing-up timeout 3 s):
+  fresh: SWING_UP if |angle| > fl_max, FL if hinf_enter <= |angle| <= fl_max, HINF below;
+  SWING_UP -> FL when |angle| <= fl_max, FAULT when t - t_arm > timeout;
+  FL -> HINF when |angle| < hinf_enter; HINF -> FL when |angle| > hinf_exit;
+  FAULT when |angle| > fault outside the swing-up, on both axes.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ipcs_control.hybrid_controller import HybridController, Law
+from ipcs_model.params import load_rig_params
+
+P = load_rig_params()
+DT = P.sample_time_s
+ENTER, EXIT, FL_MAX, FAULT_DEG, TIMEOUT_S = 3.0, 3.5, 12.0, 12.5, 3.0
+STEP_DEG = 1e-6
+F, H, S, X = Law.FEEDBACK_LINEARIZATION, Law.HINF, Law.SWING_UP, Law.FAULT
+
+
+@pytest.fixture(scope="module")
+def controller():
+    c = HybridController(P)
+    sw = c.config["switching"]
+    assert (sw["hinf_enter_deg"], sw["hinf_exit_deg"], sw["fl_max_deg"], sw["fault_deg"]) == \
+        (ENTER, EXIT, FL_MAX, FAULT_DEG)
+    assert c.config["swing_up"]["timeout_s"] == TIMEOUT_S
+    return c
+
+
+def state(angle_deg, axis, other_deg=0.0, **kw):
+    s = np.zeros(8)
+    s[2 + axis] = math.radians(angle_deg)
+    s[3 - axis] = math.radians(other_deg)
+    for i, name in enumerate(("x", "y", "theta", "phi", "vx", "vy", "wt", "wp")):
+        if name in kw:
+            s[i] = kw[name]
+    return s
+
+
+def laws_along(c, angles_deg, axis, strategy="hybrid"):
+    c.set_strategy(strategy)
+    c.arm(0.0)
+    out = []
+    for k, a in enumerate(angles_deg):
+        c.step(k * DT, state(a, axis))
+        out.append(c.last.law[axis])
+    c.set_strategy("hybrid")
+    return out
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+@pytest.mark.parametrize("angle, law", [
+    (FL_MAX + STEP_DEG, S), (FL_MAX, F), (ENTER, F), (ENTER - STEP_DEG, H),
+])
+def test_the_first_law_at_each_threshold(controller, axis, sign, angle, law):
+    assert laws_along(controller, [sign * angle], axis) == [law]
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_fl_hands_to_hinf_only_strictly_below_hinf_enter(controller, axis):
+    assert laws_along(controller, [5.0, ENTER, ENTER - STEP_DEG], axis) == [F, F, H]
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_hinf_hands_back_to_fl_only_strictly_above_hinf_exit(controller, axis):
+    assert laws_along(controller, [1.0, EXIT, -EXIT, EXIT + STEP_DEG], axis) == [H, H, H, F]
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_swing_up_hands_to_fl_at_fl_max(controller, axis):
+    assert laws_along(controller, [15.0, FL_MAX + STEP_DEG, FL_MAX], axis) == [S, S, F]
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_fl_faults_only_strictly_beyond_the_fault_angle(controller, axis):
+    assert laws_along(controller, [10.0, FAULT_DEG], axis) == [F, F]
+    laws = laws_along(controller, [10.0, FAULT_DEG + STEP_DEG], axis)
+    assert laws == [F, X] and controller.last.law == (X, X)
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_hinf_faults_beyond_the_fault_angle_even_when_the_fl_band_is_skipped(controller, axis):
+    assert laws_along(controller, [1.0, FAULT_DEG + STEP_DEG], axis) == [H, X]
+    assert controller.last.law == (X, X)
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_hinf_only_faults_at_arming_only_beyond_the_fault_angle(controller, axis):
+    assert laws_along(controller, [FAULT_DEG], axis, "hinf_only") == [H]
+    assert laws_along(controller, [-(FAULT_DEG + STEP_DEG)], axis, "hinf_only") == [X]
+    assert laws_along(controller, [1.0, EXIT + 1.0, FAULT_DEG], axis, "hinf_only") == [H, H, H]
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_swing_up_times_out_only_after_the_timeout(controller, axis):
+    controller.arm(0.0)
+    controller.step(0.0, state(18.0, axis))
+    controller.step(TIMEOUT_S, state(18.0, axis))
+    assert controller.last.law[axis] == S
+    controller.step(TIMEOUT_S + 1e-6, state(18.0, axis))
+    assert controller.last.law == (X, X)
+
+
+def test_swing_up_timeout_counts_from_the_arming_time(controller):
+    controller.arm(10.0)
+    controller.step(10.0, state(18.0, 0))
+    controller.step(10.0 + TIMEOUT_S, state(18.0, 0))
+    assert controller.last.law[0] == S
+
+
+def test_swing_up_switched_to_hinf_only_leaves_for_hinf_at_once(controller):
+    controller.arm(0.0)
+    controller.step(0.0, state(15.0, 0))
+    assert controller.last.law[0] == S
+    controller.set_strategy("hinf_only")
+    controller.step(DT, state(11.0, 0))
+    law = controller.last.law[0]
+    controller.set_strategy("hybrid")
+    assert law == H
+
+
+def test_a_fault_latches_until_arm(controller):
+    laws_along(controller, [1.0, FAULT_DEG + 1.0], 1)
+    controller.step(2 * DT, state(1.0, 1))
+    assert controller.last.law == (X, X)
+    assert np.all(controller.step(3 * DT, state(1.0, 1)) == 0.0)
+    controller.arm(4 * DT)
+    controller.step(4 * DT, state(1.0, 1))
+    assert controller.last.law == (H, H)
+
+
+def test_each_axis_follows_its_own_angle(controller):
+    controller.arm(0.0)
+    controller.step(0.0, np.array([0.0, 0.0, math.radians(8.0), math.radians(1.0), 0, 0, 0, 0]))
+    assert controller.last.law == (F, H)
+    controller.arm(0.0)
+    controller.step(0.0, np.array([0.0, 0.0, math.radians(1.0), math.radians(15.0), 0, 0, 0, 0]))
+    assert controller.last.law == (H, S)
+
+
+# -- the clamp -------------------------------------------------------------------------------------
+
+LIMITS_N = (P.hardware.dac_range_v * P.cart["x"].servo_gain_n_per_v,
+            P.hardware.dac_range_v * P.cart["y"].servo_gain_n_per_v)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_fl_forces_clamp_at_each_axis_own_limit_on_both_signs(controller, sign):
+    """A pendulum falling fast inside the FL band asks for far more than the DAC gives."""
+    controller.arm(0.0)
+    forces = controller.step(0.0, state(sign * 11.0, 0, sign * 11.0, wt=sign * 5.0, wp=sign * 5.0))
+    assert controller.last.law == (F, F)
+    assert abs(forces[0]) == LIMITS_N[0] and abs(forces[1]) == LIMITS_N[1]
+
+
+def test_clamp_keeps_the_sign_of_the_demand(controller):
+    controller.arm(0.0)
+    up = controller.step(0.0, state(11.0, 0, 11.0, wt=5.0, wp=5.0))
+    controller.arm(0.0)
+    down = controller.step(0.0, state(-11.0, 0, -11.0, wt=-5.0, wp=-5.0))
+    assert np.all(np.sign(up) == -np.sign(down)) and np.all(up != 0.0)
+    assert np.allclose(np.abs(up), LIMITS_N) and np.allclose(np.abs(down), LIMITS_N)
+
+
+def test_forces_inside_the_limits_are_not_clamped(controller):
+    controller.arm(0.0)
+    forces = controller.step(0.0, state(0.2, 0, -0.2))
+    assert 0.0 < np.max(np.abs(forces)) and np.all(np.abs(forces) < np.array(LIMITS_N))
+
+
+def test_swing_up_force_stays_within_the_y_limit_and_is_not_cut_to_the_x_one(controller):
+    """The Y axis' limit (105.7 N) is above X's (23 N): a Y swing-up push of 6 V (63.4 N) must pass whole."""
+    controller.arm(0.0)
+    forces = controller.step(0.0, state(18.0, 1))
+    assert forces[1] == pytest.approx(6.0 * P.cart["y"].servo_gain_n_per_v * math.copysign(1.0, forces[1]))
+    assert abs(forces[1]) > LIMITS_N[0]
