@@ -274,7 +274,9 @@ def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None) -> int:
     int
         mutmut's exit code.
     """
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    # Without entry-point plugin autoloading a pytest session starts in a quarter of the time (the ROS
+    # environment puts hundreds of distributions on sys.path); the core's tests need no plugin.
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTEST_DISABLE_PLUGIN_AUTOLOAD="1")
     command = ["nice", "-n", "10", sys.executable, "-m", "mutmut", "run", "--max-children", "1", *(mutants or [])]
     with log.open("w") as out:
         return subprocess.call(command, cwd=work, stdout=out, stderr=subprocess.STDOUT, env=env)
@@ -426,7 +428,7 @@ def write_report(results: list[dict], target: float, seconds: float) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="run these modules only")
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="run these modules only, in this order")
     parser.add_argument("--keep", action="store_true",
                         help="reuse the staging tree and its verdicts: rerun only the surviving mutants, "
                              "against the current test files")
@@ -444,7 +446,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"mutation: unknown module '{unknown[0]}' (known: {', '.join(m['name'] for m in modules)})",
                   file=sys.stderr)
             return 2
-        modules = [m for m in modules if m["name"] in args.only]
+        by_name = {m["name"]: m for m in modules}
+        modules = [by_name[name] for name in dict.fromkeys(args.only)]     # in the order asked
     start = time.monotonic()
     results = []
     for module in modules:

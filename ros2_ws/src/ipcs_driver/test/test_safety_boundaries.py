@@ -449,3 +449,94 @@ def test_numbered_commands_are_taken_before_the_first_arming():
     sup = SafetySupervisor(CONFIG)
     sup.on_sample(0.0, state8())
     assert sup.on_command(0.0, (1.0, 1.0), seq=1) and not sup.on_command(0.0, (1.0, 1.0), seq=1)
+
+
+def test_config_messages_are_exact():
+    with pytest.raises(SafetyConfigError, match=r"^safety: params must be RigParams, got NoneType$"):
+        SafetyConfig(params=None)
+    with pytest.raises(SafetyConfigError) as info:
+        SafetyConfig.from_mapping({"watchdog": 0.05}, PARAMS)
+    assert str(info.value).startswith("safety key 'watchdog': unknown key (expected one of max_output_v, "
+                                      "command_units, watchdog_s, sample_timeout_s, ")
+    with pytest.raises(SafetyConfigError) as info:
+        SafetyConfig.from_params(PARAMS, watchdog_s=0.003)
+    assert str(info.value) == "safety key 'watchdog_s': must be at least two sample periods (0.004 s), got 0.003"
+    with pytest.raises(SafetyConfigError) as info:
+        SafetyConfig.from_params(PARAMS, sample_timeout_s=2.0)
+    assert str(info.value) == "safety key 'sample_timeout_s': must be a number in (0, 1.0], got 2.0"
+
+
+@pytest.mark.parametrize("value", ["0.05", None, [0.05]])
+def test_a_timeout_that_is_not_a_number_is_a_config_error(value):
+    with pytest.raises(SafetyConfigError, match="'sample_timeout_s'"):
+        SafetyConfig.from_params(PARAMS, sample_timeout_s=value)
+
+
+def test_a_watchdog_of_two_samples_is_allowed_within_the_time_tolerance():
+    assert SafetyConfig.from_params(PARAMS, watchdog_s=2 * DT - 1e-9).watchdog_s == 2 * DT - 1e-9
+
+
+# -- timeouts measured from the last event, not from time zero ---------------------------------------
+
+START = 1.0
+
+
+@pytest.mark.parametrize("kind, timeout", [("watchdog", 0.05), ("sample", 0.02), ("heartbeat", 0.25)])
+def test_each_timeout_runs_from_its_last_event_at_a_late_start(kind, timeout):
+    config = only(**{{"watchdog": "watchdog_s", "sample": "sample_timeout_s",
+                      "heartbeat": "heartbeat_timeout_s"}[kind]: timeout})
+    sup = SafetySupervisor(config)
+    sup.on_sample(START, state8())
+    sup.on_heartbeat(START)
+    assert sup.arm(START)
+    sup.on_command(START, (1.0, 1.0))
+    poll = sup.on_command if kind != "watchdog" else (lambda t, _: sup.dac_codes(t))
+    poll(START + timeout - EPS, (1.0, 1.0))         # (START + timeout) - START is not exactly timeout
+    assert sup.state is SafetyState.ARMED, kind
+    poll(START + timeout + EPS, (1.0, 1.0))
+    assert sup.state is SafetyState.FAULT, kind
+
+
+@pytest.mark.parametrize("key, event, reason", [
+    ("watchdog_s", lambda s, t: s.dac_codes(t), "no command for 900 ms"),
+    ("sample_timeout_s", lambda s, t: s.on_command(t, (1.0, 1.0)), "no sample for 900 ms"),
+    ("heartbeat_timeout_s", lambda s, t: s.on_command(t, (1.0, 1.0)), "no card heartbeat for 900 ms"),
+])
+def test_timeout_reasons_give_the_timeout_in_milliseconds(key, event, reason):
+    sup = armed(only(**{key: 0.9}))
+    sup.on_command(0.0, (1.0, 1.0))
+    event(sup, 0.9 + EPS)
+    assert sup.state is SafetyState.FAULT and sup.reason == reason
+
+
+def test_the_look_ahead_watchdog_reason_gives_the_watchdog_in_milliseconds():
+    sup = armed(only(watchdog_s=0.9))
+    sup.on_command(0.0, (1.0, 1.0))
+    sup.on_sample(0.9, state8())
+    assert sup.state is SafetyState.FAULT and sup.reason == "no command for 900 ms"
+
+
+def test_the_look_ahead_is_inclusive_at_exactly_the_watchdog_plus_its_tolerance():
+    sup = armed(only(watchdog_s=0.05))
+    sup.on_command(0.0, (1.0, 1.0))
+    t = (0.05 + 1e-9) - DT            # the next sample lands exactly at the deadline plus the tolerance
+    assert t + DT == 0.05 + 1e-9
+    sup.on_sample(t, state8())
+    assert sup.state is SafetyState.ARMED
+
+
+def test_arming_exactly_at_the_off_stop_angle_does_not_count_as_off_the_stop():
+    off = STOP - CONFIG.left_stop_margin_rad
+    sup = armed(CONFIG, theta=off)
+    sup.on_sample(DT, state8(theta=STOP - 0.5 * CONFIG.fall_margin_rad))
+    sup.on_command(DT, (1.0, 1.0))
+    assert sup.state is SafetyState.ARMED
+
+
+def test_refusals_without_a_sample_are_exact():
+    sup = SafetySupervisor(CONFIG)
+    assert not sup.arm() and sup.last_refusal == "no sample yet"
+    sup.dac_codes(0.0)
+    assert not sup.arm() and sup.last_refusal == "no sample yet"
+    with pytest.raises(SafetyConfigError, match=r"^safety: params must be RigParams, got str$"):
+        SafetyConfig(params="paper.yaml")
