@@ -304,3 +304,59 @@ def test_two_byte_counts_limit_the_step_to_2_14():
     assert CardProtocolConfig(count_bytes=2, max_cart_count_step=2 ** 14).max_cart_count_step == 2 ** 14
     with pytest.raises(CardProtocolError, match="'max_cart_count_step'"):
         CardProtocolConfig(count_bytes=2, max_cart_count_step=2 ** 14 + 1)
+
+
+# -- one-line errors, exactly ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: CardProtocolConfig.from_mapping([1]), "card protocol: expected a mapping, got list"),
+    (lambda: CardProtocolConfig.from_mapping({"node": 1}),
+     "card protocol key 'node': unknown key (expected one of node_id, nmt_id, sync_id, sample_xy_id, "
+     "sample_angles_id, command_id, heartbeat_id, fault_id, byte_order, count_bytes, sample_rate_hz, "
+     "heartbeat_period_s, max_sample_gap, max_sequence_gap, max_cart_count_step, max_angle_count_step, "
+     "dac_code_limit)"),
+    (lambda: CardProtocolConfig.from_mapping({"heartbeat_id": 0x181}),
+     "card protocol key 'heartbeat_id': CAN ID 0x181 already used by 'sample_xy_id'"),
+    (lambda: CardProtocolConfig(byte_order="middle"),
+     "card protocol key 'byte_order': must be 'little' or 'big', got 'middle'"),
+    (lambda: CardProtocolConfig(node_id="1"), "card protocol key 'node_id': expected an integer, got str '1'"),
+    (lambda: CardProtocolConfig(max_sample_gap=0), "card protocol key 'max_sample_gap': must be in [1, 127], got 0"),
+    (lambda: CardProtocolConfig(sample_rate_hz=0.0),
+     "card protocol key 'sample_rate_hz': must be a finite number > 0, got 0.0"),
+    (lambda: CardProtocolConfig(heartbeat_period_s=float("nan")),
+     "card protocol key 'heartbeat_period_s': must be a finite number > 0, got nan"),
+    (lambda: CardEncoder().sample_frames(0, [1, 2, 3]), "sample counts: expected 4 integers, got [1, 2, 3]"),
+    (lambda: CardEncoder().sample_frames(0, [0, 0, 0, 0], status=0x40), "sample status: unknown bits in 0x40"),
+    (lambda: CardEncoder().fault_frame(0x10000), "fault frame: code 65536, register 1 or info 0 out of range"),
+    (lambda: PcEncoder().command_frame(0, 1.0), "command dac_y: expected an integer in [-32767, 32767], got 1.0"),
+    (lambda: PcEncoder(CardProtocolConfig(sync_id=None)).sync_frame(),
+     "sync frame: this card is configured without SYNC (sync_id: null)"),
+])
+def test_protocol_errors_are_exact(make, message):
+    with pytest.raises(CardProtocolError) as info:
+        make()
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize("bad", [True, 1.5, -1, 0x800])
+def test_can_ids_must_be_11_bit_integers(bad):
+    with pytest.raises(CardProtocolError, match="'fault_id'"):
+        CardProtocolConfig(fault_id=bad)
+
+
+def test_sync_can_be_switched_off_and_is_then_not_expected():
+    config = CardProtocolConfig(sync_id=None)
+    decoder = CardDecoder(config)
+    assert decoder.decode(frame(0x080, "")) is None and decoder.rejected["unknown_id"] == 1
+
+
+@pytest.mark.parametrize("code, register, info", [(0xFFFF, 0xFF, 0xFFFFFFFF), (0, 0, 0)])
+def test_fault_frame_fields_at_their_limits(code, register, info):
+    data = bytes(CardEncoder().fault_frame(code, register, 300, info).data)
+    assert data == code.to_bytes(2, "little") + bytes([register, 300 & 0xFF]) + info.to_bytes(4, "little")
+
+
+@pytest.mark.parametrize("register, info", [(0x100, 0), (-1, 0), (0, 2 ** 32), (0, -1)])
+def test_fault_frame_fields_beyond_their_limits_are_refused(register, info):
+    with pytest.raises(CardProtocolError, match="fault frame"):
+        CardEncoder().fault_frame(0x1000, register, 0, info)

@@ -100,3 +100,38 @@ def test_bad_dob_arguments_are_refused_by_name(args, what):
 
 def test_zero_viscous_coefficient_is_allowed():
     assert DisturbanceObserver(KA, MASS, 0.0, CUTOFF, DT).q_over_pn.b[0] == 0.0
+
+
+def test_only_second_order_filters_are_discretised():
+    from ipcs_control.dob import zoh
+    with pytest.raises(ValueError, match=r"^DOB filters must be 2nd order$"):
+        zoh([1.0], [1.0, 1.0], DT)
+    f = zoh([4.0], [1.0, 2.0, 4.0], DT)
+    assert len(f.b) == 3 and f.a[0] == 1.0
+
+
+def test_a_filter_with_direct_feedthrough_is_refused():
+    from ipcs_control.dob import DiscreteFilter, _Biquad
+    with pytest.raises(ValueError, match=r"^DOB filter must be strictly proper$"):
+        _Biquad(DiscreteFilter((0.1, 0.2, 0.3), (1.0, 0.5, 0.25)))
+
+
+@pytest.mark.parametrize("args, message", [
+    ((0.0, MASS, VISCOUS, CUTOFF, DT), "DOB: servo gain must be finite and > 0, got 0.0"),
+    ((KA, -1.0, VISCOUS, CUTOFF, DT), "DOB: nominal mass must be finite and > 0, got -1.0"),
+    ((KA, MASS, VISCOUS, 0.0, DT), "DOB: cutoff must be finite and > 0, got 0.0"),
+    ((KA, MASS, VISCOUS, CUTOFF, -0.002), "DOB: sample time must be finite and > 0, got -0.002"),
+    ((KA, MASS, VISCOUS, 300.0, DT), "DOB: cutoff 300.0 Hz must be below the Nyquist frequency 250.0 Hz"),
+])
+def test_dob_argument_messages_are_exact(args, message):
+    with pytest.raises(ValueError) as info:
+        DisturbanceObserver(*args)
+    assert str(info.value) == message
+
+
+def test_the_default_command_delay_is_zero():
+    rng = np.random.default_rng(5)
+    forces, velocities = rng.normal(0.0, 10.0, 20), rng.normal(0.0, 0.1, 20)
+    dob = DisturbanceObserver(KA, MASS, VISCOUS, CUTOFF, DT)
+    assert dob.command_delay_samples == 0
+    assert np.allclose(run(dob, forces, velocities), expected_compensation(forces, velocities, 0), atol=1e-9)

@@ -143,3 +143,40 @@ def test_filter_refuses_a_bad_sample_time(dt):
 def test_counts_of_the_wrong_shape_are_refused(counts):
     with pytest.raises(ValueError, match="expected 4 encoder counts"):
         StateEstimator(PARAMS).update(counts)
+
+
+def test_estimation_messages_are_exact():
+    cases = [
+        (lambda: critically_damped_gains(0.0, 0.002),
+         "alpha-beta gains: bandwidth and dt must be finite and > 0, got 0.0, 0.002"),
+        (lambda: AlphaBetaFilter(0.0, 0.5, 0.25), "alpha-beta filter: dt must be finite and > 0, got 0.0"),
+        (lambda: AlphaBetaFilter(0.002, 2.5, 0.25),
+         "alpha-beta filter: need 0 < alpha < 2 and 0 < beta < 4 - 2 alpha, got alpha=2.5, beta=0.25"),
+        (lambda: StateEstimator(PARAMS, alpha=1.5),
+         "state estimator: a critically damped beta needs 0 < alpha < 1, got 1.5"),
+        (lambda: StateEstimator(PARAMS).counts_to_si([1, 2, 3]),
+         "state estimator: expected 4 encoder counts, got shape (3,)"),
+    ]
+    for make, message in cases:
+        with pytest.raises(ValueError) as info:
+            make()
+        assert str(info.value) == message
+
+
+def test_a_new_filter_is_uninitialised_at_zero_and_reset_defaults_to_rest():
+    f = AlphaBetaFilter(0.002, 0.5, 0.25)
+    assert (f.position, f.rate, f.initialised) == (0.0, 0.0, False)
+    f.reset(2.0)
+    assert (f.position, f.rate, f.initialised) == (2.0, 0.0, True)
+    assert f.update(2.1) == pytest.approx((2.05, 12.5))      # one step by default: residual 0.1
+
+
+def test_estimator_update_defaults_to_one_step():
+    a, b = StateEstimator(PARAMS), StateEstimator(PARAMS)
+    for est in (a, b):
+        est.update([0, 0, 0, 0])
+        est.reset([0, 0, 0, 0])
+    a.update([10, 10, 10, 10])
+    b.update([10, 10, 10, 10], steps=1)
+    assert np.array_equal(a.state, b.state)
+    assert np.array_equal(StateEstimator(PARAMS, alpha=0.4, beta=0.1).state, np.zeros(8))
