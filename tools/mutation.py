@@ -66,6 +66,7 @@ def load_config(pyproject: Path = ROOT / "pyproject.toml") -> dict:
                 raise MutationConfigError(f"tool.ipcs_mutation.modules.{m['name']}: no file {path}")
         m.setdefault("functions", [])
         m.setdefault("deselect", [])
+        m.setdefault("apply_functions", [])
     return {"target_score": float(section.get("target_score", 0.9)), "modules": modules}
 
 
@@ -282,6 +283,61 @@ def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None) -> int:
         return subprocess.call(command, cwd=work, stdout=out, stderr=subprocess.STDOUT, env=env)
 
 
+def check_by_applying(module: dict, work: Path, relative: str, log: Path) -> dict[str, int]:
+    """Re-check the survivors in ``apply_functions`` by writing each into the source and running the tests.
+
+    mutmut switches mutants at call time, so a function that runs while the module is imported (a factory
+    whose closures are module-level constants, like params.py's ``_number``) always runs its original
+    body: its mutants can only be tested by putting them into the source. Each is applied to the staging
+    copy with ``mutmut apply``, the module's tests run in a fresh pytest process, and the copy is restored.
+
+    Parameters
+    ----------
+    module : dict
+        One entry of the config's modules.
+    work : Path
+        The staging directory.
+    relative : str
+        The mutated file relative to ``work``.
+    log : Path
+        Where the test output goes.
+
+    Returns
+    -------
+    dict[str, int]
+        Mutant name -> pytest's exit code (1: killed, 0: survived).
+    """
+    if not module["apply_functions"]:
+        return {}
+    status = verdicts(work, relative)
+    names = [n for n in in_scope_names(module, work, relative)
+             if status[n] not in DETECTED and _readable_function(n) in module["apply_functions"]]
+    original = work / relative
+    pristine = original.read_bytes()
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTEST_DISABLE_PLUGIN_AUTOLOAD="1",
+               PYTHONPATH=f"{work / 'src'}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    deselect = [arg for node in module["deselect"] for arg in ("--deselect", "tests/" + node)]
+    codes = {}
+    with log.open("w") as out:
+        for name in names:
+            try:
+                subprocess.run([sys.executable, "-m", "mutmut", "apply", name], cwd=work, check=True,
+                               stdout=out, stderr=subprocess.STDOUT, env=env)
+                codes[name] = subprocess.call(
+                    ["nice", "-n", "10", sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+                     "--import-mode=importlib", *deselect, "tests"], cwd=work, stdout=out, stderr=subprocess.STDOUT,
+                    env=env)
+            finally:
+                original.write_bytes(pristine)
+            print(f"{name}: pytest exit {codes[name]}", file=out, flush=True)
+    meta = work / "mutants" / (relative + ".meta")
+    data = json.loads(meta.read_text())
+    for name, code in codes.items():
+        data["exit_code_by_key"][name] = 1 if code == 1 else 0
+    meta.write_text(json.dumps(data))
+    return codes
+
+
 def _stable_description(module: str, function: str, diff: str, seen: dict[str, int]) -> str:
     removed = [line[1:].strip() for line in diff.splitlines() if line.startswith("-") and not line.startswith("---")]
     added = [line[1:].strip() for line in diff.splitlines() if line.startswith("+") and not line.startswith("+++")]
@@ -460,6 +516,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             relative = stage(module, work)
         code = mutate_module(module, work, relative, OUT_DIR / f"{module['name']}.log", retest)
+        if code == 0:
+            check_by_applying(module, work, relative, OUT_DIR / f"{module['name']}.applied.log")
         if code != 0:
             log = OUT_DIR / f"{module['name']}.log"
             print(f"mutation: mutmut failed on {module['name']} (exit {code}); see {log}", file=sys.stderr)

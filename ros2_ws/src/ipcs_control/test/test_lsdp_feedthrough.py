@@ -138,3 +138,80 @@ def test_siso_transfer_function_with_feedthrough_matches_python_control():
     tf = control.ss2tf(theirs(SISO))
     their_num, their_den = np.ravel(tf.num[0][0]), np.ravel(tf.den[0][0])
     assert np.allclose(num, their_num / their_den[0]) and np.allclose(den, their_den / their_den[0])
+
+
+# -- refusals, exactly --------------------------------------------------------------------------------------
+
+STABLE = lsdp.StateSpace(A=[[-1.0, 0.0], [0.0, -2.0]], B=[[1.0], [1.0]], C=[[1.0, 1.0]], D=[[0.5]])
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: lsdp.StateSpace(A=[[1.0, 0.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]]),
+     r"^state-space shapes do not fit: A\(1, 2\) B\(1, 1\) C\(1, 1\) D\(1, 1\)$"),
+    (lambda: lsdp.StateSpace(A=[[1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0, 1.0]]), r"^state-space shapes do not fit"),
+    (lambda: lsdp.StateSpace(A=[[1.0]], B=[[1.0], [2.0]], C=[[1.0]], D=[[0.0]]), r"^state-space shapes do not fit"),
+    (lambda: lsdp.StateSpace(A=[[1.0]], B=[[1.0]], C=[[1.0, 2.0]], D=[[0.0]]), r"^state-space shapes do not fit"),
+    (lambda: lsdp.series(lsdp.discretize(STABLE, 0.01), lsdp.discretize(STABLE, 0.02)),
+     r"^series: sample times differ \(0.01 and 0.02\)$"),
+    (lambda: lsdp.loop_shaping_design(SISO, lsdp.static_gain(1.0), lsdp.static_gain(1.0), 0.99),
+     r"^gamma_factor must be >= 1, got 0.99$"),
+    (lambda: lsdp.hinf_norm(lsdp.discretize(STABLE, 0.01)),
+     r"^hinf_norm is for continuous systems; use peak_gain for sampled ones$"),
+    (lambda: lsdp.balanced_truncation(SISO, 1),
+     r"^balanced truncation needs a stable system \(the controller has unstable poles\)$"),
+    (lambda: lsdp.balanced_truncation(STABLE, 3), r"^order must be in 1..2, got 3$"),
+    (lambda: lsdp.balanced_truncation(STABLE, 0), r"^order must be in 1..2, got 0$"),
+    (lambda: lsdp.reduce_order(lsdp.StateSpace(A=[[1.0, 0.0], [0.0, 2.0]], B=[[1.0], [1.0]], C=[[1.0, 1.0]],
+                                               D=[[0.0]]), 1),
+     r"^cannot reduce to order 1: the system has 2 unstable poles$"),
+    (lambda: lsdp.DiscreteController(STABLE), r"^DiscreteController needs a sampled single-output system$"),
+    (lambda: lsdp.DiscreteController(lsdp.discretize(MIMO, 0.01)),
+     r"^DiscreteController needs a sampled single-output system$"),
+])
+def test_lsdp_refusals_are_exact(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_a_gamma_factor_of_one_designs_at_gamma_min():
+    design = lsdp.loop_shaping_design(SISO, lsdp.static_gain(2.0), lsdp.static_gain(1.0), 1.0)
+    assert design.gamma == design.gamma_min
+    assert design.shaped_plant.order == SISO.order and lsdp.is_stable(lsdp.four_block(design.shaped_plant,
+                                                                                       design.shaped_controller))
+
+
+def test_static_gain_and_transfer_function_pieces():
+    g = lsdp.static_gain([[1.0, 2.0], [3.0, 4.0]])
+    assert g.order == 0 and np.array_equal(g.freqresp([1.0])[0], [[1.0, 2.0], [3.0, 4.0]])
+    assert len(g.poles()) == 0
+    tf = lsdp.from_transfer_function([1.0, 3.0], [1.0, 2.0, 5.0])
+    s = 2.0j
+    assert tf.freqresp([2.0])[0, 0, 0] == pytest.approx((s + 3.0) / (s * s + 2.0 * s + 5.0), rel=1e-12)
+
+
+def test_stability_test_is_strict_at_the_boundary():
+    assert not lsdp.is_stable(lsdp.StateSpace(A=[[0.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]]))
+    assert lsdp.is_stable(lsdp.StateSpace(A=[[-1e-9]], B=[[1.0]], C=[[1.0]], D=[[0.0]]))
+    assert not lsdp.is_stable(lsdp.StateSpace(A=[[1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01))
+    assert lsdp.is_stable(lsdp.StateSpace(A=[[0.999]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01))
+    assert lsdp.hinf_norm(lsdp.StateSpace(A=[[1.0]], B=[[1.0]], C=[[1.0]], D=[[0.0]])) == float("inf")
+
+
+def test_peak_gain_of_a_sampled_system_matches_its_frequency_response_maximum():
+    sampled = lsdp.discretize(lsdp.StateSpace(A=[[-0.2, 5.0], [-5.0, -0.2]], B=[[1.0], [0.0]], C=[[0.0, 1.0]],
+                                              D=[[0.1]]), 0.01)
+    w = np.linspace(0.0, np.pi, 200001)            # rad/sample, as scipy's dfreqresp takes it
+    _, h = signal.dfreqresp(signal.dlti(sampled.A, sampled.B, sampled.C, sampled.D, dt=0.01), w)
+    dense = np.max(np.abs(h))
+    assert lsdp.peak_gain(sampled) == pytest.approx(dense, rel=1e-4)
+
+
+def test_discrete_controller_reset_and_match_output_without_state_gain():
+    run = lsdp.DiscreteController(lsdp.discretize(STABLE, 0.01))
+    run.advance([1.0])
+    assert any(run.x)
+    run.reset()
+    assert run.x == [0.0, 0.0]
+    static = lsdp.DiscreteController(lsdp.StateSpace(A=[[0.5]], B=[[1.0]], C=[[0.0]], D=[[2.0]], dt=0.01))
+    static.match_output([1.0], 7.0)                 # no state reaches the output: nothing to move
+    assert static.x == [0.0] and static.output([1.0]) == 2.0

@@ -180,3 +180,14 @@ def test_estimator_update_defaults_to_one_step():
     b.update([10, 10, 10, 10], steps=1)
     assert np.array_equal(a.state, b.state)
     assert np.array_equal(StateEstimator(PARAMS, alpha=0.4, beta=0.1).state, np.zeros(8))
+
+
+def test_gains_for_a_slow_bandwidth_below_one_rad_s():
+    alpha, beta = critically_damped_gains(0.5, 0.002)
+    r = math.exp(-0.001)
+    assert alpha == pytest.approx(1 - r * r, rel=1e-12) and beta == pytest.approx((1 - r) ** 2, rel=1e-12)
+
+
+def test_gains_refuse_a_pole_that_underflows():
+    with pytest.raises(ValueError, match="alpha-beta gains"):
+        critically_damped_gains(1e300, 1e10)          # w T overflows to inf

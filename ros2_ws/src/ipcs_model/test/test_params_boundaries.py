@@ -137,3 +137,23 @@ def test_file_errors_name_the_file_and_the_line(tmp_path):
     with pytest.raises(RigParamsError, match=r"wrong.yaml: key 'gravity_m_s2': must be > 0, got -1.0$"):
         load_rig_params(wrong)
     assert load_rig_params(str(default_params_path())).gravity_m_s2 == 9.81
+
+
+def test_yaml_errors_give_the_line_when_yaml_knows_it(tmp_path):
+    tabbed = tmp_path / "tabbed.yaml"
+    tabbed.write_text("gravity_m_s2: 9.81\n\tcart: 1\n")            # a tab on line 2
+    with pytest.raises(RigParamsError) as info:
+        load_rig_params(tabbed)
+    assert str(info.value) == f"{tabbed}: not valid YAML at line 2"
+    control = tmp_path / "control.yaml"
+    control.write_bytes(b"gravity_m_s2: \x07\n")                     # the reader refuses it, no mark
+    with pytest.raises(RigParamsError) as info:
+        load_rig_params(control)
+    assert str(info.value) == f"{control}: not valid YAML"
+
+
+def test_an_unreadable_file_gives_the_system_reason(tmp_path):
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(RigParamsError) as info:
+        load_rig_params(missing)
+    assert str(info.value) == f"{missing}: cannot read: No such file or directory"
