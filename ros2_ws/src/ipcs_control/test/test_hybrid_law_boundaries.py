@@ -182,3 +182,24 @@ def test_swing_up_force_stays_within_the_y_limit_and_is_not_cut_to_the_x_one(con
     forces = controller.step(0.0, state(18.0, 1))
     assert forces[1] == pytest.approx(6.0 * P.cart["y"].servo_gain_n_per_v * math.copysign(1.0, forces[1]))
     assert abs(forces[1]) > LIMITS_N[0]
+
+
+def test_the_force_is_the_clamped_sum_of_law_tustin_and_dob_terms(controller):
+    """Force = law + Tustin compensation + DOB compensation (H-inf), saturated: each term with its own sign."""
+    controller.set_strategy("hinf_dob_tustin")
+    controller.arm(0.0)
+    moving = state(0.05, 0, -0.05, vx=0.01, vy=-0.01)
+    for k in range(5):
+        forces = controller.step(k * DT, moving)
+    controller.set_strategy("hybrid")
+    last = controller.last
+    assert last.law == (H, H)
+    assert np.all(last.friction_comp != 0.0) and np.all(last.dob != 0.0) and np.all(last.hinf_force != 0.0)
+    expected = last.hinf_force + last.friction_comp + last.dob
+    assert np.all(np.abs(expected) < np.array(LIMITS_N))
+    assert forces == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_the_force_limits_are_the_dac_range_times_each_servo_gain(controller):
+    assert controller.force_limit == pytest.approx(LIMITS_N, rel=1e-15)
+    assert controller.force_limit[0] == pytest.approx(23.0) and controller.force_limit[1] == pytest.approx(105.7)
