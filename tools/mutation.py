@@ -485,6 +485,8 @@ def write_report(results: list[dict], target: float, seconds: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run these modules only, in this order")
+    parser.add_argument("--report", action="store_true",
+                        help="run nothing: score the verdicts already in results/mutation/work and write the report")
     parser.add_argument("--keep", action="store_true",
                         help="reuse the staging tree and its verdicts: rerun only the surviving mutants, "
                              "against the current test files")
@@ -509,6 +511,17 @@ def main(argv: list[str] | None = None) -> int:
     for module in modules:
         work = OUT_DIR / "work" / module["name"]
         t0 = time.monotonic()
+        if args.report:
+            if not (work / "mutants").exists():
+                print(f"[mutation] {module['name']}: no earlier run to report", flush=True)
+                continue
+            relative = (work / "pyproject.toml").read_text().split('only_mutate = ["')[1].split('"')[0]
+            result = collect(module, work, relative, equivalents)
+            result["order"] = [m["name"] for m in config["modules"]].index(module["name"])
+            results.append(result)
+            print(f"[mutation] {module['name']}: {result['detected']}/{result['mutants'] - result['equivalent']} "
+                  f"killed ({result['score']:.1%}), {result['equivalent']} equivalent", flush=True)
+            continue
         retest = args.keep and (work / "mutants").exists()
         if retest:
             relative = (work / "pyproject.toml").read_text().split('only_mutate = ["')[1].split('"')[0]

@@ -169,37 +169,29 @@ def test_a_candidate_clear_of_every_threshold_is_significant():
 
 # -- the choice in check() ----------------------------------------------------------------------------------
 
-def test_candidates_come_sorted_by_score_and_the_best_significant_one_is_chosen(checked):
+def test_the_choice_in_check_follows_the_documented_rule(checked):
+    """One test on purpose: the module-scoped check() runs in its setup, and mutation testing maps a
+    fixture's calls to the first test that uses it only."""
     scores = [c.score for c in checked.candidates]
     assert scores == sorted(scores, reverse=True)
     first_passing = next((c for c in checked.candidates if analysis.significant(c)), None)
-    assert checked.chosen is first_passing
-    assert checked.cause == (first_passing.cause if first_passing else "none")
-
-
-def test_the_chosen_score_is_the_documented_formula(checked):
+    assert checked.chosen is first_passing and first_passing is not None
+    assert checked.cause == first_passing.cause
+    # the chosen score is the documented formula
     c = checked.chosen
-    assert c is not None
     ee, split, weights = checked.ee, checked.split, checked.weights
     norm = weighted_ms(ee.baseline, weights, split.train)
     cost = lambda r: float(np.sum(weighted_ms(r, weights, split.held) / norm))  # noqa: E731
     n_eff = max(float(np.sum(split.held)) * DT / (2.0 * ee.cart_half_width_s), 10.0)
     assert c.score == pytest.approx(1.0 - cost(c.residual) / cost(ee.baseline) - 2.0 * c.n_params / n_eff, rel=1e-9)
-
-
-def test_close_candidates_are_those_within_the_tie_fraction(checked):
-    chosen = checked.chosen
-    expected = [c for c in checked.candidates if c is not chosen
-                and c.score >= (1.0 - analysis.TIE_FRACTION) * chosen.score]
-    assert checked.close == expected
-    assert all(c.score < (1.0 - analysis.TIE_FRACTION) * chosen.score
-               for c in checked.candidates if c is not chosen and c not in checked.close)
-
-
-def test_baseline_rms_is_reported_per_channel(checked):
-    ee = checked.ee
+    # close: the others within the tie fraction of the chosen score
+    expected = [o for o in checked.candidates if o is not c and o.score >= (1.0 - analysis.TIE_FRACTION) * c.score]
+    assert checked.close == expected and len(expected) >= 1
+    assert all(o.score < (1.0 - analysis.TIE_FRACTION) * c.score
+               for o in checked.candidates if o is not c and o not in checked.close)
+    # the baseline RMS per channel
     for i, ch in enumerate(ee.channels):
-        rms = math.sqrt(weighted_ms(ee.baseline, checked.weights, checked.split.held)[i]) * ee.force_scale[i]
+        rms = math.sqrt(weighted_ms(ee.baseline, weights, split.held)[i]) * ee.force_scale[i]
         assert checked.baseline_rms[ch] == pytest.approx(rms, rel=1e-9)
 
 
@@ -226,3 +218,23 @@ def test_a_recording_too_short_for_six_blocks_is_refused():
     t = np.arange(0.0, 3.0, DT)
     with pytest.raises(analysis.ModelCheckInputError, match="recording too short to analyse"):
         analysis.split_blocks(t, 0.05)
+
+
+def test_weighted_mean_square_with_small_and_with_zero_weights():
+    r = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    w = np.array([[0.25, 0.5], [0.25, 0.5], [0.5, 0.0]])
+    mask = np.array([True, True, True])
+    expected = [(0.25 * 1 + 0.25 * 9 + 0.5 * 25) / 1.0, (0.5 * 4 + 0.5 * 16) / 1.0]
+    assert analysis.weighted_ms(r, w, mask) == pytest.approx(expected, rel=1e-12)
+    none = np.zeros_like(w)
+    assert np.array_equal(analysis.weighted_ms(r, none, mask), [0.0, 0.0])        # no weight: no error, not nan
+    assert np.array_equal(analysis.weighted_ms(r, w, np.zeros(3, bool)), [0.0, 0.0])
+
+
+def test_blocks_vote_on_the_cause_channels_only(setting):
+    ee, split, *_ = setting
+    residual = ee.baseline.copy()
+    rows = in_blocks(setting, split.held_blocks[:2])
+    residual[rows, 1] *= 0.5                        # y improves in two blocks, x never changes
+    assert scored(setting, residual, channels=("x",)).block_wins == 0.0
+    assert scored(setting, residual, channels=("y",)).block_wins == 1.0
