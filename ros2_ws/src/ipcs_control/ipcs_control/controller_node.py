@@ -40,8 +40,8 @@ from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setp
 from ipcs_msgs.srv import SetStrategy
 
 from .design import DEFAULT_CONFIG
+from .hybrid_controller import HybridController
 from .strategies import STRATEGIES
-from .supervisor import HybridController
 
 PROGRAM = "controller"
 NODE_NAME = "controller"

@@ -30,14 +30,24 @@ DEFAULT_CONFIG: dict[str, Any] = {
     # 1). The DOB compares each velocity with the command that caused it; the H-inf handover models it.
     "timing": {"command_delay_samples": 1},
     "dob": {"cutoff_hz": 100.0, "velocity": "position_difference"},
+    # The one nominal cart that the DOB's Pn and the plant of the H-inf design share (docs/control.md):
+    # "none": Pn = Ka / (k0 s) and eq. (13) as printed; the Tustin term takes all of eq. (2), viscous included.
+    # "table_iv": Pn = Ka / (k0 s + Td), Table IV's coefficients, and eq. (13) with the same Td v on the cart.
+    # "table_iv_dob_only": the paper as printed, Table IV's DOB with the H-inf law of eq. (13) without Td (the
+    # two disagree about the cart; kept to reproduce the paper's design and for comparison).
+    "nominal_cart": {"damping": "none"},
     "feedback_linearization": {"k_angle": {"x": 254.5, "y": 145.6},
                                "k_rate": {"x": 32.02, "y": 24.3}},
     "hinf": {"w1_gain": 2.4, "w1_zero_rad_s": 5.0, "w1_pole_rad_s": 12.0,
-             "w2_position": 30.0, "w2_angle": 90.0,
+             "w2_position": 150.0, "w2_angle": 90.0,
              # "servo_gain": W1 on each axis is w1_gain * Ka_axis / Ka_x, the paper's one controller
              # in volts for both axes; "none": the same W1 (in N) on both axes.
              "w1_scaling": "servo_gain",
              "gamma_factor": 1.0, "reduced_order": 4,
+             # "observer": the H-inf state follows the force the law actually got when the DAC clips
+             # (observer-form anti-windup, state-estimator gain from the dual Riccati equation);
+             # "none": the state integrates the unclipped error.
+             "anti_windup": "observer",
              # The position reference moves to a new setpoint (or back from where the cart entered
              # the H-inf region) at most this fast.
              "setpoint_rate_m_s": 0.1},
@@ -48,9 +58,21 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "switching": {"hinf_enter_deg": 3.0, "hinf_exit_deg": 3.5, "fl_max_deg": 12.0, "fault_deg": 12.5,
                   "hinf_start": "cost_to_go",
                   "start_cost": {"position": 1.0e6, "angle": 8100.0, "force": 1.0}},
+    # A small sinusoidal force added to the H-inf command (not to FL or the swing-up), per axis in N, that
+    # keeps the joint from sticking in its Coulomb friction (docs/control.md); 0 N turns it off.
+    "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 3.0, "y": 1.5}},
     "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
                  "first_push": "away_from_head", "travel_margin_m": 0.01},
 }
+
+
+NOMINAL_CART_DAMPING = ("none", "table_iv", "table_iv_dob_only")
+
+# The paper's design as printed (Table IV's DOB, eq. (13)'s H-inf plant, W2 = diag(30, 90), no anti-windup,
+# no dither): the defaults depart from it in these keys only (docs/control.md, "Design choices").
+PAPER_DESIGN: dict[str, Any] = {"nominal_cart": {"damping": "table_iv_dob_only"},
+                                "hinf": {"w2_position": 30.0, "anti_windup": "none"},
+                                "dither": {"amplitude_n": {"x": 0.0, "y": 0.0}}}
 
 
 class ControllerConfigError(ValueError):
@@ -102,6 +124,10 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _number("timing.command_delay_samples", c["timing"]["command_delay_samples"], 0, high=10, low_open=False,
             integer=True)
     _choice("dob.velocity", c["dob"]["velocity"], ("position_difference", "rate_estimate"))
+    _choice("nominal_cart.damping", c["nominal_cart"]["damping"], NOMINAL_CART_DAMPING)
+    _number("dither.frequency_hz", c["dither"]["frequency_hz"], 0.0)
+    for axis in AXES:
+        _number(f"dither.amplitude_n.{axis}", c["dither"]["amplitude_n"][axis], 0.0, low_open=False)
     for gains in ("k_angle", "k_rate"):
         for axis in AXES:
             _number(f"feedback_linearization.{gains}.{axis}", c["feedback_linearization"][gains][axis], 0.0)
@@ -109,6 +135,7 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     for name in ("w1_gain", "w1_zero_rad_s", "w1_pole_rad_s", "w2_position", "w2_angle"):
         _number(f"hinf.{name}", h[name], 0.0)
     _choice("hinf.w1_scaling", h["w1_scaling"], ("servo_gain", "none"))
+    _choice("hinf.anti_windup", h["anti_windup"], ("observer", "none"))
     _number("hinf.gamma_factor", h["gamma_factor"], 1.0, high=10.0, low_open=False)
     _number("hinf.setpoint_rate_m_s", h["setpoint_rate_m_s"], 0.0)
     _number("hinf.reduced_order", h["reduced_order"], 1, high=6, low_open=False, integer=True)
@@ -133,8 +160,11 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
 
 
 def validate_against_rig(config: Mapping[str, Any], params: RigParams) -> None:
-    """Checks that need the rig: the DOB filter below Nyquist."""
+    """Checks that need the rig: the DOB filter and the dither below Nyquist."""
     nyquist = 0.5 * params.hardware.sample_rate_hz
+    if config["dither"]["frequency_hz"] >= nyquist:
+        raise ControllerConfigError(f"controller config key 'dither.frequency_hz': must be below the Nyquist "
+                                    f"frequency {nyquist} Hz, got {config['dither']['frequency_hz']}")
     if config["dob"]["cutoff_hz"] >= nyquist:
         raise ControllerConfigError(f"controller config key 'dob.cutoff_hz': must be below the Nyquist "
                                     f"frequency {nyquist} Hz, got {config['dob']['cutoff_hz']}")
@@ -164,10 +194,48 @@ class HinfAxisDesign:
         return self.loop.gamma
 
 
-def axis_plant(params: RigParams, axis: str) -> lsdp.StateSpace:
-    """Eq. (13): force -> [position m, angle rad]."""
+def nominal_damping(params: RigParams, axis: str, config: Mapping[str, Any] | None = None) -> tuple[float, float]:
+    """The nominal cart's viscous coefficient (N s/m) as (DOB's Pn, H-inf design plant).
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    config : mapping, optional
+        A validated controller configuration (default: the defaults).
+
+    Returns
+    -------
+    tuple of float
+        Td in the DOB's Pn = Ka / (k0 s + Td), and Td on the cart of the plant the H-inf law is designed on.
+    """
+    damping = (config or controller_config())["nominal_cart"]["damping"]
+    td = params.nominal_viscous(axis)
+    return {"none": (0.0, 0.0), "table_iv": (td, td), "table_iv_dob_only": (td, 0.0)}[damping]
+
+
+def axis_plant(params: RigParams, axis: str, viscous_n_s_per_m: float = 0.0) -> lsdp.StateSpace:
+    """Eq. (13): force -> [position m, angle rad], with an optional viscous force -Td v on the cart.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    viscous_n_s_per_m : float
+        Td of the nominal cart (0: eq. (13) as printed).
+
+    Returns
+    -------
+    lsdp.StateSpace
+        The continuous plant, states [position, velocity, angle, rate].
+    """
     m = linear_axis_model(params, axis)
-    return lsdp.StateSpace(m.A, m.B, m.C, np.zeros((2, 1)))
+    a = m.A - viscous_n_s_per_m * m.B @ np.array([[0.0, 1.0, 0.0, 0.0]])
+    return lsdp.StateSpace(a, m.B, m.C, np.zeros((2, 1)))
 
 
 def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp.StateSpace, lsdp.StateSpace]:
@@ -181,9 +249,11 @@ def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp
 
 def design_hinf(params: RigParams, axis: str, config: Mapping[str, Any] | None = None) -> HinfAxisDesign:
     started = time.perf_counter()
-    hinf = (config or controller_config())["hinf"]
+    config = config or controller_config()
+    hinf = config["hinf"]
     w1, w2 = weights(params, axis, hinf)
-    loop = lsdp.loop_shaping_design(axis_plant(params, axis), w1, w2, hinf["gamma_factor"])
+    plant = axis_plant(params, axis, nominal_damping(params, axis, config)[1])
+    loop = lsdp.loop_shaping_design(plant, w1, w2, hinf["gamma_factor"])
     full = lsdp.negate(loop.controller)
     order = hinf["reduced_order"]
     if order > full.order:

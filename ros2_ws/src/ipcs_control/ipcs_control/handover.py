@@ -49,11 +49,13 @@ class CostToGoStart:
 
 
 def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay_samples: int,
-                     weights: Mapping[str, float]) -> CostToGoStart:
+                     weights: Mapping[str, float], viscous_n_s_per_m: float = 0.0) -> CostToGoStart:
     """`controller` is the sampled error-form H-inf law (u = K [x_e, Theta_e]); `delay_samples` the
-    card's command delay; weights: position (per m^2), angle (per rad^2), force (per N^2)."""
+    card's command delay; weights: position (per m^2), angle (per rad^2), force (per N^2);
+    `viscous_n_s_per_m` the nominal cart's Td, as in the plant the law was designed on."""
     m = linear_axis_model(params, axis)
-    ad, bd, _, _, _ = signal.cont2discrete((m.A, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
+    a = m.A - viscous_n_s_per_m * m.B @ np.array([[0.0, 1.0, 0.0, 0.0]])
+    ad, bd, _, _, _ = signal.cont2discrete((a, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
     ak, bk, ck, dk = controller.A, controller.B, controller.C, controller.D
     n, nd, nk = 4, delay_samples, controller.order
     size = n + nd + nk                                  # [plant, pending forces, controller]

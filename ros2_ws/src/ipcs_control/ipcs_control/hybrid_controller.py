@@ -13,8 +13,9 @@ Per axis the law follows that axis's angle Theta (theta for X, phi for Y):
                                 input; a fault on one axis stops both and latches until arm()/reset()
 
 Without hybrid switching ("hinf_only") the H-inf law runs on every |Theta| up to fault_deg.
-Force = law + Tustin compensation (FL and H-inf) + DOB compensation (H-inf), saturated at the
-DAC's range. docs/control.md gives the reasons for each choice.
+Force = law + Tustin compensation (FL and H-inf) + DOB compensation and dither (H-inf), saturated
+at the DAC's range; the H-inf state follows the force its law actually got (anti-windup).
+docs/control.md gives the reasons for each choice.
 """
 
 from __future__ import annotations
@@ -31,12 +32,12 @@ import numpy as np
 
 from ipcs_model.params import AXES, RigParams
 
-from .design import controller_config, design_hinf, validate_against_rig
+from .design import controller_config, design_hinf, nominal_damping, validate_against_rig
 from .dob import DisturbanceObserver
 from .feedback_linearization import FeedbackLinearization
-from .friction_compensation import FrictionCompensator
+from .friction_compensation import FrictionCompensator, TustinTerms
 from .handover import cost_to_go_start
-from .lsdp import DiscreteController
+from .lsdp import DiscreteController, observer_anti_windup_gain
 from .strategies import Strategy, get_strategy
 from .swing_up import SwingUp
 
@@ -79,11 +80,15 @@ class HybridController:
         started = time.perf_counter()
         self.designs = tuple(design_hinf(params, axis, cfg) for axis in AXES)
         self.design_time_s = time.perf_counter() - started
-        self.hinf = tuple(DiscreteController(d.discrete) for d in self.designs)
+        damping = tuple(nominal_damping(params, a, cfg) for a in AXES)   # (DOB's Td, H-inf plant's Td)
+        anti_windup = cfg["hinf"]["anti_windup"] == "observer"
+        self.hinf = tuple(DiscreteController(d.discrete, observer_anti_windup_gain(d.discrete) if anti_windup
+                                             else None) for d in self.designs)
         sw = cfg["switching"]
         self._starts = (None if sw["hinf_start"] == "least_norm" else
                         tuple(cost_to_go_start(params, a, d.discrete, cfg["timing"]["command_delay_samples"],
-                                               sw["start_cost"]) for a, d in zip(AXES, self.designs)))
+                                               sw["start_cost"], td[1])
+                              for a, d, td in zip(AXES, self.designs, damping)))
         fl = cfg["feedback_linearization"]
         self.feedback_linearization = FeedbackLinearization(
             params, [fl["k_angle"][a] for a in AXES], [fl["k_rate"][a] for a in AXES])
@@ -91,9 +96,17 @@ class HybridController:
         self.swing_up = SwingUp(params, su["voltage_v"], su["reference_angle_deg"], su["push_duration_s"],
                                 su["first_push"], su["travel_margin_m"])
         self.dobs = tuple(DisturbanceObserver(params.cart[a].servo_gain_n_per_v, params.k0(a),
-                                              params.nominal_viscous(a), cfg["dob"]["cutoff_hz"],
+                                              td[0], cfg["dob"]["cutoff_hz"],
                                               params.sample_time_s, cfg["timing"]["command_delay_samples"])
-                          for a in AXES)
+                          for a, td in zip(AXES, damping))
+        # The friction the carts are expected to feel (all of eq. (2), whatever the strategy compensates):
+        # an axis under FL needs the other axis's net force.
+        self._friction_model = tuple(FrictionCompensator(params, a, TustinTerms(),
+                                                         cfg["friction_compensation"]["zero_band_counts_per_sample"])
+                                     for a in AXES)
+        dither = cfg["dither"]
+        self._dither_amplitude = tuple(dither["amplitude_n"][a] for a in AXES)
+        self._dither_rad_s = 2.0 * math.pi * dither["frequency_hz"]
         self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
         self._sample_rate = params.hardware.sample_rate_hz
         self.force_limit = tuple(params.hardware.dac_range_v * params.cart[a].servo_gain_n_per_v for a in AXES)
@@ -181,23 +194,41 @@ class HybridController:
         law_force = [0.0, 0.0]
         hinf_force = [0.0, 0.0]
         errors = [None, None]
+        tustin = [0.0, 0.0]
+        dob_applied = [0.0, 0.0]
+        dither = [0.0, 0.0]
         for i in (0, 1):
             law = laws[i]
             if law == Law.HINF:
                 errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i])
                 if not entering[i]:
                     law_force[i] = hinf_force[i] = self.hinf[i].output(errors[i])
+                    if self._dither_amplitude[i]:
+                        dither[i] = self._dither_amplitude[i] * math.sin(self._dither_rad_s * (t - self.t_arm))
+                if use_dob:
+                    dob_applied[i] = dob_out[i]
             elif law == Law.SWING_UP:
                 law_force[i] = self.swing_up.force(i, s[2 + i], t - self.t_arm, s[i], s[4 + i])
+            if self._tustin is not None and law != Law.SWING_UP:
+                tustin[i] = self._tustin[i](s[4 + i])
         fl = (laws[0] == Law.FEEDBACK_LINEARIZATION or entering[0],
               laws[1] == Law.FEEDBACK_LINEARIZATION or entering[1])
         if fl[0] or fl[1]:
-            law_force = list(self.feedback_linearization.forces(s, fl, (law_force[0], law_force[1])))
+            # An axis not under FL moves the rod with its net force: its command less the friction.
+            net = [0.0, 0.0]
             for i in (0, 1):
+                if not fl[i]:
+                    limit = self.force_limit[i]
+                    command = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i] + dither[i]))
+                    net[i] = command - self._friction_model[i](s[4 + i])
+            fl_forces = self.feedback_linearization.forces(s, fl, (net[0], net[1]))
+            for i in (0, 1):
+                if not fl[i]:
+                    continue
+                law_force[i] = fl_forces[i]
                 if entering[i]:
                     # Bumpless: the H-inf output (with the DOB term it brings in) continues this step's FL force.
-                    if use_dob:
-                        law_force[i] -= dob_out[i]
+                    law_force[i] -= dob_applied[i]
                     if self._starts is None:
                         self.hinf[i].match_output(errors[i], law_force[i])
                     else:
@@ -205,22 +236,16 @@ class HybridController:
                         pending = [sent[i] for sent in self._sent]
                         self.hinf[i].x = self._starts[i].state(plant, pending, errors[i], law_force[i])
                     hinf_force[i] = law_force[i]
-        for i in (0, 1):
-            if laws[i] == Law.HINF:
-                self.hinf[i].advance(errors[i])
 
         forces = [0.0, 0.0]
-        tustin = [0.0, 0.0]
-        dob_applied = [0.0, 0.0]
         for i in (0, 1):
-            velocity = s[4 + i]
-            if self._tustin is not None and laws[i] != Law.SWING_UP:
-                tustin[i] = self._tustin[i](velocity)
-            if use_dob and laws[i] == Law.HINF:
-                dob_applied[i] = dob_out[i]
             limit = self.force_limit[i]
-            total = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i]))
+            total = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i] + dither[i]))
             forces[i] = total
+            if laws[i] == Law.HINF:
+                # The force the H-inf law got once the DAC clipped the sum (anti-windup).
+                self.hinf[i].advance(errors[i], total - tustin[i] - dob_applied[i] - dither[i])
+            velocity = s[4 + i]
             if self._dob_from_position:
                 before = self._position_before[i]
                 velocity = 0.0 if before is None else (s[i] - before) * self._sample_rate

@@ -332,11 +332,19 @@ class DiscreteController:
     `output(e)` is y = C x + D e for this sample's input; `advance(e)` then moves the state
     with the same input. `match_output(e, y)` moves the state by the least-norm step that makes
     output(e) equal y (bumpless transfer).
+
+    Anti-windup in observer form: given `anti_windup_gain` L, `advance(e, applied)` moves the state
+    as x+ = A x + B e + L (applied - y), an observer of the controller's own state driven by the force
+    the plant actually got. Unclipped (applied = y) it is the controller itself; clipped, the state
+    follows A - L C (stable) instead of integrating the error the clipped force cannot remove.
     """
 
-    def __init__(self, sys: StateSpace) -> None:
+    def __init__(self, sys: StateSpace, anti_windup_gain: np.ndarray | None = None) -> None:
         if not sys.dt or sys.D.shape[0] != 1:
             raise ValueError("DiscreteController needs a sampled single-output system")
+        self.L = None if anti_windup_gain is None else tuple(float(v) for v in np.ravel(anti_windup_gain))
+        if self.L is not None and len(self.L) != sys.A.shape[0]:
+            raise ValueError(f"DiscreteController: anti-windup gain needs {sys.A.shape[0]} values, got {len(self.L)}")
         self.A = tuple(tuple(float(v) for v in row) for row in sys.A)
         self.B = tuple(tuple(float(v) for v in row) for row in sys.B)
         self.C = tuple(float(v) for v in sys.C[0])
@@ -353,7 +361,8 @@ class DiscreteController:
             y += d * ei
         return y
 
-    def advance(self, e) -> None:
+    def advance(self, e, applied: float | None = None) -> None:
+        """Move the state with this sample's input `e`; `applied`: the force the plant got (anti-windup)."""
         x = self.x
         new = []
         for a_row, b_row in self.rows:
@@ -363,6 +372,10 @@ class DiscreteController:
             for b, ei in zip(b_row, e):
                 v += b * ei
             new.append(v)
+        if applied is not None and self.L is not None:
+            shortfall = applied - self.output(e)
+            if shortfall != 0.0:
+                new = [v + gain * shortfall for v, gain in zip(new, self.L)]
         self.x = new
 
     def match_output(self, e, y: float) -> None:
@@ -375,3 +388,28 @@ class DiscreteController:
     def reset(self) -> None:
         self.x = [0.0] * len(self.A)
 
+
+def observer_anti_windup_gain(sys: StateSpace, bandwidth_rad_s: float = 50.0) -> np.ndarray:
+    """The anti-windup gain L of a sampled single-output controller: A - L C gets its eigenvalues at
+    exp(-w T) for w = bandwidth x (1, 1.5, 2, ...), so a clipped controller's state settles on the force
+    it actually got within a few 1 / bandwidth.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The sampled controller, x+ = A x + B e, y = C x + D e.
+    bandwidth_rad_s : float
+        The slowest rate of A - L C.
+
+    Returns
+    -------
+    numpy.ndarray
+        L, shape (n,).
+    """
+    n = sys.A.shape[0]
+    poles = np.exp(-bandwidth_rad_s * (1.0 + 0.5 * np.arange(n)) * sys.dt)
+    gain = signal.place_poles(sys.A.T, sys.C.T, poles).gain_matrix.T
+    radius = max(abs(np.linalg.eigvals(sys.A - gain @ sys.C)))
+    if radius >= 1.0:
+        raise ValueError(f"anti-windup: A - L C is not stable (spectral radius {radius:.4f})")
+    return np.ravel(gain)

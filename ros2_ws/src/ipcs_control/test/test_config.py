@@ -2,13 +2,19 @@
 
 import pytest
 
-from ipcs_control.design import DEFAULT_CONFIG, ControllerConfigError, controller_config
+from ipcs_control.design import DEFAULT_CONFIG, PAPER_DESIGN, ControllerConfigError, controller_config
 from ipcs_control.hybrid_controller import HybridController
 from ipcs_model.params import load_rig_params
 
 
-def test_defaults_are_the_paper_values():
+def test_the_defaults_depart_from_the_paper_only_where_issue_12_says():
     c = controller_config()
+    assert c["nominal_cart"]["damping"] == "none" and c["hinf"]["anti_windup"] == "observer"
+    assert c["hinf"]["w2_position"] == 150.0 and c["dither"]["amplitude_n"] == {"x": 3.0, "y": 1.5}
+
+
+def test_the_paper_design_preset_has_the_paper_values():
+    c = controller_config(PAPER_DESIGN)
     assert c["feedback_linearization"]["k_angle"] == {"x": 254.5, "y": 145.6}
     assert c["feedback_linearization"]["k_rate"] == {"x": 32.02, "y": 24.3}
     assert (c["hinf"]["w1_gain"], c["hinf"]["w1_zero_rad_s"], c["hinf"]["w1_pole_rad_s"]) == (2.4, 5.0, 12.0)

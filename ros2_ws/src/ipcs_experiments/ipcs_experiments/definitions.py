@@ -15,11 +15,13 @@ from pathlib import Path
 from types import MappingProxyType
 
 from ipcs_model.params import RigParams, load_rig_params
+from ipcs_sim.plant import DEFAULT_SUBSTEPS
 from ipcs_sim.scenario import CartForce, HeadImpulse, Scenario
 
 STOP_RAD = math.radians(18.0)
-# The plant's RK4 substeps per 2 ms sample, as the rig node runs it (config/rig.yaml).
-SUBSTEPS = 4
+# The plant's RK4 substeps per 2 ms sample: the rig node's default, so that in-process and full-stack
+# experiments integrate the same way.
+SUBSTEPS = DEFAULT_SUBSTEPS
 
 # The 9 V battery of experiment 2 (Figure 13). The paper gives neither its speed nor its path. A 9 V
 # alkaline battery weighs about 45 g; stopping on the head it hands over J = m v. The paper's H-inf

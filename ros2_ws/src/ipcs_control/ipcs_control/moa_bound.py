@@ -1,0 +1,135 @@
+"""What physics allows a recovery to need: a lower bound on cart travel, and the angle it caps (MOA bound).
+
+On the sampled linear model of one axis (eq. (13), zero-order hold at the card's sample time, the
+card's command delay), a rod let go at angle Theta0 with rate Theta_dot0, cart at rest at the centre,
+is brought back to rest upright (v = Theta = Theta_dot = 0) within `horizon_s` by some force sequence
+with |F_k| <= F_max. The least max_k |x_k| over all such sequences is a linear programme; any
+controller on the same model and limits travels at least that far. The MOA bound is the largest
+Theta0 whose least travel fits the table (bisection on the angle, one LP each).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, signal
+
+from ipcs_model.linear import linear_axis_model
+from ipcs_model.params import RigParams
+
+
+@dataclass(frozen=True)
+class TravelBound:
+    """The least max |x| (m) over force sequences that recover; None where no sequence recovers."""
+
+    angle_deg: float
+    rate_deg_s: float
+    travel_m: float | None
+    forces_n: tuple[float, ...] = ()      # the sequence that achieves it, one per sample (sent order)
+
+
+def _sampled_responses(params: RigParams, axis: str, steps: int, delay_samples: int):
+    m = linear_axis_model(params, axis)
+    ad, bd, _, _, _ = signal.cont2discrete((m.A, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
+    free = np.empty((steps + 1, 4, 4))
+    free[0] = np.eye(4)
+    for k in range(steps):
+        free[k + 1] = ad @ free[k]
+    # forced[k] = d state_k / d F_j for the command F_j sent at sample j, acting from sample j + delay.
+    impulse = np.empty((steps + 1, 4))
+    impulse[0] = 0.0
+    for k in range(1, steps + 1):
+        impulse[k] = free[k - 1] @ bd[:, 0]
+    forced = np.zeros((steps + 1, 4, steps))
+    for j in range(steps - delay_samples):
+        start = j + delay_samples
+        forced[start + 1:, :, j] = impulse[1:steps + 1 - start]
+    return free, forced
+
+
+def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: float = 0.0,
+                 horizon_s: float = 3.0, delay_samples: int = 1, travel_limit_m: float | None = None) -> TravelBound:
+    """The least cart travel that brings the rod back, on the sampled linear model.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig (force limit = DAC range x servo gain of the axis).
+    axis : str
+        "x" or "y".
+    angle_deg : float
+        The rod's angle when let go.
+    rate_deg_s : float
+        Its rate then; negative with a positive angle is inward (toward upright).
+    horizon_s : float
+        Time allowed to be back at rest upright.
+    delay_samples : int
+        The card's command delay.
+    travel_limit_m : float, optional
+        Also require |x| <= this (the answer is then a feasibility check: None if it cannot).
+
+    Returns
+    -------
+    TravelBound
+        travel_m None if no force sequence within the limits recovers.
+    """
+    steps = int(round(horizon_s * params.hardware.sample_rate_hz))
+    free, forced = _sampled_responses(params, axis, steps, delay_samples)
+    x0 = np.array([0.0, 0.0, math.radians(angle_deg), math.radians(rate_deg_s)])
+    drift = free @ x0                                     # (steps + 1, 4)
+    limit = params.hardware.dac_range_v * params.cart[axis].servo_gain_n_per_v
+    n = steps                                             # variables: F_0 .. F_{n-1}, s
+    cost = np.zeros(n + 1)
+    cost[-1] = 1.0
+    pos = forced[1:, 0, :]                                # (steps, n)
+    a_ub = np.vstack([np.hstack([pos, -np.ones((steps, 1))]), np.hstack([-pos, -np.ones((steps, 1))])])
+    b_ub = np.concatenate([-drift[1:, 0], drift[1:, 0]])
+    a_eq = np.hstack([forced[-1, 1:, :], np.zeros((3, 1))])
+    b_eq = -drift[-1, 1:]
+    bounds = [(-limit, limit)] * n + [(0.0, travel_limit_m)]
+    result = optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    if result.status != 0:
+        return TravelBound(float(angle_deg), float(rate_deg_s), None)
+    return TravelBound(float(angle_deg), float(rate_deg_s), float(result.x[-1]), tuple(float(v) for v in result.x[:-1]))
+
+
+def moa_bound_deg(params: RigParams, axis: str, rate_deg_s: float = 0.0, travel_limit_m: float | None = None,
+                  resolution_deg: float = 0.05, horizon_s: float = 3.0, delay_samples: int = 1) -> float:
+    """The largest release angle from which some force sequence recovers within the table.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    axis : str
+        "x" or "y".
+    rate_deg_s : float
+        The release rate, signed against the angle: negative = inward.
+    travel_limit_m : float, optional
+        The allowed |x| (default: half the table's travel).
+    resolution_deg : float
+        Bisection resolution.
+    horizon_s, delay_samples
+        As in least_travel.
+
+    Returns
+    -------
+    float
+        The MOA bound in degrees (a feasible angle, within resolution_deg of the first infeasible one).
+    """
+    limit = 0.5 * params.hardware.table_travel_m if travel_limit_m is None else travel_limit_m
+
+    def fits(angle: float) -> bool:
+        return least_travel(params, axis, angle, rate_deg_s, horizon_s, delay_samples, limit).travel_m is not None
+
+    low, high = 0.0, 5.0
+    while fits(high):
+        low, high = high, 2.0 * high
+        if high > 90.0:
+            return 90.0
+    while high - low > resolution_deg:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if fits(mid) else (low, mid)
+    return low
