@@ -59,8 +59,9 @@ DEFAULT_CONFIG: dict[str, Any] = {
                   "hinf_start": "cost_to_go",
                   "start_cost": {"position": 1.0e6, "angle": 8100.0, "force": 1.0}},
     # A small sinusoidal force added to the H-inf command (not to FL or the swing-up), per axis in N, that
-    # keeps the joint from sticking in its Coulomb friction (docs/control.md); 0 N turns it off.
-    "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 3.0, "y": 1.5}},
+    # keeps the joint from sticking in its Coulomb friction (docs/control.md); 0 N turns it off. Only while
+    # that axis's |angle| < max_angle_deg: balancing, not catching.
+    "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 3.0, "y": 1.5}, "max_angle_deg": 1.5},
     "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
                  "first_push": "away_from_head", "travel_margin_m": 0.01},
 }
@@ -126,6 +127,7 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _choice("dob.velocity", c["dob"]["velocity"], ("position_difference", "rate_estimate"))
     _choice("nominal_cart.damping", c["nominal_cart"]["damping"], NOMINAL_CART_DAMPING)
     _number("dither.frequency_hz", c["dither"]["frequency_hz"], 0.0)
+    _number("dither.max_angle_deg", c["dither"]["max_angle_deg"], 0.0, high=90.0)
     for axis in AXES:
         _number(f"dither.amplitude_n.{axis}", c["dither"]["amplitude_n"][axis], 0.0, low_open=False)
     for gains in ("k_angle", "k_rate"):

@@ -107,6 +107,7 @@ class HybridController:
         dither = cfg["dither"]
         self._dither_amplitude = tuple(dither["amplitude_n"][a] for a in AXES)
         self._dither_rad_s = 2.0 * math.pi * dither["frequency_hz"]
+        self._dither_max_angle = math.radians(dither["max_angle_deg"])
         self._dob_from_position = cfg["dob"]["velocity"] == "position_difference"
         self._sample_rate = params.hardware.sample_rate_hz
         self.force_limit = tuple(params.hardware.dac_range_v * params.cart[a].servo_gain_n_per_v for a in AXES)
@@ -203,7 +204,7 @@ class HybridController:
                 errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i])
                 if not entering[i]:
                     law_force[i] = hinf_force[i] = self.hinf[i].output(errors[i])
-                    if self._dither_amplitude[i]:
+                    if self._dither_amplitude[i] and abs(s[2 + i]) < self._dither_max_angle:
                         dither[i] = self._dither_amplitude[i] * math.sin(self._dither_rad_s * (t - self.t_arm))
                 if use_dob:
                     dob_applied[i] = dob_out[i]

@@ -389,27 +389,27 @@ class DiscreteController:
         self.x = [0.0] * len(self.A)
 
 
-def observer_anti_windup_gain(sys: StateSpace, bandwidth_rad_s: float = 50.0) -> np.ndarray:
-    """The anti-windup gain L of a sampled single-output controller: A - L C gets its eigenvalues at
-    exp(-w T) for w = bandwidth x (1, 1.5, 2, ...), so a clipped controller's state settles on the force
-    it actually got within a few 1 / bandwidth.
+def observer_anti_windup_gain(sys: StateSpace) -> np.ndarray:
+    """The anti-windup gain L of a sampled single-output controller: the steady-state predictor gain of
+    its state from its own output (dual discrete Riccati equation, identity state weight, output weight
+    C C^T). A gentle gain on purpose: with A - L C placed at 50-125 rad/s the default fell from a 1 deg
+    start (docs/control.md).
 
     Parameters
     ----------
     sys : StateSpace
         The sampled controller, x+ = A x + B e, y = C x + D e.
-    bandwidth_rad_s : float
-        The slowest rate of A - L C.
 
     Returns
     -------
     numpy.ndarray
-        L, shape (n,).
+        L, shape (n,), with A - L C Schur stable.
     """
-    n = sys.A.shape[0]
-    poles = np.exp(-bandwidth_rad_s * (1.0 + 0.5 * np.arange(n)) * sys.dt)
-    gain = signal.place_poles(sys.A.T, sys.C.T, poles).gain_matrix.T
-    radius = max(abs(np.linalg.eigvals(sys.A - gain @ sys.C)))
+    a, c = sys.A, sys.C
+    r = np.atleast_2d(float((c @ c.T)[0, 0]))
+    p = linalg.solve_discrete_are(a.T, c.T, np.eye(a.shape[0]), r)
+    gain = a @ p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+    radius = max(abs(np.linalg.eigvals(a - gain @ c)))
     if radius >= 1.0:
         raise ValueError(f"anti-windup: A - L C is not stable (spectral radius {radius:.4f})")
     return np.ravel(gain)

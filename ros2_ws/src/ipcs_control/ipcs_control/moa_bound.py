@@ -4,7 +4,8 @@ On the sampled linear model of one axis (eq. (13), zero-order hold at the card's
 card's command delay), a rod let go at angle Theta0 with rate Theta_dot0, cart at rest at the centre,
 is brought back to rest upright (v = Theta = Theta_dot = 0) within `horizon_s` by some force sequence
 with |F_k| <= F_max. The least max_k |x_k| over all such sequences is a linear programme; any
-controller on the same model and limits travels at least that far. The MOA bound is the largest
+controller on the same model and limits travels at least that far (|x| is constrained every
+`check_every_samples` samples, which only lowers the bound, by well under 1 % at 10 ms). The MOA bound is the largest
 Theta0 whose least travel fits the table (bisection on the angle, one LP each).
 """
 
@@ -50,7 +51,8 @@ def _sampled_responses(params: RigParams, axis: str, steps: int, delay_samples: 
 
 
 def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: float = 0.0,
-                 horizon_s: float = 3.0, delay_samples: int = 1, travel_limit_m: float | None = None) -> TravelBound:
+                 horizon_s: float = 3.0, delay_samples: int = 1, travel_limit_m: float | None = None,
+                 check_every_samples: int = 5) -> TravelBound:
     """The least cart travel that brings the rod back, on the sampled linear model.
 
     Parameters
@@ -69,6 +71,8 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
         The card's command delay.
     travel_limit_m : float, optional
         Also require |x| <= this (the answer is then a feasibility check: None if it cannot).
+    check_every_samples : int
+        |x| is bounded at every this many samples (1: every sample; more: a smaller, faster LP).
 
     Returns
     -------
@@ -83,9 +87,11 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
     n = steps                                             # variables: F_0 .. F_{n-1}, s
     cost = np.zeros(n + 1)
     cost[-1] = 1.0
-    pos = forced[1:, 0, :]                                # (steps, n)
-    a_ub = np.vstack([np.hstack([pos, -np.ones((steps, 1))]), np.hstack([-pos, -np.ones((steps, 1))])])
-    b_ub = np.concatenate([-drift[1:, 0], drift[1:, 0]])
+    rows = np.arange(check_every_samples, steps + 1, check_every_samples)
+    pos = forced[rows, 0, :]
+    ones = np.ones((rows.size, 1))
+    a_ub = np.vstack([np.hstack([pos, -ones]), np.hstack([-pos, -ones])])
+    b_ub = np.concatenate([-drift[rows, 0], drift[rows, 0]])
     a_eq = np.hstack([forced[-1, 1:, :], np.zeros((3, 1))])
     b_eq = -drift[-1, 1:]
     bounds = [(-limit, limit)] * n + [(0.0, travel_limit_m)]
