@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
+from ipcs_control.design import PAPER_DESIGN
 from ipcs_control.hybrid_controller import HybridController, Law
 from ipcs_control.strategies import STRATEGIES
 from ipcs_model.params import load_rig_params
@@ -80,8 +81,9 @@ def test_every_strategy_balances_from_two_degrees(strategy):
 def test_the_dob_knows_the_card_delay_and_does_not_chatter():
     """With the DOB's Q path delayed like the card (default), balancing needs newtons; told there is
     no delay, the DOB drives both axes into a limit cycle near the DAC's limit (23 N on X)."""
-    _, told = run(TWO_DEGREES, 10.0)
-    _, untold = run(TWO_DEGREES, 10.0, config={"timing": {"command_delay_samples": 0}})
+    # The paper's design: the defaults' dither adds its own 3 N sine to the median force.
+    _, told = run(TWO_DEGREES, 10.0, config=PAPER_DESIGN)
+    _, untold = run(TWO_DEGREES, 10.0, config={**PAPER_DESIGN, "timing": {"command_delay_samples": 0}})
     late = told.t >= 5.0
     median_told = np.median(np.abs(told.forces[late]), axis=0)
     median_untold = np.median(np.abs(untold.forces[late]), axis=0)
@@ -90,12 +92,12 @@ def test_the_dob_knows_the_card_delay_and_does_not_chatter():
 
 
 def test_the_balancing_limit_cycle_comes_from_the_joint_coulomb_friction():
-    """The named cause of the Table VI gap (docs/control.md): remove the joint's Coulomb term of eq. (8)
-    from the simulated rig and the cart's limit cycle shrinks to a third or less."""
+    """The named cause of the Table VI gap of the paper's design (docs/control.md): remove the joint's Coulomb
+    term of eq. (8) from the simulated rig and the cart's limit cycle shrinks to a third or less."""
     frictionless_joint = P.with_changes(pendulum=replace(P.pendulum, joint_coulomb_n={"theta": 0.0, "phi": 0.0}))
     amplitude = {}
     for name, plant in (("paper", P), ("no joint coulomb", frictionless_joint)):
-        _, r = run(TWO_DEGREES, 20.0, plant=plant)
+        _, r = run(TWO_DEGREES, 20.0, config=PAPER_DESIGN, plant=plant)
         late = r.t >= 10.0
         amplitude[name] = np.max(np.abs(r.true_state[late][:, :2]), axis=0)
     assert np.all(amplitude["paper"] > 5e-3), amplitude
@@ -105,9 +107,10 @@ def test_the_balancing_limit_cycle_comes_from_the_joint_coulomb_friction():
 @pytest.mark.parametrize("start, recovers", [("cost_to_go", True), ("least_norm", False)])
 def test_a_release_at_six_degrees_needs_the_cost_to_go_handover(start, recovers):
     """Let go at rest at 6 deg on X: FL catches the rod at the DAC limit and hands over at 3 deg; from
-    the cost-to-go state the H-inf law stops the cart on the table, from the least-norm one it does not."""
+    the cost-to-go state the H-inf law stops the cart on the table, from the least-norm one it does not. The
+    paper's design: with the issue-12 defaults the least-norm start recovers from 6 deg too (measured)."""
     initial = [0.0, 0.0, math.radians(6.0), 0.0, 0.0, 0.0, 0.0, 0.0]
-    controller, r = run(initial, 5.0, config={"switching": {"hinf_start": start}})
+    controller, r = run(initial, 5.0, config={**PAPER_DESIGN, "switching": {"hinf_start": start}})
     laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
     on_table = np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
     balanced = not np.any(laws == Law.FAULT) and abs(math.degrees(r.true_state[-1, 2])) < 1.0

@@ -46,6 +46,10 @@ def test_partial_mapping_is_merged_and_defaults_untouched():
     ({"swing_up": {"first_push": "sideways"}}, "swing_up.first_push"),
     ({"hinf": {"w1_scaling": "mass"}}, "hinf.w1_scaling"),
     ({"swing_up": {"timeout_s": 0.0}}, "swing_up.timeout_s"),
+    ({"nominal_cart": {"damping": "half"}}, "nominal_cart.damping"),
+    ({"hinf": {"anti_windup": "hanus"}}, "hinf.anti_windup"),
+    ({"dither": {"amplitude_n": {"x": -1.0}}}, "dither.amplitude_n.x"),
+    ({"dither": {"frequency_hz": 0.0}}, "dither.frequency_hz"),
 ])
 def test_bad_configuration_names_the_key(mapping, key):
     with pytest.raises(ControllerConfigError, match=f"'{key}'"):
@@ -57,5 +61,7 @@ def test_rig_dependent_checks():
     params = load_rig_params()
     with pytest.raises(ValueError, match="'dob.cutoff_hz'.*Nyquist"):
         HybridController(params, {"dob": {"cutoff_hz": 260.0}})
+    with pytest.raises(ValueError, match="'dither.frequency_hz'.*Nyquist"):
+        HybridController(params, {"dither": {"frequency_hz": 250.0}})
     with pytest.raises(ValueError, match="'hinf.reduced_order'"):
         HybridController(params, {"hinf": {"reduced_order": 6}})   # the optimal K has 5 states

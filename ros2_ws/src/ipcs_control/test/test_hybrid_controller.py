@@ -108,8 +108,9 @@ def test_bumpless_entry_into_hinf(controller):
         assert controller.last.law[0] == Law.FEEDBACK_LINEARIZATION
         before = controller.step(n * DT, s_at(n, 2.95))
         assert controller.last.law[0] == Law.HINF
-        fl_force = controller.feedback_linearization.forces(s_at(n, 2.95), (True, False),
-                                                            (0.0, controller.last.hinf_force[1]))[0]
+        # The FL law sees the other axis's net force: its command less the friction expected at its velocity.
+        y_net = before[1] - controller._friction_model[1](s_at(n, 2.95)[5])
+        fl_force = controller.feedback_linearization.forces(s_at(n, 2.95), (True, False), (0.0, y_net))[0]
         assert controller.last.hinf_force[0] + controller.last.dob[0] == pytest.approx(fl_force, rel=1e-9)
         after = controller.step((n + 1) * DT, s_at(n + 1, 2.94))
         k = controller.hinf[0]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
+from ipcs_control.design import PAPER_DESIGN, controller_config
 from ipcs_control.hybrid_controller import HybridController
 from ipcs_control.impulse_analysis import head_impulse_response
 from ipcs_model.params import TustinFrictionParams, load_rig_params
@@ -43,6 +44,6 @@ def test_excursion_per_impulse_matches_the_frictionless_rig(axis):
 def test_the_paper_law_needs_more_than_the_table_for_a_hard_battery():
     """On the paper's rig the law spends about 2.7 m of cart per N s: 0.06 N s fill the 160 mm half table."""
     for axis in ("x", "y"):
-        r = head_impulse_response(P, axis)
+        r = head_impulse_response(P, axis, controller_config(PAPER_DESIGN))
         assert 0.04 < r.admissible_impulse_ns(0.5 * P.hardware.table_travel_m) < 0.08
         assert math.isfinite(r.force_n_per_ns) and r.force_n_per_ns > 0
