@@ -866,15 +866,18 @@ DESCRIPTIONS = {
     "realtime": "8. real-time run from upright at rest, loop statistics (full stack, real time; --realtime-s)",
     "realtime_balance": "8b. balancing in real time from 1 deg (full stack) + input-delay tolerance (in process)",
     "moa_bound": "3b. MOA bound on the linear model (LP) and MOA against inward rate (in process)",
+    "balance": "2b. balancing 30 s from 1 / -0.7 deg, 3 seeds, in process and full stack (lockstep)",
 }
 EXPERIMENTS: dict[str, Callable[..., ExperimentResult]] = {
     "swing_up": swing_up, "table_vi": table_vi, "moa": moa, "impacts": impacts, "shift": shift,
     "head_50g": head_50g, "inclined": inclined, "realtime": realtime, "realtime_balance": realtime_balance,
 }
 
-from .moa_bound import moa_bound  # noqa: E402  (issue 12: its own module; it imports this one's types)
+from .balance_check import balance  # noqa: E402  (issue 12: own modules; they import this one's types)
+from .moa_bound import moa_bound  # noqa: E402
 
 EXPERIMENTS["moa_bound"] = moa_bound
+EXPERIMENTS["balance"] = balance
 
 
 def main(argv: list[str] | None = None) -> int:
