@@ -29,10 +29,11 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 SWITCHING = controller_config()["switching"]
 
 NOT_REPRODUCED = {
-    "table_vi": "measured: H-inf + Tustin (6.7/8.6 mm) reaches a smaller |x_e|max than full compensation "
-                "(8.9/8.9 mm); the limit cycle comes from the joint's Coulomb friction (docs/control.md)",
-    "moa": "measured: hybrid MOA 9.25 deg (X) / 8.25 deg (Y) against 9.25/9.5 deg for H-inf alone; from the table's "
-           "centre every law tried (hybrid, H-inf, a position-weighted LQR) runs out of table from 10 deg",
+    "table_vi": "measured (issue-12 defaults, 6 s after 5 s): full compensation 1.09/0.99 mm, 0.05/0.05 deg, but "
+                "H-inf + Tustin without Stribeck reaches 0.47 mm on X and H-inf + DOB 0.71 mm on Y; a 6 s window "
+                "holds about two limit cycles, too few to rank rows 0.5 mm apart (docs/experiments.md)",
+    "moa": "measured (issue-12 defaults): hybrid MOA 9.0 deg (X) / 8.5 deg (Y) against 10.0/10.5 deg for H-inf alone; "
+           "the FL catch at the DAC limit spends table, and no constraint-aware catch is built yet (issue 12 item 4)",
     "head_50g": "measured: balanced before the battery (0.5/0.7 deg); the same controller recovers the 50 g head "
                 "from 0.015 N s, not from the 0.0405 N s battery (the rod reaches the stop)",
 }
