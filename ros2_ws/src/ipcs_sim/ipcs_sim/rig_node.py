@@ -50,6 +50,7 @@ from .plant import DEFAULT_SUBSTEPS, RigPlant
 
 PROGRAM = "ipcs_rig"
 NODE_NAME = "ipcs_rig"
+DIAGNOSTIC_NAME = f"{NODE_NAME}: simulated card and plant"     # its /diagnostics status
 RIG_DAC = names.RIG_DAC
 LATE_TICK_S = 0.5e-3               # a tick this late counts as late in the diagnostics
 _RESYNC_PERIODS = 10               # further behind than this: restart the deadlines from now
@@ -81,6 +82,8 @@ SPECS = [
               "(real time: the pendulum is held by hand until the driver starts)"),
     ParamSpec("inclination_rad", [0.0, 0.0], "table tilt [about y: +x end up, about x: +y end up] (rad)",
               lambda v: len(v) == 2 and all(abs(e) < 0.5 for e in v), "must be two angles within +-0.5 rad"),
+    ParamSpec("pendulum_hanging", False, "the pendulum hangs below the joint (the joint-friction test of the "
+              "identification): gravity reversed in table axes; inclination_rad must then be [0, 0]"),
     ParamSpec("substeps", DEFAULT_SUBSTEPS, "integration substeps per sample (default: the plant's)",
               lambda v: isinstance(v, int) and 1 <= v <= 100, "must be an integer in [1, 100]"),
     ParamSpec("encoder_noise_counts", 0.0, "std of the encoder noise (counts)", lambda v: 0.0 <= v <= 100.0,
@@ -104,8 +107,9 @@ SPECS = [
 
 
 class RigNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        super().__init__(NODE_NAME, **node_options)
         v = declare_parameters(self, SPECS)
         self.values = v
         self.params = load_params_file(v["rig_params_file"])
@@ -119,7 +123,12 @@ class RigNode(Node):
         try:
             plant = RigPlant(self.params, seed=v["seed"], substeps=v["substeps"],
                              stop_restitution=v["stop_restitution"], encoder_noise_counts=v["encoder_noise_counts"])
-            plant.set_inclination(*v["inclination_rad"])
+            if v["pendulum_hanging"]:
+                if any(v["inclination_rad"]):
+                    raise ValueError("parameter 'pendulum_hanging': needs inclination_rad [0, 0]")
+                plant.set_inclination(math.pi, 0.0)
+            else:
+                plant.set_inclination(*v["inclination_rad"])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         try:
@@ -367,7 +376,7 @@ class RigNode(Node):
                     values[f"{label}_{name}_us"] = round(histogram.quantile(q) * 1e6, 1)
                 values[f"{label}_max_us"] = round(histogram.max * 1e6, 1)
         status = DiagnosticStatus()
-        status.name = f"{NODE_NAME}: simulated card and plant"
+        status.name = DIAGNOSTIC_NAME
         status.hardware_id = f"{self.values['can_interface']}:{self.values['can_channel']}"
         status.level = DiagnosticStatus.ERROR if self._bus_lost else DiagnosticStatus.OK
         status.message = f"{values['mode']}, card {values['card_state']}, sample {values['sample']}"

@@ -1,4 +1,4 @@
-"""Experiment "balance": issue 12's done-when, in process and on the full stack (lockstep).
+"""2b. Balancing within Table VI (issue 12), in process and on the full stack (lockstep).
 
 The default strategy with the paper's friction, 30 s from theta = 1 deg, phi = -0.7 deg (each seed moves
 the start by up to +-0.5 mm per cart and +-0.05 deg per angle), maxima of the true state over the last
@@ -14,6 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..backends import FULL_STACK, IN_PROCESS
+from ..results import ExperimentResult, Row, quiet
+
+DESCRIPTION = "2b. balancing 30 s from 1 / -0.7 deg, 3 seeds, in process and full stack (lockstep)"
 SEEDS = (0, 1, 2)
 DURATION_S = 30.0
 WINDOW_S = 20.0
@@ -53,8 +57,8 @@ def in_process(seed: int) -> dict:
 
 
 def full_stack(seed: int, out_dir: Path, say) -> dict:
-    from .definitions import Experiment
-    from .fullstack import run_fullstack
+    from ..definitions import Experiment
+    from ..fullstack import run_fullstack
 
     experiment = Experiment(f"balance_seed{seed}", "balance 30 s from 1 / -0.7 deg", DURATION_S,
                             initial_state=start(seed), seed=seed)
@@ -62,14 +66,29 @@ def full_stack(seed: int, out_dir: Path, say) -> dict:
     return extremes(run.trace.t, run.trace.true_state)
 
 
-def balance(out_dir: Path, say=None, seeds=SEEDS, fullstack: bool = True):
-    """Run the experiment and write `out_dir/balance.json`; returns its ExperimentResult."""
-    from .experiments import ExperimentResult, Row  # not at the top: experiments.py registers this module
+def run(out_dir: Path, backend: str = FULL_STACK, say=quiet, seeds=SEEDS) -> ExperimentResult:
+    """Balance 30 s from 1 / -0.7 deg per seed and write `out_dir/balance.json`.
 
-    say = say or (lambda _message: None)
+    Parameters
+    ----------
+    out_dir, backend, say
+        As for every experiment (ipcs_experiments.paper). backends.FULL_STACK runs each seed in process and
+        on the full stack (lockstep); backends.IN_PROCESS in process only.
+    seeds : sequence of int
+        The seeds that move the start (see `start`).
+
+    Returns
+    -------
+    ExperimentResult
+        data: the content of balance.json (keys in docs/experiments.md).
+    """
+    if backend not in (FULL_STACK, IN_PROCESS):
+        raise ValueError(f"backend {backend!r}: must be {FULL_STACK!r} or {IN_PROCESS!r}")
+    fullstack = backend == FULL_STACK
     started = time.monotonic()
     result = ExperimentResult("balance", "2b. Balancing within Table VI (issue 12)",
-                              "in process (ipcs_sim.simulate) and full stack, lockstep")
+                              "in process (ipcs_sim.simulate) and full stack, lockstep" if fullstack
+                              else "in process (ipcs_sim.simulate)")
     data = {"duration_s": DURATION_S, "window_s": WINDOW_S, "limits": {"position_mm": POSITION_LIMIT_MM,
                                                                        "angle_deg": ANGLE_LIMIT_DEG},
             "in_process": {}, "full_stack": {}}
@@ -78,12 +97,12 @@ def balance(out_dir: Path, say=None, seeds=SEEDS, fullstack: bool = True):
         data["in_process"][str(seed)] = in_process(seed)
         if fullstack:
             data["full_stack"][str(seed)] = full_stack(seed, out_dir, say)
-    for backend in ("in_process", "full_stack"):
-        for seed, e in data[backend].items():
-            result.rows.append(Row(f"{backend.replace('_', ' ')}, seed {seed}: max x / y, theta / phi",
+    for where in ("in_process", "full_stack"):
+        for seed, e in data[where].items():
+            result.rows.append(Row(f"{where.replace('_', ' ')}, seed {seed}: max x / y, theta / phi",
                                    f"{e['x_mm']:.2f} / {e['y_mm']:.2f} mm, {e['theta_deg']:.3f} / "
                                    f"{e['phi_deg']:.3f} deg", "1.4 / 1.2 mm, 0.1 / 0.1 deg"))
-            result.check(f"{backend} seed {seed} within 1.4 mm and 0.1 deg", e["within_table_vi"])
+            result.check(f"{where} seed {seed} within 1.4 mm and 0.1 deg", e["within_table_vi"])
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "balance.json").write_text(json.dumps(data, indent=2) + "\n")
     result.data = data

@@ -1,4 +1,4 @@
-"""Experiment "moa_bound": the maximum operation angle against what physics allows, from rest and pushed inward.
+"""3b. The maximum operation angle against what physics allows, from rest and pushed inward (issue 12).
 
 Per axis and initial inward rate: the MOA bound of ipcs_control.moa_bound (the largest release angle from
 which any force sequence within the DAC range recovers on the table, on the sampled linear model), beside
@@ -15,6 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..backends import IN_PROCESS
+from ..results import ExperimentResult, Row, quiet
+
+DESCRIPTION = "3b. MOA bound on the linear model (LP) and MOA against inward rate (in process)"
 RATES_DEG_S = (0.0, -10.0, -20.0)      # inward: against the angle's sign
 STRATEGIES = ("hybrid", "hinf_only")
 DURATION_S = 5.0
@@ -70,14 +74,29 @@ def simulated_moa(strategy: str, axis: str, rate_deg_s: float, low: float = 4.0,
     return low
 
 
-def moa_bound(out_dir: Path, say=None, rates_deg_s=RATES_DEG_S, simulate_moa: bool = True):
-    """Run the experiment and write `out_dir/moa_bound.json`; returns its ExperimentResult."""
+def run(out_dir: Path, backend: str = IN_PROCESS, say=quiet, rates_deg_s=RATES_DEG_S,
+        simulate_moa: bool = True) -> ExperimentResult:
+    """The MOA bound per axis and inward rate, beside the simulated MOA; writes `out_dir/moa_bound.json`.
+
+    Parameters
+    ----------
+    out_dir, backend, say
+        As for every experiment (ipcs_experiments.paper). Backend: only backends.IN_PROCESS (bisections).
+    rates_deg_s : sequence of float
+        The initial rates (deg/s, negative = inward, toward upright).
+    simulate_moa : bool
+        Also bisect the simulated MOA of each strategy in STRATEGIES (else the bound only).
+
+    Returns
+    -------
+    ExperimentResult
+        data: the content of moa_bound.json (keys in docs/experiments.md).
+    """
     from ipcs_control.moa_bound import least_travel, moa_bound_deg
     from ipcs_model.params import load_rig_params
 
-    from .experiments import ExperimentResult, Row  # not at the top: experiments.py registers this module
-    say = say or (lambda _message: None)
-
+    if backend != IN_PROCESS:
+        raise ValueError("moa_bound: the searches run in process only")
     started = time.monotonic()
     params = load_rig_params()
     half_table = 0.5 * params.hardware.table_travel_m
