@@ -119,7 +119,7 @@ def run(out_dir: Path, backend: str = IN_PROCESS, say=quiet, rates_deg_s=RATES_D
     for entry in rows:
         sim = (f", hybrid {entry['moa_hybrid_deg']:.2f}, H-inf alone {entry['moa_hinf_only_deg']:.2f}"
                if simulate_moa else "")
-        result.rows.append(Row(f"MOA bound {entry['axis'].upper()}, inward {-entry['rate_deg_s']:g} deg/s",
+        result.rows.append(Row(f"MOA bound {entry['axis'].upper()}, inward {0.0 - entry['rate_deg_s']:g} deg/s",
                                f"{entry['bound_deg']:.2f} deg{sim}", "14 / 13 deg (MOA)"))
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "moa_bound.json").write_text(json.dumps(data, indent=2) + "\n")
