@@ -80,7 +80,7 @@ class CostToGoStart:
 
 
 def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay_samples: int,
-                     weights: Mapping[str, float]) -> CostToGoStart:
+                     weights: Mapping[str, float], viscous_n_s_per_m: float = 0.0) -> CostToGoStart:
     """Design the cost-to-go start for one axis, once, at design time.
 
     Parameters
@@ -95,6 +95,8 @@ def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay
         The card's command delay, in samples.
     weights : Mapping[str, float]
         "position" (per m^2), "angle" (per rad^2), "force" (per N^2).
+    viscous_n_s_per_m : float, optional
+        The nominal cart's damping Td in N s/m, as in the plant the law was designed on (default 0).
 
     Returns
     -------
@@ -102,7 +104,8 @@ def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay
         The start.
     """
     m = linear_axis_model(params, axis)
-    ad, bd, _, _, _ = signal.cont2discrete((m.A, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
+    a = m.A - viscous_n_s_per_m * m.B @ np.array([[0.0, 1.0, 0.0, 0.0]])
+    ad, bd, _, _, _ = signal.cont2discrete((a, m.B, m.C, np.zeros((2, 1))), params.sample_time_s, method="zoh")
     ak, bk, ck, dk = controller.A, controller.B, controller.C, controller.D
     n, nd, nk = 4, delay_samples, controller.order
     size = n + nd + nk                                  # [plant, pending forces, controller]

@@ -623,20 +623,31 @@ class DiscreteController:
     with the same input. `match_output(e, y)` moves the state by the least-norm step that makes
     output(e) equal y (bumpless transfer).
 
+    Anti-windup in observer form: given `anti_windup_gain` L, `advance(e, applied)` moves the state
+    as x+ = A x + B e + L (applied - y), an observer of the controller's own state driven by the force
+    the plant actually got. Unclipped (applied = y) it is the controller itself; clipped, the state
+    follows A - L C (stable) instead of integrating the error the clipped force cannot remove.
+
     Parameters
     ----------
     sys : StateSpace
         A sampled system with one output.
+    anti_windup_gain : numpy.ndarray, optional
+        The observer gain L, one value per state (see `observer_anti_windup_gain`); None (default)
+        for no anti-windup.
 
     Raises
     ------
     ValueError
-        If `sys` is continuous or has more than one output.
+        If `sys` is continuous or has more than one output, or L has the wrong length.
     """
 
-    def __init__(self, sys: StateSpace) -> None:
+    def __init__(self, sys: StateSpace, anti_windup_gain: np.ndarray | None = None) -> None:
         if not sys.dt or sys.D.shape[0] != 1:
             raise ValueError("DiscreteController needs a sampled single-output system")
+        self.L = None if anti_windup_gain is None else tuple(float(v) for v in np.ravel(anti_windup_gain))
+        if self.L is not None and len(self.L) != sys.A.shape[0]:
+            raise ValueError(f"DiscreteController: anti-windup gain needs {sys.A.shape[0]} values, got {len(self.L)}")
         self.A = tuple(tuple(float(v) for v in row) for row in sys.A)
         self.B = tuple(tuple(float(v) for v in row) for row in sys.B)
         self.C = tuple(float(v) for v in sys.C[0])
@@ -665,13 +676,16 @@ class DiscreteController:
             y += d * ei
         return y
 
-    def advance(self, e) -> None:
+    def advance(self, e, applied: float | None = None) -> None:
         """Move the state one sample with input `e`.
 
         Parameters
         ----------
         e : Sequence[float]
             The same inputs as this sample's `output`.
+        applied : float, optional
+            The force the plant got this sample (after clipping), for the anti-windup; None
+            (default) or no anti-windup gain: the plain controller update.
         """
         x = self.x
         new = []
@@ -682,6 +696,10 @@ class DiscreteController:
             for b, ei in zip(b_row, e):
                 v += b * ei
             new.append(v)
+        if applied is not None and self.L is not None:
+            shortfall = applied - self.output(e)
+            if shortfall != 0.0:
+                new = [v + gain * shortfall for v, gain in zip(new, self.L)]
         self.x = new
 
     def match_output(self, e, y: float) -> None:
@@ -703,3 +721,34 @@ class DiscreteController:
         """Set the state to zero."""
         self.x = [0.0] * len(self.A)
 
+
+def observer_anti_windup_gain(sys: StateSpace) -> np.ndarray:
+    """Design the anti-windup gain L of a sampled single-output controller.
+
+    L is the steady-state predictor gain of the controller's state from its own output (dual discrete
+    Riccati equation, identity state weight, output weight C C^T). A gentle gain on purpose: a faster
+    A - L C lost the balance from small starts (docs/control.md).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The sampled controller, x+ = A x + B e, y = C x + D e.
+
+    Returns
+    -------
+    numpy.ndarray
+        L, shape (n,), with A - L C Schur stable.
+
+    Raises
+    ------
+    ValueError
+        If A - L C is not Schur stable.
+    """
+    a, c = sys.A, sys.C
+    r = np.atleast_2d(float((c @ c.T)[0, 0]))
+    p = linalg.solve_discrete_are(a.T, c.T, np.eye(a.shape[0]), r)
+    gain = a @ p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+    radius = max(abs(np.linalg.eigvals(a - gain @ c)))
+    if radius >= 1.0:
+        raise ValueError(f"anti-windup: A - L C is not stable (spectral radius {radius:.4f})")
+    return np.ravel(gain)

@@ -22,7 +22,9 @@ from .results import ExperimentResult
 EXPERIMENT_MODULES = MappingProxyType({
     "swing_up": "swing_up_from_stops",
     "table_vi": "table_vi",
+    "balance": "balance",
     "moa": "moa",
+    "moa_bound": "moa_bound",
     "impacts": "impacts",
     "shift": "shift",
     "head_50g": "head_50g",
