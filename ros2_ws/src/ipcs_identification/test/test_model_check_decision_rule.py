@@ -2,8 +2,9 @@
 ipcs_identification.model_check.analysis), on a real EquationError of a short synthetic cart-only recording:
 
   score  = 1 - J(candidate) / J(nominal) - 2 k / n_eff, n_eff = held-out time / cart kernel width (>= 10)
-  chosen = the best score that passes score >= MIN_SCORE, own reduction >= MIN_OWN_REDUCTION and
-           block wins >= MIN_BLOCK_WINS (two improved blocks at least); otherwise none
+  chosen = the best score that passes score >= MIN_SCORE, own reduction >= MIN_OWN_REDUCTION,
+           block wins >= MIN_BLOCK_WINS (two improved blocks at least) and a held-out drop on its own
+           channels of at least one DAC step's force (own_drop_n >= resolution_n); otherwise none
   close  = the others within TIE_FRACTION of the chosen score
 
 Candidate residuals here are the nominal residual scaled by hand, so every expected score is a closed form;
@@ -147,24 +148,34 @@ def test_unchanged_blocks_do_not_vote(setting):
 
 # -- the significance test, one step either side of each threshold --------------------------------------
 
-def passing(score=None, own=None, wins=None):
+RESOLUTION_N = 0.0032     # one DAC step's force on Y (Ka_y x 20 V / 2^16), the order the rule compares with
+
+
+def passing(score=None, own=None, wins=None, drop=None):
     c = candidate(np.zeros((1, 2)))
     c.score = analysis.MIN_SCORE + 0.5 if score is None else score
     c.own_reduction = analysis.MIN_OWN_REDUCTION + 0.5 if own is None else own
     c.block_wins = min(1.0, analysis.MIN_BLOCK_WINS + 0.2) if wins is None else wins
+    c.resolution_n = RESOLUTION_N
+    c.own_drop_n = 2.0 * RESOLUTION_N if drop is None else drop
     return c
 
 
-@pytest.mark.parametrize("field", ["score", "own", "wins"])
+@pytest.mark.parametrize("field", ["score", "own", "wins", "drop"])
 def test_each_threshold_is_inclusive_and_the_next_value_below_fails(field):
-    limit = {"score": analysis.MIN_SCORE, "own": analysis.MIN_OWN_REDUCTION, "wins": analysis.MIN_BLOCK_WINS}[field]
+    limit = {"score": analysis.MIN_SCORE, "own": analysis.MIN_OWN_REDUCTION, "wins": analysis.MIN_BLOCK_WINS,
+             "drop": RESOLUTION_N}[field]
     assert analysis.significant(passing(**{field: limit}))
     assert not analysis.significant(passing(**{field: math.nextafter(limit, -math.inf)}))
 
 
 def test_a_candidate_clear_of_every_threshold_is_significant():
     assert analysis.significant(passing())
-    assert not analysis.significant(passing(score=-1.0, own=-1.0, wins=0.0))
+    assert not analysis.significant(passing(score=-1.0, own=-1.0, wins=0.0, drop=0.0))
+
+
+def test_a_drop_that_is_not_a_number_is_not_significant():
+    assert not analysis.significant(passing(drop=float("nan")))
 
 
 # -- the choice in check() ----------------------------------------------------------------------------------
