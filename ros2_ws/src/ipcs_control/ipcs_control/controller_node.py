@@ -41,7 +41,7 @@ from ipcs_msgs.srv import SetStrategy
 
 from .design import DEFAULT_CONFIG
 from .strategies import STRATEGIES
-from .supervisor import HybridController
+from .hybrid_controller import HybridController
 
 PROGRAM = "controller"
 NODE_NAME = "controller"
