@@ -54,14 +54,15 @@ from ipcs_bringup.processes import (  # noqa: E402
 )
 from ipcs_bringup.suite import SuiteOptions, build_suite, fifo_allowed, package_config  # noqa: E402
 from ipcs_card.protocol import CardProtocolConfig  # noqa: E402
+from ipcs_common import names  # noqa: E402
 from ipcs_model.actuator import force_to_volts, volts_to_code  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
 
 PARAMS = load_rig_params()
 DT = PARAMS.sample_time_s
 PROTOCOL = CardProtocolConfig()
-DRIVER_STATUS = "ipcs_driver: card and safety"
-RIG_STATUS = "ipcs_rig: simulated card and plant"
+DRIVER_STATUS = names.DRIVER_DIAGNOSTIC
+RIG_STATUS = names.RIG_DIAGNOSTIC
 CONTROLLER_STATUS = "controller: hybrid control"
 DRIVER_ARMED = 2
 LATE_S = 1e-3
@@ -76,7 +77,7 @@ SAMPLE_TIMEOUT_S = 0.2
 NEAR_UPRIGHT = [0.0, 0.0, math.radians(0.5), math.radians(-0.3), 0.0, 0.0, 0.0, 0.0]   # H-inf catches it at once
 CONFIG_FILES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
                 "controller": ("ipcs_control", "controller")}
-OVERLAY_NODE = {"rig": "/**", "driver": "/**", "controller": "controller"}
+OVERLAY_NODE = {"rig": "/**", "driver": "/**", "controller": "/**"}
 
 
 FIFO = fifo_allowed(1)
@@ -291,7 +292,7 @@ class BenchNode:
         # The graph shows both endpoints before the two processes have matched each other: a controller
         # that answers late lets the pendulum fall before the driver can arm.
         time.sleep(2.5)
-        client = self.node.create_client(ChangeState, "/ipcs_driver/change_state")
+        client = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise RuntimeError("the driver's lifecycle service did not appear")

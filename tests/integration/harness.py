@@ -40,8 +40,8 @@ CONFIG = {"rig": SRC / "ipcs_sim" / "config" / "rig.yaml", "driver": SRC / "ipcs
           "controller": SRC / "ipcs_control" / "config" / "controller.yaml"}
 EXECUTABLES = {"rig": ("ipcs_sim", "rig"), "driver": ("ipcs_driver", "driver"),
                "controller": ("ipcs_control", "controller")}
-RIG_STATUS = "ipcs_rig: simulated card and plant"
-DRIVER_STATUS = "ipcs_driver: card and safety"
+RIG_STATUS = names.RIG_DIAGNOSTIC
+DRIVER_STATUS = names.DRIVER_DIAGNOSTIC
 PROBE_PRIORITY = 10               # SCHED_FIFO of the probe's executor: a test controller answers in time
 HUB_PRIORITY = 10                 # the hub stands in for the CAN wire
 
@@ -285,5 +285,5 @@ class Probe(TestNode):
     def change_driver_state(self, transition_id: int) -> bool:
         request = ChangeState.Request()
         request.transition.id = transition_id
-        return self.call(ChangeState, "/ipcs_driver/change_state", request).success
+        return self.call(ChangeState, names.DRIVER_CHANGE_STATE, request).success
 

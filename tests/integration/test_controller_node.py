@@ -266,21 +266,21 @@ def test_status_decimation_keeps_law_changes(processes, client):
 
 
 BAD_PARAMS = {
-    "not YAML": ("controller:\n  ros__parameters:\n    strategy: [hybrid\n", "not valid YAML"),
-    "unknown key": ("controller:\n  ros__parameters:\n    hinf:\n      gamma: 1.2\n", "parameter 'hinf.gamma'"),
-    "wrong type": ("controller:\n  ros__parameters:\n    hinf:\n      w1_gain: big\n", "parameter 'hinf.w1_gain'"),
-    "integer for a float": ("controller:\n  ros__parameters:\n    hinf:\n      w2_angle: 90\n",
+    "not YAML": ("/**:\n  ros__parameters:\n    strategy: [hybrid\n", "not valid YAML"),
+    "unknown key": ("/**:\n  ros__parameters:\n    hinf:\n      gamma: 1.2\n", "parameter 'hinf.gamma'"),
+    "wrong type": ("/**:\n  ros__parameters:\n    hinf:\n      w1_gain: big\n", "parameter 'hinf.w1_gain'"),
+    "integer for a float": ("/**:\n  ros__parameters:\n    hinf:\n      w2_angle: 90\n",
                             "parameter 'hinf.w2_angle'"),
-    "gamma below optimal": ("controller:\n  ros__parameters:\n    hinf:\n      gamma_factor: 0.5\n",
+    "gamma below optimal": ("/**:\n  ros__parameters:\n    hinf:\n      gamma_factor: 0.5\n",
                             "parameter 'hinf.gamma_factor'"),
-    "switching order": ("controller:\n  ros__parameters:\n    switching:\n      hinf_exit_deg: 20.0\n",
+    "switching order": ("/**:\n  ros__parameters:\n    switching:\n      hinf_exit_deg: 20.0\n",
                         "parameter 'switching'"),
-    "DOB above Nyquist": ("controller:\n  ros__parameters:\n    dob:\n      cutoff_hz: 300.0\n",
+    "DOB above Nyquist": ("/**:\n  ros__parameters:\n    dob:\n      cutoff_hz: 300.0\n",
                           "parameter 'dob.cutoff_hz'"),
-    "unknown strategy": ("controller:\n  ros__parameters:\n    strategy: fastest\n", "parameter 'strategy'"),
-    "missing rig file": ("controller:\n  ros__parameters:\n    rig_params_file: /nonexistent/rig.yaml\n",
+    "unknown strategy": ("/**:\n  ros__parameters:\n    strategy: fastest\n", "parameter 'strategy'"),
+    "missing rig file": ("/**:\n  ros__parameters:\n    rig_params_file: /nonexistent/rig.yaml\n",
                          "parameter 'rig_params_file'"),
-    "zero decimation": ("controller:\n  ros__parameters:\n    status_decimation: 0\n", "parameter 'status_decimation'"),
+    "zero decimation": ("/**:\n  ros__parameters:\n    status_decimation: 0\n", "parameter 'status_decimation'"),
 }
 
 

@@ -535,7 +535,7 @@ def bad_parameter_cases(tmp_path: Path) -> list[tuple[str, list[str], str, list[
     bad_rig.write_text("hardware: {sample_rate_hz: [500\n")
     negative = _rig_file_with(tmp_path, "rig_negative_mass.yaml", ("pendulum", "head_mass_kg"), -0.25)
     cases = []
-    for node, program in (("rig", "ipcs_rig"), ("driver", "ipcs_driver"), ("controller", "controller")):
+    for node, program in (("rig", "rig"), ("driver", "driver"), ("controller", "controller")):
         exe = installed(*EXECUTABLES[node])
         if node != "controller":       # the controller's own test covers its parameter file
             cases.append((f"{node}: parameter file not YAML", [exe, "--ros-args", "--params-file", str(bad_params)],

@@ -353,7 +353,7 @@ BAD_PARAMETERS = [
 
 @pytest.mark.parametrize(("node", "params", "message"), BAD_PARAMETERS)
 def test_bad_parameters_stop_a_node_with_one_line_and_exit_2(ros_env, node, params, message):
-    package, program = ("ipcs_driver", "ipcs_driver") if node == "driver" else ("ipcs_sim", "ipcs_rig")
+    package, program = ("ipcs_driver", "driver") if node == "driver" else ("ipcs_sim", "rig")
     # No parameter file: rcl lets a file's value win over a -p of another type, and the defaults are the code's.
     result = subprocess.run([installed(package, node), *ros_args(params, None)], env=ros_env,
                             capture_output=True, text=True, timeout=30)

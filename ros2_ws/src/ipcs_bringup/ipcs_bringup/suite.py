@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from ipcs_common import realtime
+from ipcs_common import names, realtime
 
 MODES = ("lockstep", "realtime")
 HUB_NAME = "can_hub"
@@ -78,9 +78,13 @@ class NodeSpec:
     params_files: tuple[str, ...] = ()
     parameters: tuple[tuple[str, ParamValue], ...] = ()   # applied after the files, in this order
     required: bool = True                                 # its exit ends the run
+    namespace: str = names.NAMESPACE                      # -r __ns:=; the topics and services live under it
+    remaps: tuple[tuple[str, str], ...] = ()              # -r FROM:=TO, e.g. a namespaced /clock
 
     def ros_args(self) -> list[str]:
-        args = ["--ros-args"]
+        args = ["--ros-args", "-r", f"__ns:={self.namespace}"]
+        for source, target in self.remaps:
+            args += ["-r", f"{source}:={target}"]
         for path in self.params_files:
             args += ["--params-file", path]
         for key, value in self.parameters:
@@ -115,6 +119,7 @@ class SuiteOptions:
     params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     # node -> extra parameter overrides, applied last
     overrides: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict)
+    namespace: str = names.NAMESPACE   # of every node: two suites with two namespaces share a domain
 
 
 def render_value(value: ParamValue) -> str:
@@ -193,6 +198,9 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
         raise SuiteError("no nodes to run")
     if not options.can_channel:
         raise SuiteError("can_channel: must not be empty")
+    if not valid_namespace(options.namespace):
+        raise SuiteError(f"namespace '{options.namespace}': must be absolute, e.g. /ipcs or /rig2 "
+                         "(letters, digits, _ and /, no token starting with a digit)")
     port = options.can_port
     if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
         raise SuiteError(f"can_port: must be 0 (any free port) or 1..65535, got {port!r}")
@@ -227,12 +235,30 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
         if lockstep and name in SIM_TIME_NODES:
             parameters["use_sim_time"] = True
         parameters.update(options.overrides.get(name, {}))
-        nodes.append(NodeSpec(name, package, executable, files, tuple(parameters.items())))
+        # A lockstep suite outside the default namespace keeps its /clock to itself, so that two
+        # lockstep rigs can share a domain.
+        remaps = ((names.CLOCK, names.in_namespace("clock", options.namespace)),) \
+            if lockstep and options.namespace != names.NAMESPACE else ()
+        nodes.append(NodeSpec(name, package, executable, files, tuple(parameters.items()),
+                              namespace=options.namespace, remaps=remaps))
     return Suite(mode=options.mode, hub=hub, nodes=tuple(nodes))
+
+
+def valid_namespace(namespace: str) -> bool:
+    """A ROS 2 absolute namespace: "/" or "/a/b", tokens of [A-Za-z0-9_] not starting with a digit."""
+    if namespace == "/":
+        return True
+    if not namespace.startswith("/") or namespace.endswith("/"):
+        return False
+    tokens = namespace[1:].split("/")
+    return all(t and not t[0].isdigit() and all(c.isalnum() or c == "_" for c in t) and t.isascii()
+               for t in tokens)
 
 
 # Launch arguments (name, default, description), shared by the launcher and the launch file.
 LAUNCH_ARGUMENTS = (
+    ("namespace", names.NAMESPACE, "namespace of every node, topic and service (/diagnostics and /clock stay "
+     "absolute); e.g. /rig2 for a second rig in the same domain"),
     ("mode", "lockstep", "lockstep (the rig advances one sample per driver cycle, /clock) or realtime (500 Hz)"),
     ("can_port", "0", "TCP port of the CAN hub on 127.0.0.1; 0 picks a free one"),
     ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
@@ -274,4 +300,5 @@ def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) ->
     params_files = {name: tuple(f.strip() for f in values[f"{name}_params_files"].split(",") if f.strip())
                     for name in NODES if values[f"{name}_params_files"].strip()}
     return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"],
-                        hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides)
+                        hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides,
+                        namespace=values["namespace"])

@@ -23,7 +23,8 @@ def launch_setup(context, *_args, **_kwargs):
     suite = build_suite(options_from_arguments(dict(context.launch_configurations), strict=False))
     hub = ExecuteProcess(cmd=suite.hub.command(), name=suite.hub.name, output="screen",
                          on_exit=Shutdown(reason=f"{suite.hub.name} exited"))
-    nodes = [Node(package=node.package, executable=node.executable, output="screen",
+    nodes = [Node(package=node.package, executable=node.executable, namespace=node.namespace, output="screen",
+                  remappings=list(node.remaps),
                   parameters=[*node.params_files, dict(node.parameters)],
                   on_exit=Shutdown(reason=f"{node.name} exited") if node.required else None)
              for node in suite.nodes]

@@ -17,7 +17,7 @@ from typing import Any
 
 import can
 
-from ipcs_common.parameters import ParameterError, ParamSpec, one_of
+from ipcs_common.parameters import ParameterError, ParamSpec, in_range, integer_in, one_of
 from ipcs_common.runner import StartupError
 from ipcs_model.params import RigParams, RigParamsError, load_rig_params
 
@@ -28,7 +28,7 @@ _ID_KEYS = ("nmt_id", "sync_id", "sample_xy_id", "sample_angles_id", "command_id
 
 
 def _integer(low: int, high: int):
-    return lambda v: isinstance(v, int) and not isinstance(v, bool) and low <= v <= high
+    return integer_in(low, high)
 
 
 def bus_specs() -> list[ParamSpec]:
@@ -54,10 +54,10 @@ def card_protocol_specs() -> list[ParamSpec]:
     specs += [
         ParamSpec("card_protocol.byte_order", "little", "byte order of the payloads", one_of("little", "big"),
                   "must be 'little' or 'big'"),
-        ParamSpec("card_protocol.count_bytes", 3, "bytes per encoder count on the wire", one_of(2, 3),
+        ParamSpec("card_protocol.count_bytes", 3, "bytes per encoder count on the wire", integer_in(2, 3),
                   "must be 2 or 3"),
         ParamSpec("card_protocol.heartbeat_period_s", 0.1, "card heartbeat period",
-                  lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s"),
+                  in_range(0.0, 10.0, low_open=True, unit="s")),
         ParamSpec("card_protocol.max_sample_gap", 10, "lost samples still accepted", _integer(1, 127),
                   "must be an integer in [1, 127]"),
         ParamSpec("card_protocol.max_sequence_gap", 10, "lost commands still accepted", _integer(1, 127),

@@ -1,21 +1,106 @@
-"""Topic and service names of the suite, in one place."""
+"""Node, topic and service names of the suite, in one place.
 
-STATE = "/ipcs/state"                      # ipcs_msgs/PendulumState, 500 Hz, sensor-data QoS
-JOINT_STATES = "/joint_states"             # sensor_msgs/JointState, same samples
-COMMAND = "/ipcs/command"                  # ipcs_msgs/ActuatorCommand, controller -> driver
-DAC = "/ipcs/dac"                          # ipcs_msgs/ActuatorCommand, what the driver wrote to the card
-CONTROLLER_STATUS = "/ipcs/controller/status"  # ipcs_msgs/ControllerStatus
-SETPOINT = "/ipcs/setpoint"                # ipcs_msgs/Setpoint
-DIAGNOSTICS = "/diagnostics"               # diagnostic_msgs/DiagnosticArray
-CLOCK = "/clock"                           # rosgraph_msgs/Clock, lockstep simulation only
-RIG_TRUTH = "/ipcs/rig/true_state"         # ipcs_msgs/PendulumState, simulated rig only
-RIG_DAC = "/ipcs/rig/dac"                  # ipcs_msgs/ActuatorCommand: the card's DAC output at every change
+The nodes create their topics and services under relative names (`RELATIVE`), in their
+namespace: `NAMESPACE` by default, another one with `--ros-args -r __ns:=/rig2` (or the
+launcher's `--namespace`). Two rigs therefore share a domain under two namespaces.
+`/diagnostics` and `/clock` stay absolute, as ROS 2 tools expect them.
 
-ARM = "/ipcs/driver/arm"                   # std_srvs/Trigger
-DISARM = "/ipcs/driver/disarm"             # std_srvs/Trigger
-ESTOP = "/ipcs/driver/estop"               # std_srvs/Trigger
-SET_STRATEGY = "/ipcs/controller/set_strategy"  # ipcs_msgs/SetStrategy
-CONTROLLER_ARM = "/ipcs/controller/arm"    # std_srvs/Trigger: (re)start swing-up / balance
-APPLY_DISTURBANCE = "/ipcs/rig/apply_disturbance"  # ipcs_msgs/ApplyDisturbance
+The module-level constants (STATE, ARM, ...) are the absolute names under the default
+namespace: what a client outside the nodes (a test, a tool) uses; `in_namespace` gives them
+for another namespace.
+"""
+
+NAMESPACE = "/ipcs"
+
+DRIVER_NODE = "driver"
+CONTROLLER_NODE = "controller"
+RIG_NODE = "rig"
+
+RELATIVE = {
+    "STATE": "state",                        # ipcs_msgs/PendulumState, 500 Hz, sensor-data QoS
+    "JOINT_STATES": "joint_states",          # sensor_msgs/JointState, same samples
+    "COMMAND": "command",                    # ipcs_msgs/ActuatorCommand, controller -> driver
+    "DAC": "dac",                            # ipcs_msgs/ActuatorCommand, what the driver wrote to the card
+    "CONTROLLER_STATUS": "controller/status",  # ipcs_msgs/ControllerStatus
+    "SETPOINT": "setpoint",                  # ipcs_msgs/Setpoint
+    "ROBOT_MARKERS": "robot_markers",        # visualization_msgs/MarkerArray, decimated (ipcs_description)
+    "DIAGNOSTICS": "/diagnostics",           # diagnostic_msgs/DiagnosticArray
+    "CLOCK": "/clock",                       # rosgraph_msgs/Clock, lockstep simulation only
+    "RIG_TRUTH": "rig/true_state",           # ipcs_msgs/PendulumState, simulated rig only
+    "RIG_DAC": "rig/dac",                    # ipcs_msgs/ActuatorCommand: the card's DAC output at every change
+    "ARM": "driver/arm",                     # std_srvs/Trigger
+    "DISARM": "driver/disarm",               # std_srvs/Trigger
+    "ESTOP": "driver/estop",                 # std_srvs/Trigger
+    "SET_STRATEGY": "controller/set_strategy",  # ipcs_msgs/SetStrategy
+    "CONTROLLER_ARM": "controller/arm",      # std_srvs/Trigger: (re)start swing-up / balance
+    "APPLY_DISTURBANCE": "rig/apply_disturbance",  # ipcs_msgs/ApplyDisturbance
+}
+
+
+def in_namespace(relative_name: str, namespace: str = NAMESPACE) -> str:
+    """The absolute name of a relative topic or service name in a namespace.
+
+    Parameters
+    ----------
+    relative_name : str
+        A name of `RELATIVE` (absolute names are returned unchanged).
+    namespace : str
+        The nodes' namespace, e.g. "/ipcs" or "/rig2".
+
+    Returns
+    -------
+    str
+    """
+    if relative_name.startswith("/"):
+        return relative_name
+    return f"{namespace.rstrip('/')}/{relative_name}"
+
+
+def relative(absolute_name: str) -> str:
+    """The relative name a node creates for an absolute default name (STATE -> "state").
+
+    Parameters
+    ----------
+    absolute_name : str
+        One of this module's absolute constants.
+
+    Returns
+    -------
+    str
+    """
+    prefix = NAMESPACE + "/"
+    return absolute_name[len(prefix):] if absolute_name.startswith(prefix) else absolute_name
+
+
+def node_name(node: str, namespace: str = NAMESPACE) -> str:
+    """The fully qualified name of one of the suite's nodes, e.g. "/ipcs/driver"."""
+    return in_namespace(node, namespace)
+
+
+STATE = in_namespace(RELATIVE["STATE"])
+JOINT_STATES = in_namespace(RELATIVE["JOINT_STATES"])
+COMMAND = in_namespace(RELATIVE["COMMAND"])
+DAC = in_namespace(RELATIVE["DAC"])
+CONTROLLER_STATUS = in_namespace(RELATIVE["CONTROLLER_STATUS"])
+SETPOINT = in_namespace(RELATIVE["SETPOINT"])
+ROBOT_MARKERS = in_namespace(RELATIVE["ROBOT_MARKERS"])
+DIAGNOSTICS = RELATIVE["DIAGNOSTICS"]
+CLOCK = RELATIVE["CLOCK"]
+RIG_TRUTH = in_namespace(RELATIVE["RIG_TRUTH"])
+RIG_DAC = in_namespace(RELATIVE["RIG_DAC"])
+ARM = in_namespace(RELATIVE["ARM"])
+DISARM = in_namespace(RELATIVE["DISARM"])
+ESTOP = in_namespace(RELATIVE["ESTOP"])
+SET_STRATEGY = in_namespace(RELATIVE["SET_STRATEGY"])
+CONTROLLER_ARM = in_namespace(RELATIVE["CONTROLLER_ARM"])
+APPLY_DISTURBANCE = in_namespace(RELATIVE["APPLY_DISTURBANCE"])
+DRIVER_CHANGE_STATE = in_namespace(f"{DRIVER_NODE}/change_state")       # lifecycle_msgs/ChangeState
+CONTROLLER_CHANGE_STATE = in_namespace(f"{CONTROLLER_NODE}/change_state")
 
 JOINT_NAMES = ("cart_x", "cart_y", "pendulum_theta", "pendulum_phi")
+FRAME_TABLE = "table"          # header.frame_id of states and joint states: the fixed X-Y table frame
+
+# The status names of the nodes' /diagnostics entries.
+DRIVER_DIAGNOSTIC = f"{DRIVER_NODE}: card and safety"
+RIG_DIAGNOSTIC = f"{RIG_NODE}: simulated card and plant"
+CONTROLLER_DIAGNOSTIC = f"{CONTROLLER_NODE}: hybrid control"

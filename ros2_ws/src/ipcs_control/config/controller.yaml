@@ -1,7 +1,7 @@
 # Controller parameters (ros2 run ipcs_control controller --ros-args --params-file controller.yaml).
 # SI units. Every key is checked: an unknown key, a wrong type or a non-physical value stops the
 # node with one line and exit code 2. See docs/controller_node.md.
-controller:
+/**:
   ros__parameters:
     rig_params_file: ""                 # rig parameter YAML; "" = the paper's values
     strategy: hybrid                    # hybrid, hinf_only, or a Table VI row (hinf, hinf_dob, ...)

@@ -10,6 +10,11 @@ driver reports as ARMED: when the driver leaves ARMED the controller disarms (ze
 OFF) so that its swing-up clock and integrators do not run on while nothing acts on the rig.
 Non-finite inputs give zero force and law FAULT. See docs/controller_node.md.
 
+A managed (lifecycle) node: configure designs the H-infinity laws (HybridController), activate
+starts commanding, deactivate publishes one zero command and stops, cleanup drops the design.
+`autostart: true` (the default) configures and activates at start. Live parameters (on-set
+callback): `strategy`, `status_decimation` and `hinf.setpoint_rate_m_s`; the rest is read once.
+
 Real time (no use_sim_time): the executor thread and DDS's threads (through which every state
 arrives) run at SCHED_FIFO `realtime_priority` (25: between the rig's 20 and the driver's 30), as the driver's and
 the rig's do; on a loaded machine a controller with normal scheduling goes silent for tens of ms.
@@ -26,12 +31,23 @@ from typing import Any
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
-from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.parameters import (
+    ParameterError,
+    ParamSpec,
+    Range,
+    at_least,
+    declare_parameters,
+    in_range,
+    integer_in,
+    one_of,
+    watch_live_parameters,
+)
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
 from ipcs_model.actuator import force_to_volts, volts_to_code
@@ -40,12 +56,12 @@ from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setp
 from ipcs_msgs.srv import SetStrategy
 
 from .design import DEFAULT_CONFIG
-from .strategies import STRATEGIES
 from .hybrid_controller import HybridController
+from .strategies import STRATEGIES
 
 PROGRAM = "controller"
-NODE_NAME = "controller"
-DIAGNOSTIC_NAME = "controller: hybrid control"
+NODE_NAME = names.CONTROLLER_NODE
+DIAGNOSTIC_NAME = names.CONTROLLER_DIAGNOSTIC
 LAW_NAMES = {ControllerStatus.LAW_OFF: "off", ControllerStatus.LAW_SWING_UP: "swing_up",
              ControllerStatus.LAW_FEEDBACK_LINEARIZATION: "feedback_linearization",
              ControllerStatus.LAW_HINF: "hinf", ControllerStatus.LAW_FAULT: "fault"}
@@ -78,21 +94,45 @@ def nested(values: Mapping[str, Any]) -> dict:
 
 NODE_SPECS = [
     ParamSpec("rig_params_file", "", "rig parameter YAML ('' = the paper's values)"),
-    ParamSpec("strategy", "hybrid", "compensation strategy at start", one_of(*STRATEGIES),
-              f"must be one of {', '.join(STRATEGIES)}"),
+    ParamSpec("autostart", True, "configure and activate at start (else: lifecycle transitions)"),
+    ParamSpec("strategy", "hybrid", "compensation strategy (also: service controller/set_strategy)",
+              one_of(*STRATEGIES), f"must be one of {', '.join(STRATEGIES)}", live=True),
     ParamSpec("auto_arm", True, "arm at the first state the controller may run on (see require_driver_armed)"),
     ParamSpec("require_driver_armed", True, "run the laws only on states whose driver_state is ARMED"),
     ParamSpec("status_decimation", 1, "publish the status every N control steps (and on every law change)",
-              lambda v: isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000,
-              "must be an integer >= 1"),
-    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
-              "must be in [0.05, 60] s"),
+              integer_in(1, 1_000_000), "must be an integer >= 1", live=True),
+    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", in_range(0.05, 60.0, unit="s")),
     ParamSpec("realtime_priority", 25, "real time: SCHED_FIFO priority of the executor and DDS threads (0: normal "
               "scheduling; needs CAP_SYS_NICE, else a warning)",
-              lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 99,
-              "must be an integer in [0, 99]"),
+              integer_in(0, 99)),
 ]
-CONFIG_SPECS = [ParamSpec(name, default, "controller configuration (ipcs_control.design)")
+# The descriptors' ranges of the configuration keys; ipcs_control.design.controller_config checks
+# them (and more: the switching order, the DOB cutoff below Nyquist) when configure designs the laws.
+_ANGLE_DEG = in_range(0.0, 90.0, low_open=True, unit="deg")
+CONFIG_RANGES: dict[str, Range] = {
+    "friction_compensation.zero_band_counts_per_sample": at_least(0.0),
+    "dob.cutoff_hz": at_least(0.0, strictly=True, unit="Hz"),
+    "timing.command_delay_samples": integer_in(0, 10),
+    **{f"feedback_linearization.{gains}.{axis}": at_least(0.0, strictly=True)
+       for gains in ("k_angle", "k_rate") for axis in ("x", "y")},
+    **{f"hinf.{name}": at_least(0.0, strictly=True)
+       for name in ("w1_gain", "w1_zero_rad_s", "w1_pole_rad_s", "w2_position", "w2_angle")},
+    "hinf.gamma_factor": in_range(1.0, 10.0),
+    "hinf.setpoint_rate_m_s": at_least(0.0, strictly=True, unit="m/s"),
+    "hinf.reduced_order": integer_in(1, 6),
+    "switching.start_cost.position": at_least(0.0),
+    "switching.start_cost.angle": at_least(0.0),
+    "switching.start_cost.force": at_least(0.0, strictly=True),
+    **{f"switching.{name}": _ANGLE_DEG for name in ("hinf_enter_deg", "hinf_exit_deg", "fl_max_deg", "fault_deg")},
+    "swing_up.voltage_v": at_least(0.0, strictly=True, unit="V"),
+    "swing_up.reference_angle_deg": in_range(0.0, 89.0, low_open=True, unit="deg"),
+    "swing_up.push_duration_s": at_least(0.0, strictly=True, unit="s"),
+    "swing_up.timeout_s": at_least(0.0, strictly=True, unit="s"),
+    "swing_up.travel_margin_m": in_range(0.0, 0.5, unit="m"),
+}
+LIVE_CONFIG = ("hinf.setpoint_rate_m_s",)
+CONFIG_SPECS = [ParamSpec(name, default, f"controller configuration {name} (ipcs_control.design; "
+                          "docs/controller_node.md)", CONFIG_RANGES.get(name), live=name in LIVE_CONFIG)
                 for name, default in config_leaves(DEFAULT_CONFIG)]
 _TYPE_NAMES = {Parameter.Type.BOOL: "a boolean", Parameter.Type.INTEGER: "an integer",
                Parameter.Type.DOUBLE: "a float", Parameter.Type.STRING: "a string"}
@@ -118,23 +158,19 @@ def quantile(sorted_values: list[float], q: float) -> float:
     return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        specs = NODE_SPECS + CONFIG_SPECS
-        check_override_types(self, specs)
-        values = declare_parameters(self, specs)
+        super().__init__(NODE_NAME, namespace=names.NAMESPACE)
+        self.specs = NODE_SPECS + CONFIG_SPECS
+        check_override_types(self, self.specs)
+        values = declare_parameters(self, self.specs)
+        self.values = values
         try:
             self.rig = load_rig_params(values["rig_params_file"] or None)
         except RigParamsError as exc:
             raise ParameterError(f"parameter 'rig_params_file': {exc}") from None
-        config = nested({spec.name: values[spec.name] for spec in CONFIG_SPECS})
-        started = time.perf_counter()
-        try:
-            self.controller = HybridController(self.rig, config, values["strategy"])
-        except ValueError as exc:   # ControllerConfigError, or a design that cannot be solved
-            raise ParameterError(str(exc).replace("controller config key '", "parameter '")) from None
-        self.design_time_s = time.perf_counter() - started
+        self.controller: HybridController | None = None
+        self.design_time_s = 0.0
         self.strategy = values["strategy"]
         self.auto_arm = values["auto_arm"]
         self.require_driver_armed = values["require_driver_armed"]
@@ -143,6 +179,7 @@ class ControllerNode(Node):
         self.setpoint = (0.0, 0.0)
         self._setpoint_limit = 0.5 * self.rig.hardware.table_travel_m
 
+        self.active = False
         self.running = False
         self.arm_pending = self.auto_arm
         self.driver_state = None
@@ -150,6 +187,7 @@ class ControllerNode(Node):
         self.sequence = 0
         self.counts = {"nonfinite_inputs": 0, "sample_gaps": 0, "rejected_setpoints": 0, "arms": 0}
         self._last_counter: int | None = None
+        self._last_stamp = None
         self._laws = (ControllerStatus.LAW_OFF, ControllerStatus.LAW_OFF)
         self._published_laws = None
         self._compute_times: list[float] = []
@@ -157,32 +195,109 @@ class ControllerNode(Node):
         self._cycles_at_diag = 0
         self._diag_wall = time.monotonic()
         self._nonfinite_logged = False
+        self._startup_error = ""
 
         self._command = ActuatorCommand()
+        self._command.header.frame_id = names.FRAME_TABLE
         self._status = ControllerStatus()
-        self.command_pub = self.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
-        self.status_pub = self.create_publisher(ControllerStatus, names.CONTROLLER_STATUS, qos.RELIABLE)
+        self._status.header.frame_id = names.FRAME_TABLE
+        self.command_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.COMMAND),
+                                                           qos.CONTROL)
+        self.status_pub = self.create_publisher(ControllerStatus, names.relative(names.CONTROLLER_STATUS),
+                                                qos.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
-        self.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
-        self.create_subscription(Setpoint, names.SETPOINT, self._on_setpoint, qos.RELIABLE)
-        self.create_service(SetStrategy, names.SET_STRATEGY, self._srv_set_strategy)
-        self.create_service(Trigger, names.CONTROLLER_ARM, self._srv_arm)
+        self.create_subscription(PendulumState, names.relative(names.STATE), self._on_state, qos.SENSOR_DATA)
+        self.create_subscription(Setpoint, names.relative(names.SETPOINT), self._on_setpoint, qos.RELIABLE)
+        self.create_service(SetStrategy, names.relative(names.SET_STRATEGY), self._srv_set_strategy)
+        self.create_service(Trigger, names.relative(names.CONTROLLER_ARM), self._srv_arm)
+        watch_live_parameters(self, self.specs, self._apply_live_parameters)
         # Wall time: diagnostics must not stop when /clock does.
         self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         if not self.get_parameter("use_sim_time").value:     # lockstep needs no priority: it waits for us
             set_realtime_priority(values["realtime_priority"], self.get_logger(), with_middleware=True)
+        if values["autostart"]:
+            self.trigger_configure()
+            if self.controller is None:
+                raise ParameterError(self._startup_error or "configure failed")
+            self.trigger_activate()
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Design the H-infinity laws for the rig and the configuration parameters."""
+        config = nested({spec.name: self.values[spec.name] for spec in CONFIG_SPECS})
+        started = time.perf_counter()
+        try:
+            self.controller = HybridController(self.rig, config, self.strategy)
+        except ValueError as exc:   # ControllerConfigError, or a design that cannot be solved
+            self._startup_error = str(exc).replace("controller config key '", "parameter '")
+            if not self.values["autostart"]:
+                self.get_logger().error(self._startup_error)
+            return TransitionCallbackReturn.FAILURE
+        self.design_time_s = time.perf_counter() - started
         gammas = ", ".join(f"{d.axis} {d.gamma:.3f}" for d in getattr(self.controller, "designs", ()))
         self.get_logger().info(
-            f"ready: strategy {self.strategy}, H-inf design {self.design_time_s * 1e3:.0f} ms"
+            f"configured: strategy {self.strategy}, H-inf design {self.design_time_s * 1e3:.0f} ms"
             + (f" (gamma {gammas})" if gammas else "") + f", auto_arm {self.auto_arm}, "
             f"require_driver_armed {self.require_driver_armed}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_activate(state)
+        self.active = True
+        self.arm_pending = self.arm_pending or self.auto_arm
+        self.get_logger().info("active: commanding")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_commanding("deactivated")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.controller = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.active:
+            self._stop_commanding("shut down")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_commanding(self, why: str) -> None:
+        """Disarm, publish one zero command (while the publisher is still active), then stay silent."""
+        if self.controller is not None:
+            self.controller.disarm()
+        self.running = False
+        self.arm_pending = False
+        self._laws = (ControllerStatus.LAW_OFF, ControllerStatus.LAW_OFF)
+        if self._last_stamp is not None:
+            self._publish_command(self._last_stamp, self._last_counter or 0, 0.0, 0.0)
+        self.active = False
+        self.get_logger().info(f"{why}: zero command sent, commanding stopped")
+
+    def _apply_live_parameters(self, changes: dict) -> str | None:
+        """strategy, status_decimation, hinf.setpoint_rate_m_s (checked against their specs already)."""
+        if "strategy" in changes and self.controller is not None:
+            try:
+                self.controller.set_strategy(changes["strategy"])
+            except ValueError as exc:
+                return str(exc)
+        if "hinf.setpoint_rate_m_s" in changes and self.controller is not None:
+            self.controller.set_setpoint_rate(changes["hinf.setpoint_rate_m_s"])
+        self.values.update(changes)
+        self.strategy = self.values["strategy"]
+        self.decimation = self.values["status_decimation"]
+        self.get_logger().info("set: " + ", ".join(f"{k} = {v}" for k, v in changes.items()))
+        return None
 
     # ------------------------------------------------------------------ the control step
 
     def _on_state(self, msg: PendulumState) -> None:
+        if not self.active:      # unconfigured or inactive (lifecycle): no command at all
+            return
         entered = time.perf_counter()
         stamp = msg.header.stamp
+        self._last_stamp = stamp
         t = stamp.sec + stamp.nanosec * 1e-9
         state = (msg.x, msg.y, msg.theta, msg.phi, msg.x_dot, msg.y_dot, msg.theta_dot, msg.phi_dot)
         counter = msg.sample_counter
@@ -211,6 +326,14 @@ class ControllerNode(Node):
             laws = ((ControllerStatus.LAW_OFF,) if finite else (ControllerStatus.LAW_FAULT,)) * 2
         self._laws = laws
 
+        self._publish_command(stamp, counter, fx, fy)
+        self.cycles += 1
+        if self.cycles % self.decimation == 0 or laws != self._published_laws:
+            self._publish_status(stamp, laws, info, compute)
+        self._compute_times.append(compute)
+        self._callback_times.append(time.perf_counter() - entered)
+
+    def _publish_command(self, stamp, counter: int, fx: float, fy: float) -> None:
         cmd = self._command
         cmd.header.stamp = stamp
         self.sequence = (self.sequence + 1) & _U32
@@ -222,12 +345,6 @@ class ControllerNode(Node):
         cmd.volts_x, cmd.volts_y = vx, vy
         cmd.dac_code_x, cmd.dac_code_y = volts_to_code(rig, vx), volts_to_code(rig, vy)
         self.command_pub.publish(cmd)
-
-        self.cycles += 1
-        if self.cycles % self.decimation == 0 or laws != self._published_laws:
-            self._publish_status(stamp, laws, info, compute)
-        self._compute_times.append(compute)
-        self._callback_times.append(time.perf_counter() - entered)
 
     def _may_run(self, t: float, driver_state: int) -> bool:
         """Arming bookkeeping for this state; True when the laws run on it."""
@@ -282,15 +399,13 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ services
 
     def _srv_set_strategy(self, request, response):
-        try:
-            self.controller.set_strategy(request.strategy)
-        except ValueError as exc:
-            response.success, response.message = False, str(exc)
+        """The service and `param set strategy` are one path: the parameter's on-set callback."""
+        result = self.set_parameters([Parameter("strategy", value=request.strategy)])[0]
+        if not result.successful:
+            response.success, response.message = False, result.reason
             return response
-        self.strategy = request.strategy
         response.success = True
         response.message = f"strategy {request.strategy}: {STRATEGIES[request.strategy].description}"
-        self.get_logger().info(response.message)
         return response
 
     def _srv_arm(self, _request, response):

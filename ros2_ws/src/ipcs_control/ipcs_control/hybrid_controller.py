@@ -131,6 +131,12 @@ class HybridController:
         self.swing_up.restart()
         self.last = StepRecord()
 
+    def set_setpoint_rate(self, rate_m_s: float) -> None:
+        """Change the largest rate at which the H-infinity reference follows a setpoint step (m/s, >= 0)."""
+        if not (math.isfinite(rate_m_s) and rate_m_s >= 0.0):
+            raise ValueError(f"setpoint rate must be finite and >= 0, got {rate_m_s}")
+        self._reference_rate = float(rate_m_s)
+
     def arm(self, t: float) -> None:
         """Start, or restart after a fault: laws are chosen afresh and the swing-up clock starts at t."""
         self.reset()

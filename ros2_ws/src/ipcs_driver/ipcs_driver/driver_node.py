@@ -34,7 +34,14 @@ from ipcs_card.node_params import (
 from ipcs_card.protocol import CardState, NmtCommand
 from ipcs_common import names, qos
 from ipcs_common.histogram import Histogram
-from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, positive
+from ipcs_common.parameters import (
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    in_range,
+    integer_in,
+    watch_live_parameters,
+)
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import StartupError, run_node
 from ipcs_common.stamps import set_stamp as _stamp
@@ -43,8 +50,8 @@ from ipcs_msgs.msg import ActuatorCommand, PendulumState
 from .driver_core import DriverCore
 from .safety import SafetyConfig, SafetyConfigError, SafetyState
 
-PROGRAM = "ipcs_driver"
-NODE_NAME = "ipcs_driver"
+PROGRAM = "driver"
+NODE_NAME = names.DRIVER_NODE
 _STATE_CODES = {SafetyState.UNCONFIGURED: PendulumState.DRIVER_UNCONFIGURED,
                 SafetyState.DISARMED: PendulumState.DRIVER_DISARMED,
                 SafetyState.ARMED: PendulumState.DRIVER_ARMED,
@@ -66,40 +73,38 @@ SPECS = [
     ParamSpec("auto_arm", False, "arm once, when the card is enabled, samples are steady and a controller "
               "commands (simulator, demo); re-arming after a trip stays explicit"),
     ParamSpec("estimator_alpha", 0.0, "alpha-beta filter alpha (0: critically damped at 228.6 rad/s)",
-              lambda v: 0.0 <= v < 1.0, "must be in [0, 1)"),
+              in_range(0.0, 1.0, high_open=True)),
     ParamSpec("safety.watchdog_s", 0.05, "no fresh command for this long -> DAC 0 and FAULT",
-              lambda v: 0.0 < v <= 1.0, "must be in (0, 1] s"),
-    ParamSpec("safety.sample_timeout_s", 0.02, "no sample for this long -> FAULT", lambda v: 0.0 < v <= 1.0,
-              "must be in (0, 1] s"),
+              in_range(0.0, 1.0, low_open=True, unit="s"), live=True),
+    ParamSpec("safety.sample_timeout_s", 0.02, "no sample for this long -> FAULT",
+              in_range(0.0, 1.0, low_open=True, unit="s"), live=True),
     ParamSpec("safety.heartbeat_timeout_s", 0.35, "no card heartbeat for this long -> FAULT (0: none)",
-              lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
+              in_range(0.0, 10.0, unit="s"), live=True),
     ParamSpec("safety.position_limit_m", [0.15, 0.15], "soft limits |x|, |y| (m)",
-              lambda v: len(v) == 2 and all(0.0 < e for e in v), "must be two values > 0"),
+              lambda v: len(v) == 2 and all(0.0 < e for e in v), "must be two values > 0", live=True),
     ParamSpec("safety.max_output_v", 0.0, "clip of the DAC output (0: the DAC's full range)",
-              lambda v: v >= 0.0, "must be >= 0"),
+              in_range(0.0, 10.0, unit="V"), live=True),
     ParamSpec("safety.over_stop_tolerance_rad", 0.008726646259971648, "angle past the stop that faults (0.5 deg)",
-              positive, "must be > 0"),
+              in_range(0.0, 0.5, low_open=True, unit="rad"), live=True),
     ParamSpec("safety.fall_margin_rad", 0.017453292519943295, "back within this of the stop = a fall (1 deg)",
-              positive, "must be > 0"),
+              in_range(0.0, 0.5, low_open=True, unit="rad"), live=True),
     ParamSpec("safety.left_stop_margin_rad", 0.03490658503988659, "this far off the stop = left it (2 deg)",
-              positive, "must be > 0"),
+              in_range(0.0, 0.5, low_open=True, unit="rad"), live=True),
     ParamSpec("lockstep_controller_timeout_s", 0.2, "lockstep: wall time to wait for the controller's answer",
-              lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s"),
+              in_range(0.0, 10.0, low_open=True, unit="s")),
     ParamSpec("lockstep_controller_wait_s", 5.0, "lockstep: wall time to wait for a controller before the first "
-              "sample (0: do not wait)", lambda v: 0.0 <= v <= 600.0, "must be in [0, 600] s"),
+              "sample (0: do not wait)", in_range(0.0, 600.0, unit="s")),
     ParamSpec("realtime_priority", 30, "real time: SCHED_FIFO priority of the CAN reader, the executor and the DDS "
               "threads "
               "(0: normal scheduling; needs CAP_SYS_NICE, else a warning)",
-              lambda v: isinstance(v, int) and 0 <= v <= 99,
-              "must be an integer in [0, 99]"),
-    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
-              "must be in [0.05, 60] s"),
+              integer_in(0, 99)),
+    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)",
+              in_range(0.05, 60.0, unit="s")),
     ParamSpec("publish_joint_states", True, "also publish sensor_msgs/JointState"),
     # Fault injection, for tests only (tests/integration/test_faults.py): off by default.
     ParamSpec("fault_injection.drop_command_fraction", 0.0, "testing: ignore this fraction of the controller's "
-              "commands, at random, as if DDS had lost them (0: none)", lambda v: 0.0 <= v < 1.0, "must be in [0, 1)"),
-    ParamSpec("fault_injection.seed", 0, "testing: seed of the command drops",
-              lambda v: isinstance(v, int) and v >= 0, "must be an integer >= 0"),
+              "commands, at random, as if DDS had lost them (0: none)", in_range(0.0, 1.0, high_open=True)),
+    ParamSpec("fault_injection.seed", 0, "testing: seed of the command drops", integer_in(0, 2**31 - 1)),
 ]
 
 
@@ -122,9 +127,10 @@ def safety_config_from(values: dict, params) -> SafetyConfig:
 
 class DriverNode(LifecycleNode):
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+        super().__init__(NODE_NAME, namespace=names.NAMESPACE)
         values = declare_parameters(self, SPECS)
         self.values = values
+        watch_live_parameters(self, SPECS, self._apply_live_parameters)
         self.rig = load_params_file(values["rig_params_file"])
         self.protocol = card_protocol_from(values, self.rig)
         self.lockstep = bool(self.get_parameter("use_sim_time").value)
@@ -162,21 +168,23 @@ class DriverNode(LifecycleNode):
         self._logged_state = SafetyState.UNCONFIGURED
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        self.state_pub = self.create_lifecycle_publisher(PendulumState, names.STATE, qos.SENSOR_DATA)
-        self.joint_pub = (self.create_lifecycle_publisher(JointState, names.JOINT_STATES, qos.SENSOR_DATA)
+        self.state_pub = self.create_lifecycle_publisher(PendulumState, names.relative(names.STATE), qos.SENSOR_DATA)
+        self.joint_pub = (self.create_lifecycle_publisher(JointState, names.relative(names.JOINT_STATES),
+                                                          qos.SENSOR_DATA)
                           if values["publish_joint_states"] else None)
-        self.dac_pub = self.create_lifecycle_publisher(ActuatorCommand, names.DAC, qos.SENSOR_DATA)
+        self.dac_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.DAC), qos.SENSOR_DATA)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
-        self.create_subscription(ActuatorCommand, names.COMMAND, self._on_command, qos.CONTROL)
-        self.create_service(Trigger, names.ARM, self._srv_arm)
-        self.create_service(Trigger, names.DISARM, self._srv_disarm)
-        self.create_service(Trigger, names.ESTOP, self._srv_estop)
+        self.create_subscription(ActuatorCommand, names.relative(names.COMMAND), self._on_command, qos.CONTROL)
+        self.create_service(Trigger, names.relative(names.ARM), self._srv_arm)
+        self.create_service(Trigger, names.relative(names.DISARM), self._srv_disarm)
+        self.create_service(Trigger, names.relative(names.ESTOP), self._srv_estop)
         self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics, clock=self.steady)
         if self.lockstep:
             self.create_timer(0.02, self._lockstep_gate, clock=self.steady)
             self.create_timer(0.2, self._refresh_controller_presence, clock=self.steady)
         self._joint_msg = JointState()
         self._joint_msg.name = list(names.JOINT_NAMES)
+        self._joint_msg.header.frame_id = names.FRAME_TABLE
 
         if not self.lockstep:
             # The executor (commands), the reader started below (it shares the GIL with the executor) and
@@ -397,6 +405,7 @@ class DriverNode(LifecycleNode):
 
     def _publish_sample(self, sample) -> None:
         msg = PendulumState()
+        msg.header.frame_id = names.FRAME_TABLE
         self._stamp_for(msg.header.stamp, sample.time_s)
         msg.sample_counter = sample.index & 0xFFFFFFFF
         s = sample.state
@@ -416,6 +425,7 @@ class DriverNode(LifecycleNode):
     def _publish_written(self, written) -> None:
         for w in written:
             msg = ActuatorCommand()
+            msg.header.frame_id = names.FRAME_TABLE
             index = w.answers if w.answers is not None else (self.core.index or 0)
             self._stamp_for(msg.header.stamp, index * self.core.dt)
             msg.sequence = w.seq
@@ -453,6 +463,21 @@ class DriverNode(LifecycleNode):
                     self._late_answers += 1
         if written:
             self._publish_written(written)
+
+    def _apply_live_parameters(self, changes: dict) -> str | None:
+        """Live safety limits: a new SafetyConfig, only while the driver is not armed."""
+        with self._lock:
+            if self.core.safety_state is SafetyState.ARMED:
+                return "safety limits change only while disarmed: call driver/disarm first"
+            values = {**self.values, **changes}
+            try:
+                config = safety_config_from(values, self.rig)
+            except ParameterError as exc:
+                return str(exc)
+            self.core.supervisor.config = config
+            self.values = values
+        self.get_logger().info("safety limits set: " + ", ".join(f"{k} = {v}" for k, v in changes.items()))
+        return None
 
     def _srv_arm(self, _request, response):
         if not self._active:
@@ -511,7 +536,7 @@ class DriverNode(LifecycleNode):
         if self._gate_open or not self._active:
             return
         now = time.monotonic()
-        ready = self.count_publishers(names.COMMAND) > 0 and self.state_pub.get_subscription_count() > 0
+        ready = self.count_publishers(names.relative(names.COMMAND)) > 0 and self.state_pub.get_subscription_count() > 0
         if ready and self._gate_ready_since is None:
             self._gate_ready_since = now
         settled = self._gate_ready_since is not None and now - self._gate_ready_since >= _GATE_SETTLE_S
@@ -525,7 +550,7 @@ class DriverNode(LifecycleNode):
 
     def _refresh_controller_presence(self) -> None:
         if self._gate_open:
-            present = self.count_publishers(names.COMMAND) > 0
+            present = self.count_publishers(names.relative(names.COMMAND)) > 0
             with self._lock:
                 self.core.controller_present = present
 
@@ -573,7 +598,7 @@ class DriverNode(LifecycleNode):
                 values[f"answer_latency_{label}_us"] = round(_quantile(latencies, q) * 1e6, 1)
         status = DiagnosticStatus()
         status.level = DiagnosticStatus.ERROR if self._bus_lost else _LEVELS[sup.state]
-        status.name = f"{NODE_NAME}: card and safety"
+        status.name = names.DRIVER_DIAGNOSTIC
         status.hardware_id = f"{self.values['can_interface']}:{self.values['can_channel']}"
         status.message = f"{values['state']}" + (f": {values['reason']}" if values["reason"] != "-" else "")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

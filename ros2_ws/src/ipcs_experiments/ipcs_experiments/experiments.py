@@ -693,7 +693,7 @@ def realtime(out_dir: Path, backend: str = FULL_STACK, say=_quiet, duration_s: f
     _driver_row(result, run)
     fault = m.first_fault_time(trace, before=duration_s)
     result.data["fault_time_s"] = fault
-    driver = run.node_diagnostics("ipcs_driver")
+    driver = run.node_diagnostics("driver")
     result.check(f"the loop ran the whole {duration_s:g} s without a driver trip (a watchdog, sample or "
                  "heartbeat timeout, a limit: each puts the driver in FAULT)", fault is None and not run.ended_early,
                  "none" if fault is None else f"FAULT at t = {fault:.2f} s ({driver.get('reason', '?')})")
@@ -722,11 +722,11 @@ def _loop_statistics(run) -> m.LoopStatistics:
             if "compute_time_p99_us" in d]
     if p99s:
         controller["compute_time_p99_us"] = str(max(p99s))
-    return m.loop_statistics(run.node_diagnostics("ipcs_rig"), run.node_diagnostics("ipcs_driver"), controller)
+    return m.loop_statistics(run.node_diagnostics("rig"), run.node_diagnostics("driver"), controller)
 
 
 def _driver_row(result: ExperimentResult, run) -> None:
-    driver = run.node_diagnostics("ipcs_driver")
+    driver = run.node_diagnostics("driver")
     if driver:
         result.rows.append(Row("driver at the end (state: reason)",
                                f"{driver.get('state', '?')}: {driver.get('reason', '-')}", "armed"))

@@ -32,6 +32,7 @@ import yaml
 from ipcs_bringup.launcher import child_specs, find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port
 from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
+from ipcs_common import names
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
 
@@ -45,8 +46,8 @@ STALL_TIMEOUT_S = 20.0         # wall time without a sample once running
 FAULT_END_S = 1.0              # a run whose driver stays in FAULT this long (run time) ends early
 DIAGNOSTICS_GRACE_S = 1.3      # real time: keep running after the end so the 1 Hz diagnostics cover it
 RECORDER_NODE = "ipcs_recorder"
-DRIVER_NODE = "ipcs_driver"
-CONTROLLER_NODE = "controller"
+DRIVER_NODE = names.DRIVER_NODE
+CONTROLLER_NODE = names.CONTROLLER_NODE
 _SAMPLE_IN_MESSAGE = re.compile(r"during sample (\d+)")
 
 
@@ -104,7 +105,7 @@ def suite_options(experiment: Experiment, run_dir: Path) -> SuiteOptions:
         # driver then arms itself as soon as the controller talks.
         "driver": _write_yaml(run_dir / "driver_overlay.yaml", "/**",
                               {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),
-        "controller": _write_yaml(run_dir / "controller_overlay.yaml", "controller", controller_values),
+        "controller": _write_yaml(run_dir / "controller_overlay.yaml", "/**", controller_values),
     }
     files = {}
     for name, (package, executable) in (("rig", ("ipcs_sim", "rig")), ("driver", ("ipcs_driver", "driver")),
@@ -187,7 +188,7 @@ class Conductor:
         self.state_sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
-        self.driver_lifecycle = self.node.create_client(ChangeState, f"/{DRIVER_NODE}/change_state")
+        self.driver_lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._running = True

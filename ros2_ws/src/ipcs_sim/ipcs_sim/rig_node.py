@@ -37,7 +37,7 @@ from ipcs_card.node_params import (
 from ipcs_card.protocol import DacCommand, SyncTick
 from ipcs_common import names, qos
 from ipcs_common.histogram import Histogram
-from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, one_of
+from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, in_range, integer_in, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import run_node
 from ipcs_common.stamps import set_stamp as _stamp
@@ -48,8 +48,8 @@ from ipcs_msgs.srv import ApplyDisturbance
 from .card_emulator import CardEmulator
 from .plant import DEFAULT_SUBSTEPS, RigPlant
 
-PROGRAM = "ipcs_rig"
-NODE_NAME = "ipcs_rig"
+PROGRAM = "rig"
+NODE_NAME = names.RIG_NODE
 RIG_DAC = names.RIG_DAC
 LATE_TICK_S = 0.5e-3               # a tick this late counts as late in the diagnostics
 _RESYNC_PERIODS = 10               # further behind than this: restart the deadlines from now
@@ -73,7 +73,7 @@ SPECS = [
     ParamSpec("mode", "realtime", "realtime (500 Hz wall clock) or lockstep (one sample per driver answer, /clock)",
               one_of("realtime", "lockstep"), "must be 'realtime' or 'lockstep'"),
     ParamSpec("seed", 0, "seed of the plant's random numbers (encoder noise)",
-              lambda v: isinstance(v, int) and v >= 0, "must be an integer >= 0"),
+              integer_in(0, 2**31 - 1)),
     ParamSpec("initial_state", [0.0, 0.0, _STOP_18_DEG, 0.0, 0.0, 0.0, 0.0, 0.0],
               "true state at start [x, y, theta, phi, rates] (SI); default: at rest on the +18 deg theta stop",
               _finite_list(8), "must be 8 finite numbers"),
@@ -82,30 +82,27 @@ SPECS = [
     ParamSpec("inclination_rad", [0.0, 0.0], "table tilt [about y: +x end up, about x: +y end up] (rad)",
               lambda v: len(v) == 2 and all(abs(e) < 0.5 for e in v), "must be two angles within +-0.5 rad"),
     ParamSpec("substeps", DEFAULT_SUBSTEPS, "integration substeps per sample (default: the plant's)",
-              lambda v: isinstance(v, int) and 1 <= v <= 100, "must be an integer in [1, 100]"),
-    ParamSpec("encoder_noise_counts", 0.0, "std of the encoder noise (counts)", lambda v: 0.0 <= v <= 100.0,
-              "must be in [0, 100]"),
-    ParamSpec("stop_restitution", 0.0, "restitution of the rod's stops", lambda v: 0.0 <= v < 1.0,
-              "must be in [0, 1)"),
+              integer_in(1, 100)),
+    ParamSpec("encoder_noise_counts", 0.0, "std of the encoder noise (counts)", in_range(0.0, 100.0, unit="counts")),
+    ParamSpec("stop_restitution", 0.0, "restitution of the rod's stops", in_range(0.0, 1.0, high_open=True)),
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for the driver's answer to a sample",
-              lambda v: 0.0 < v <= 60.0, "must be in (0, 60] s"),
+              in_range(0.0, 60.0, low_open=True, unit="s")),
     ParamSpec("card_watchdog_s", 0.05, "the card's own command watchdog (0: off); latches FAULT",
-              lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
+              in_range(0.0, 10.0, unit="s")),
     ParamSpec("limit_switch_m", 0.155, "cart limit switches at |x|, |y| >= this (0: none); latch FAULT",
-              lambda v: 0.0 <= v <= 1.0, "must be in [0, 1] m"),
+              in_range(0.0, 1.0, unit="m")),
     ParamSpec("realtime_priority", 20, "realtime mode: SCHED_FIFO priority of the tick, CAN, executor and DDS "
               "threads; 0: normal scheduling; needs CAP_SYS_NICE, else a warning)",
-              lambda v: isinstance(v, int) and 0 <= v <= 99,
-              "must be an integer in [0, 99]"),
+              integer_in(0, 99)),
     ParamSpec("publish_truth", True, "publish the true state on " + names.RIG_TRUTH),
-    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)", lambda v: 0.05 <= v <= 60.0,
-              "must be in [0.05, 60] s"),
+    ParamSpec("diagnostics_period_s", 1.0, "period of /diagnostics (wall time)",
+              in_range(0.05, 60.0, unit="s")),
 ]
 
 
 class RigNode(Node):
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+        super().__init__(NODE_NAME, namespace=names.NAMESPACE)
         v = declare_parameters(self, SPECS)
         self.values = v
         self.params = load_params_file(v["rig_params_file"])
@@ -113,8 +110,9 @@ class RigNode(Node):
         self.lockstep = v["mode"] == "lockstep"
         if self.lockstep and self.protocol.sync_id is not None:
             raise ParameterError("parameter 'card_protocol.sync_id': lockstep needs -1 (the rig paces the samples)")
-        if self.get_parameter("use_sim_time").value:
-            raise ParameterError("parameter 'use_sim_time': the rig is the clock; it cannot follow /clock")
+        if self.get_parameter("use_sim_time").value:     # e.g. a launch-wide use_sim_time: the rig is the clock
+            self.get_logger().warning("use_sim_time ignored: the rig keeps its own clock (and publishes /clock in "
+                                      "lockstep)")
         self.dt = self.params.sample_time_s
         try:
             plant = RigPlant(self.params, seed=v["seed"], substeps=v["substeps"],
@@ -146,12 +144,12 @@ class RigNode(Node):
 
         # Ground truth is for recordings and tests, not for control: reliable, so a loaded
         # subscriber does not lose samples (KEEP_LAST never blocks the rig's loop).
-        self.truth_pub = self.create_publisher(PendulumState, names.RIG_TRUTH, TRUTH_QOS) \
+        self.truth_pub = self.create_publisher(PendulumState, names.relative(names.RIG_TRUTH), TRUTH_QOS) \
             if v["publish_truth"] else None
-        self.dac_pub = self.create_publisher(ActuatorCommand, RIG_DAC, CHANGES_QOS)
+        self.dac_pub = self.create_publisher(ActuatorCommand, names.relative(RIG_DAC), CHANGES_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, names.CLOCK, CLOCK_QOS) if self.lockstep else None
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
-        self.create_service(ApplyDisturbance, names.APPLY_DISTURBANCE, self._srv_disturbance)
+        self.create_service(ApplyDisturbance, names.relative(names.APPLY_DISTURBANCE), self._srv_disturbance)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
 
@@ -236,6 +234,7 @@ class RigNode(Node):
         stamp_s = index * self.dt if self.lockstep else time.time()
         if self.truth_pub is not None:
             msg = PendulumState()
+            msg.header.frame_id = names.FRAME_TABLE
             _stamp(msg.header.stamp, stamp_s)
             msg.sample_counter = index & 0xFFFFFFFF
             msg.x, msg.y, msg.theta, msg.phi = (float(e) for e in state[:4])
@@ -251,6 +250,7 @@ class RigNode(Node):
 
     def _publish_change(self, change, stamp_s: float) -> None:
         msg = ActuatorCommand()
+        msg.header.frame_id = names.FRAME_TABLE
         _stamp(msg.header.stamp, stamp_s)
         msg.sequence = change.seq if change.seq is not None else 0
         msg.state_sample_counter = change.index & 0xFFFFFFFF
@@ -367,7 +367,7 @@ class RigNode(Node):
                     values[f"{label}_{name}_us"] = round(histogram.quantile(q) * 1e6, 1)
                 values[f"{label}_max_us"] = round(histogram.max * 1e6, 1)
         status = DiagnosticStatus()
-        status.name = f"{NODE_NAME}: simulated card and plant"
+        status.name = names.RIG_DIAGNOSTIC
         status.hardware_id = f"{self.values['can_interface']}:{self.values['can_channel']}"
         status.level = DiagnosticStatus.ERROR if self._bus_lost else DiagnosticStatus.OK
         status.message = f"{values['mode']}, card {values['card_state']}, sample {values['sample']}"
