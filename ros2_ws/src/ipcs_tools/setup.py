@@ -21,5 +21,6 @@ setup(
     maintainer_email="developers@ipcs-lab.org",
     description="Stand-ins for ros2cli where none is installed: topic echo and hz, a rosbag2 recorder, the ros2 shim.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["echo = ipcs_tools.echo:main", "record = ipcs_tools.recorder:main"]},
+    entry_points={"console_scripts": ["echo = ipcs_tools.echo:main", "record = ipcs_tools.recorder:main",
+                                     "cli = ipcs_tools.cli:main"]},
 )

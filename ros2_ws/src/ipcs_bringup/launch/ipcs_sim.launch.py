@@ -3,6 +3,8 @@
 A thin mapping of ipcs_bringup.suite's description (the same one `ros2 run ipcs_bringup launch` runs):
 the CAN hub first, then the nodes once the hub reports it is listening; any of them exiting shuts the
 launch down. Arguments: `ros2 launch ipcs_bringup ipcs_sim.launch.py --show-args`, plus NODE.PARAM:=VALUE.
+`viewer:=auto|rviz|markers` also starts the robot model's viewer (ipcs_description: robot_state_publisher
+and RViz where installed, else the MarkerArray publisher); `viewer:=none` (the default) starts none.
 """
 
 from launch import LaunchDescription
@@ -16,6 +18,8 @@ from ipcs_bringup.suite import LAUNCH_ARGUMENTS, build_suite, options_from_argum
 def generate_launch_description():
     arguments = [DeclareLaunchArgument(name, default_value=default, description=description)
                  for name, default, description in LAUNCH_ARGUMENTS]
+    arguments.append(DeclareLaunchArgument("viewer", default_value="none",
+                                           description="none, auto, rviz (robot_state_publisher + RViz) or markers"))
     return LaunchDescription([*arguments, OpaqueFunction(function=launch_setup)])
 
 
@@ -28,6 +32,10 @@ def launch_setup(context, *_args, **_kwargs):
                   parameters=[*node.params_files, dict(node.parameters)],
                   on_exit=Shutdown(reason=f"{node.name} exited") if node.required else None)
              for node in suite.nodes]
+    viewer = context.launch_configurations.get("viewer", "none")
+    if viewer != "none":
+        from ipcs_description.view import view_actions
+        nodes += view_actions(viewer, suite.nodes[0].namespace)
     started = []
 
     def start_nodes_when_ready(event):

@@ -3,9 +3,14 @@
 ros2bag is not on PyPI; this writes rosbag2 version 9 (metadata.yaml plus one .mcap or .db3 file, the
 message definitions and RIHS01 type hashes embedded), the format `ros2 bag` and rosbags' Reader read.
 Usage:
-  record -o BAG_DIR [--storage mcap|sqlite3] [--duration S] (--all-ipcs | TOPIC...) [--ros-args ...]
+  record -o BAG_DIR [--storage mcap|sqlite3] [--duration S] [--use-sim-time] (--all-ipcs | TOPIC...)
+         [--ros-args ...]
 
-Messages are taken serialized (CDR) and written as they are, stamped with the time they arrived.
+Messages are taken serialized (CDR) and written as they are, stamped with the time they arrived: the
+receive time rmw reports in the message info (system clock), or with --use-sim-time the node's ROS
+clock at that moment (the rig's /clock in lockstep, so log times start at 0 as the header stamps do).
+Per topic of PendulumState (sample_counter) or ActuatorCommand (sequence) the recorder counts the
+samples missing from the bag (gaps in that counter) and reports them at the end.
 Each topic is subscribed once a publisher for it exists, with a QoS its publishers can serve
 (best effort if any of them offers only that); SIGINT or SIGTERM stops the recording, takes what
 has already arrived, and closes the bag.
@@ -52,7 +57,29 @@ SUITE_TOPICS = {
     names.CLOCK: "rosgraph_msgs/msg/Clock",
 }
 
-SUITE_NAMESPACE = "/ipcs/"
+SUITE_NAMESPACE = names.NAMESPACE + "/"
+# Counters whose gaps are samples that never reached the bag: message type -> field.
+COUNTER_FIELDS = {"ipcs_msgs/msg/PendulumState": "sample_counter", "ipcs_msgs/msg/ActuatorCommand": "sequence"}
+_U32 = 1 << 32
+
+
+class GapCounter:
+    """Samples missing between consecutive values of a uint32 counter (wrap-around aware)."""
+
+    def __init__(self, field: str) -> None:
+        self.field = field
+        self.last: int | None = None
+        self.missing = 0
+        self.out_of_order = 0
+
+    def add(self, value: int) -> None:
+        if self.last is not None:
+            step = (value - self.last) % _U32
+            if step == 0 or step > _U32 // 2:
+                self.out_of_order += 1
+                return
+            self.missing += step - 1
+        self.last = value
 
 
 class RecordError(RuntimeError):
@@ -167,8 +194,11 @@ class BagWriter:
 class Recorder:
     """Subscribes to topics as their publishers appear and writes every message to the bag."""
 
-    def __init__(self, node, bag: BagWriter, topics: Sequence[str], namespace: str | None = None) -> None:
+    def __init__(self, node, bag: BagWriter, topics: Sequence[str], namespace: str | None = None,
+                 use_sim_time: bool = False) -> None:
         self.node = node
+        self.use_sim_time = use_sim_time
+        self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
         self.pending = list(dict.fromkeys(topics))
         self.namespace = namespace   # also record any other topic that appears under it
@@ -198,6 +228,7 @@ class Recorder:
 
     def subscribe(self, topic: str, msgtype: str, offered) -> None:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.serialization import deserialize_message
 
         from .echo import message_class
         try:
@@ -209,9 +240,19 @@ class Recorder:
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
         self.bag.add_topic(topic, msgtype, [bag_qos(p) for p in offered])
 
-        def on_message(data: bytes, topic=topic) -> None:
+        counter_field = COUNTER_FIELDS.get(msgtype)
+        gaps = self.gaps.setdefault(topic, GapCounter(counter_field)) if counter_field else None
+        clock = self.node.get_clock()
+
+        def on_message(data: bytes, info, topic=topic) -> None:
             self.received += 1
-            self.bag.write(topic, time.time_ns(), data)
+            if self.use_sim_time:
+                stamp_ns = clock.now().nanoseconds
+            else:
+                stamp_ns = int(info.get("received_timestamp") or 0) or time.time_ns()
+            self.bag.write(topic, stamp_ns, data)
+            if gaps is not None:
+                gaps.add(getattr(deserialize_message(data, cls), counter_field))
 
         self.subscriptions.append(self.node.create_subscription(cls, topic, on_message, qos, raw=True))
         print(f"{PROGRAM}: recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'})",
@@ -235,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all-ipcs", action="store_true", help="record every topic of the suite: "
                         + ", ".join(SUITE_TOPICS) + f", and any other under {SUITE_NAMESPACE}")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: until Ctrl-C)")
+    parser.add_argument("--use-sim-time", action="store_true",
+                        help="log times from /clock (the rig's, in lockstep) instead of the system clock")
     args, ros_args = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
     before_ros_args = ros_args[:ros_args.index("--ros-args")] if "--ros-args" in ros_args else ros_args
     unknown = [a for a in before_ros_args if a.startswith("-")]
@@ -249,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     if output.exists():
         return fail(f"'{output}' exists already; a bag is never overwritten")
     return record(output, args.storage, topics, ros_args, args.duration,
-                  SUITE_NAMESPACE if args.all_ipcs else None)
+                  SUITE_NAMESPACE if args.all_ipcs else None, args.use_sim_time)
 
 
 def fail(message: str, code: int = 2) -> int:
@@ -258,10 +301,31 @@ def fail(message: str, code: int = 2) -> int:
 
 
 def record(output: Path, storage: str, topics: list[str], ros_args: list[str], duration: float,
-           namespace: str | None = None) -> int:
-    """Record until SIGINT/SIGTERM/SIGHUP or `duration` seconds (0: no limit); the exit code.
+           namespace: str | None = None, use_sim_time: bool = False) -> int:
+    """Record until SIGINT/SIGTERM/SIGHUP or `duration` seconds (0: no limit).
 
-    With `namespace`, topics that appear under it are recorded too."""
+    Parameters
+    ----------
+    output : Path
+        The bag directory to create.
+    storage : str
+        "mcap" or "sqlite3".
+    topics : list of str
+        Absolute topic names.
+    ros_args : list of str
+        Passed to rclpy.init.
+    duration : float
+        Seconds (wall clock); 0: until a signal.
+    namespace : str, optional
+        Also record topics that appear under it.
+    use_sim_time : bool
+        Log times from /clock instead of the receive time on the system clock.
+
+    Returns
+    -------
+    int
+        The exit code.
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -283,8 +347,10 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     except RecordError as exc:
         rclpy.try_shutdown()
         return fail(str(exc))
-    node = rclpy.create_node("ipcs_recorder", start_parameter_services=False)
-    recorder = Recorder(node, bag, topics, namespace)
+    from rclpy.parameter import Parameter
+    node = rclpy.create_node("ipcs_recorder", start_parameter_services=False,
+                             parameter_overrides=[Parameter("use_sim_time", value=True)] if use_sim_time else [])
+    recorder = Recorder(node, bag, topics, namespace, use_sim_time)
     executor = make_executor("events")
     executor.add_node(node)
     code = 0
@@ -320,6 +386,9 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     print(f"{PROGRAM}: wrote {total} messages to {bag.path}: "
           + (", ".join(f"{t} {n}" for t, n in bag.counts.items()) or "no topic had a publisher"),
           file=sys.stderr, flush=True)
+    for topic, gaps in recorder.gaps.items():
+        print(f"{PROGRAM}: {topic}: {gaps.missing} samples dropped ({gaps.field} gaps), "
+              f"{gaps.out_of_order} out of order", file=sys.stderr, flush=True)
     for topic in recorder.pending:
         print(f"{PROGRAM}: warning: {topic}: no publisher appeared; not recorded", file=sys.stderr)
     return code

@@ -1,0 +1,410 @@
+"""`cli`: the ros2cli verbs the suite's users need, where no real ros2cli is installed.
+
+Same syntax and the same output as ros2cli (Jazzy) for:
+  ros2 node list
+  ros2 topic list [-t]
+  ros2 service list [-t]
+  ros2 service call SERVICE TYPE [VALUES]
+  ros2 param list [NODE]
+  ros2 param get NODE NAME
+  ros2 param set NODE NAME VALUE
+  ros2 param describe NODE NAME [NAME...]
+  ros2 lifecycle get NODE
+  ros2 lifecycle set NODE TRANSITION
+  ros2 bag info PATH
+The graph listings wait for discovery: ros2cli asks its daemon, which has watched the graph for
+long; here the graph is read until it has not grown for a while (`--spin-time`, as ros2cli's flag).
+Errors: one line on stderr and exit code 1 (a node or service not found) or 2 (bad input).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+PROGRAM = "ros2"
+DISCOVERY_QUIET_S = 0.6        # the graph is complete once it has not grown for this long
+DISCOVERY_MIN_S = 0.5
+SERVICE_TIMEOUT_S = 10.0
+
+
+class CliError(Exception):
+    """A failure to report as one line: (message, exit code)."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def interface_class(type_name: str, kind: str):
+    """'pkg/srv/Name' (or 'pkg/Name') -> the generated Python class."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], kind, parts[1]]
+    if len(parts) != 3 or parts[1] != kind:
+        raise CliError(f"the passed {'service' if kind == 'srv' else 'message'} type is invalid: '{type_name}'", 2)
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError):
+        raise CliError(f"the passed type '{type_name}' cannot be loaded (is its package sourced?)", 2) from None
+
+
+def set_fields(message, values: dict, where: str = "") -> None:
+    """Fill a message from a mapping, as ros2cli's set_message_fields does."""
+    fields = message.get_fields_and_field_types()
+    for key, value in values.items():
+        if key not in fields:
+            raise CliError(f"field '{where}{key}': not in {type(message).__name__} (fields: {', '.join(fields)})", 2)
+        current = getattr(message, key)
+        if hasattr(current, "get_fields_and_field_types"):
+            if not isinstance(value, dict):
+                raise CliError(f"field '{where}{key}': expected a mapping, got {value!r}", 2)
+            set_fields(current, value, f"{where}{key}.")
+            continue
+        if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        try:
+            setattr(message, key, value)
+        except (TypeError, ValueError, AssertionError) as exc:
+            raise CliError(f"field '{where}{key}': {exc}", 2) from None
+
+
+def message_repr(message) -> str:
+    """ros2cli prints the response as the message's repr."""
+    return repr(message)
+
+
+class Graph:
+    """One rclpy node that reads the ROS graph and calls services."""
+
+    def __init__(self, spin_time_s: float) -> None:
+        import rclpy
+        self.rclpy = rclpy
+        rclpy.init(args=["ros2"])
+        self.node = rclpy.create_node(f"_ros2cli_{int(time.time() * 1000) % 100000}", start_parameter_services=False,
+                                      enable_rosout=False)
+        self.spin_time_s = spin_time_s
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        if self.rclpy.ok():
+            self.rclpy.shutdown()
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.rclpy.spin_once(self.node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def settled(self, read):
+        """read() once the graph has stopped growing (at most spin_time_s)."""
+        start = time.monotonic()
+        last, changed = read(), start
+        while time.monotonic() - start < self.spin_time_s:
+            self.spin(0.1)
+            now = read()
+            if now != last:
+                last, changed = now, time.monotonic()
+            elif time.monotonic() - changed >= DISCOVERY_QUIET_S and time.monotonic() - start >= DISCOVERY_MIN_S:
+                break
+        return last
+
+    def own(self, name: str) -> bool:
+        return name.endswith(self.node.get_name()) or f"/{self.node.get_name()}/" in name
+
+    def node_names(self) -> list[str]:
+        def read():
+            return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
+                          if name != self.node.get_name())
+        return self.settled(read)
+
+    def topics(self) -> list[tuple[str, list[str]]]:
+        return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_topic_names_and_types()))
+
+    def services(self) -> list[tuple[str, list[str]]]:
+        return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_service_names_and_types()
+                                           if not self.own(n)))
+
+    def call(self, service_type, name: str, request, timeout_s: float = SERVICE_TIMEOUT_S):
+        client = self.node.create_client(service_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise CliError(f"service '{name}' not available (waited {timeout_s:g} s)", 1)
+            future = client.call_async(request)
+            self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout_s)
+            if not future.done():
+                raise CliError(f"service '{name}' did not answer within {timeout_s:g} s", 1)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+
+def absolute_node(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+# ---------------------------------------------------------------------- verbs
+
+def cmd_node_list(graph: Graph, _args) -> None:
+    for name in graph.node_names():
+        print(name)
+
+
+def cmd_topic_list(graph: Graph, args) -> None:
+    for name, types in graph.topics():
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+
+
+def cmd_service_list(graph: Graph, args) -> None:
+    for name, types in graph.services():
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+
+
+def cmd_service_call(graph: Graph, args) -> None:
+    service_type = interface_class(args.service_type, "srv")
+    request = service_type.Request()
+    try:
+        values = yaml.safe_load(args.values) if args.values else {}
+    except yaml.YAMLError:
+        raise CliError(f"the passed value '{args.values}' is not valid YAML", 2) from None
+    if values is None:
+        values = {}
+    if not isinstance(values, dict):
+        raise CliError(f"the passed value '{args.values}' must be a mapping, e.g. \"{{strategy: hinf}}\"", 2)
+    set_fields(request, values)
+    name = args.service_name if args.service_name.startswith("/") else "/" + args.service_name
+    print("requester: making request: " + message_repr(request) + "\n")
+    response = graph.call(service_type, name, request)
+    print("response:\n" + message_repr(response) + "\n")
+
+
+def _parameter_value(value):
+    from rcl_interfaces.msg import ParameterType
+    kind = value.type
+    return {ParameterType.PARAMETER_BOOL: ("Boolean", value.bool_value),
+            ParameterType.PARAMETER_INTEGER: ("Integer", value.integer_value),
+            ParameterType.PARAMETER_DOUBLE: ("Double", value.double_value),
+            ParameterType.PARAMETER_STRING: ("String", value.string_value),
+            ParameterType.PARAMETER_BYTE_ARRAY: ("Byte values", list(value.byte_array_value)),
+            ParameterType.PARAMETER_BOOL_ARRAY: ("Boolean values", list(value.bool_array_value)),
+            ParameterType.PARAMETER_INTEGER_ARRAY: ("Integer values", list(value.integer_array_value)),
+            ParameterType.PARAMETER_DOUBLE_ARRAY: ("Double values", list(value.double_array_value)),
+            ParameterType.PARAMETER_STRING_ARRAY: ("String values", list(value.string_array_value)),
+            }.get(kind, (None, None))
+
+
+TYPE_NAMES = {1: "boolean", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "boolean array",
+              7: "integer array", 8: "double array", 9: "string array"}
+
+
+def _parameter_services(graph: Graph, node: str, verb: str):
+    node = absolute_node(node)
+    if node not in graph.node_names():
+        raise CliError(f"Node not found: {node}", 1)
+    return node, f"{node}/{verb}"
+
+
+def cmd_param_list(graph: Graph, args) -> None:
+    from rcl_interfaces.srv import ListParameters
+    nodes = [absolute_node(args.node_name)] if args.node_name else graph.node_names()
+    for node in nodes:
+        if args.node_name:
+            _parameter_services(graph, node, "list_parameters")
+        else:
+            print(f"{node}:")
+        try:
+            result = graph.call(ListParameters, f"{node}/list_parameters", ListParameters.Request(), 5.0)
+        except CliError:
+            if args.node_name:
+                raise
+            continue
+        for name in sorted(result.result.names):
+            print(f"  {name}")
+
+
+def cmd_param_get(graph: Graph, args) -> None:
+    from rcl_interfaces.srv import GetParameters
+    node, service = _parameter_services(graph, args.node_name, "get_parameters")
+    result = graph.call(GetParameters, service, GetParameters.Request(names=[args.parameter_name]))
+    if not result.values or result.values[0].type == 0:
+        raise CliError(f"Parameter not set: {args.parameter_name}", 1)
+    label, value = _parameter_value(result.values[0])
+    if label is None:
+        raise CliError(f"Unknown parameter type '{result.values[0].type}'", 1)
+    if isinstance(value, bool):
+        value = str(value)
+    print(f"{label} value is: {value}")
+
+
+def parameter_value_from_text(text: str):
+    """ros2cli's get_parameter_value: the YAML value of `text`, typed as rcl does."""
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        value = text
+    result = ParameterValue()
+    if isinstance(value, bool):
+        result.type, result.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        result.type, result.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        result.type, result.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, list) and value and all(isinstance(v, bool) for v in value):
+        result.type, result.bool_array_value = ParameterType.PARAMETER_BOOL_ARRAY, value
+    elif isinstance(value, list) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        result.type, result.integer_array_value = ParameterType.PARAMETER_INTEGER_ARRAY, value
+    elif isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                   for v in value):
+        result.type, result.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, [float(v) for v in value]
+    elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+        result.type, result.string_array_value = ParameterType.PARAMETER_STRING_ARRAY, value
+    else:
+        result.type, result.string_value = ParameterType.PARAMETER_STRING, text if value is None else str(value)
+    return result
+
+
+def cmd_param_set(graph: Graph, args) -> None:
+    from rcl_interfaces.msg import Parameter
+    from rcl_interfaces.srv import SetParameters
+    node, service = _parameter_services(graph, args.node_name, "set_parameters")
+    request = SetParameters.Request(parameters=[Parameter(name=args.parameter_name,
+                                                          value=parameter_value_from_text(args.value))])
+    result = graph.call(SetParameters, service, request).results[0]
+    if result.successful:
+        print("Set parameter successful" + (f": {result.reason}" if result.reason else ""))
+    else:
+        raise CliError("Setting parameter failed" + (f": {result.reason}" if result.reason else ""), 1)
+
+
+def cmd_param_describe(graph: Graph, args) -> None:
+    from rcl_interfaces.srv import DescribeParameters
+    node, service = _parameter_services(graph, args.node_name, "describe_parameters")
+    result = graph.call(DescribeParameters, service, DescribeParameters.Request(names=args.parameter_names))
+    for descriptor in result.descriptors:
+        print(f"Parameter name: {descriptor.name}")
+        print(f"  Type: {TYPE_NAMES.get(descriptor.type, 'not set')}")
+        if descriptor.description:
+            print(f"  Description: {descriptor.description}")
+        if (descriptor.read_only or descriptor.floating_point_range or descriptor.integer_range
+                or descriptor.additional_constraints):
+            print("  Constraints:")
+            if descriptor.read_only:
+                print("    Read only: true")
+            for bounds in (*descriptor.floating_point_range, *descriptor.integer_range):
+                print(f"    Min value: {bounds.from_value}")
+                print(f"    Max value: {bounds.to_value}")
+                if bounds.step:
+                    print(f"    Step: {bounds.step}")
+            if descriptor.additional_constraints:
+                print(f"    Additional constraints: {descriptor.additional_constraints}")
+
+
+LIFECYCLE_LABELS = {"configure", "cleanup", "activate", "deactivate", "shutdown"}
+
+
+def cmd_lifecycle_get(graph: Graph, args) -> None:
+    from lifecycle_msgs.srv import GetState
+    node, service = _parameter_services(graph, args.node_name, "get_state")
+    state = graph.call(GetState, service, GetState.Request()).current_state
+    print(f"{state.label} [{state.id}]")
+
+
+def cmd_lifecycle_set(graph: Graph, args) -> None:
+    from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions
+    node, service = _parameter_services(graph, args.node_name, "change_state")
+    available = graph.call(GetAvailableTransitions, f"{node}/get_available_transitions",
+                           GetAvailableTransitions.Request()).available_transitions
+    by_label = {t.transition.label: t.transition for t in available}
+    if args.transition not in by_label:
+        raise CliError(f"Unknown transition requested, available ones are: "
+                       f"{', '.join(sorted(by_label)) or '(none)'}", 1)
+    request = ChangeState.Request()
+    request.transition = by_label[args.transition]
+    if graph.call(ChangeState, service, request).success:
+        print("Transitioning successful")
+    else:
+        raise CliError("Transitioning failed", 1)
+
+
+def cmd_bag_info(_graph, args) -> None:
+    from .bag_info import bag_info_text
+    try:
+        print(bag_info_text(Path(args.bag_path)))
+    except (OSError, ValueError) as exc:
+        raise CliError(f"bag '{args.bag_path}': {exc}", 2) from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROGRAM, description="ipcs minimal ros2 (node, topic, service, param, "
+                                     "lifecycle, bag)")
+    verbs = parser.add_subparsers(dest="verb", required=True)
+
+    def add(group, name, handler, needs_graph=True):
+        sub = group.add_parser(name)
+        sub.set_defaults(handler=handler, needs_graph=needs_graph)
+        sub.add_argument("--spin-time", type=float, default=5.0,
+                         help="longest wait for the graph to be discovered (s)")
+        return sub
+
+    node = verbs.add_parser("node").add_subparsers(dest="sub", required=True)
+    add(node, "list", cmd_node_list)
+    topic = verbs.add_parser("topic").add_subparsers(dest="sub", required=True)
+    add(topic, "list", cmd_topic_list).add_argument("-t", "--show-types", action="store_true")
+    service = verbs.add_parser("service").add_subparsers(dest="sub", required=True)
+    add(service, "list", cmd_service_list).add_argument("-t", "--show-types", action="store_true")
+    call = add(service, "call", cmd_service_call)
+    call.add_argument("service_name")
+    call.add_argument("service_type")
+    call.add_argument("values", nargs="?", default="")
+    param = verbs.add_parser("param").add_subparsers(dest="sub", required=True)
+    add(param, "list", cmd_param_list).add_argument("node_name", nargs="?")
+    get = add(param, "get", cmd_param_get)
+    get.add_argument("node_name")
+    get.add_argument("parameter_name")
+    put = add(param, "set", cmd_param_set)
+    put.add_argument("node_name")
+    put.add_argument("parameter_name")
+    put.add_argument("value")
+    describe = add(param, "describe", cmd_param_describe)
+    describe.add_argument("node_name")
+    describe.add_argument("parameter_names", nargs="+")
+    lifecycle = verbs.add_parser("lifecycle").add_subparsers(dest="sub", required=True)
+    lget = add(lifecycle, "get", cmd_lifecycle_get)
+    lget.add_argument("node_name")
+    lset = add(lifecycle, "set", cmd_lifecycle_set)
+    lset.add_argument("node_name")
+    lset.add_argument("transition")
+    bag = verbs.add_parser("bag").add_subparsers(dest="sub", required=True)
+    add(bag, "info", cmd_bag_info, needs_graph=False).add_argument("bag_path")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    except SystemExit as exc:         # argparse printed the usage line
+        return 2 if exc.code else 0
+    graph = None
+    try:
+        if args.needs_graph:
+            graph = Graph(args.spin_time)
+        args.handler(graph, args)
+        return 0
+    except CliError as exc:
+        print(f"{PROGRAM} {args.verb} {args.sub}: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if graph is not None:
+            graph.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
