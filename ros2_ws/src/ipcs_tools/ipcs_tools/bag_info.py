@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import yaml
@@ -17,7 +17,7 @@ def _size(total_bytes: int) -> str:
 
 
 def _time(nanoseconds: int) -> str:
-    when = datetime.fromtimestamp(nanoseconds / 1e9, tz=timezone.utc)
+    when = datetime.fromtimestamp(nanoseconds / 1e9, tz=UTC)
     return f"{when:%b %d %Y %H:%M:%S}.{nanoseconds % 1_000_000_000:09d} ({nanoseconds / 1e9:.9f})"
 
 
