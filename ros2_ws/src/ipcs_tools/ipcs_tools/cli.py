@@ -129,10 +129,18 @@ class Graph:
         return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_service_names_and_types()
                                            if not self.own(n)))
 
-    def call(self, service_type, name: str, request, timeout_s: float = SERVICE_TIMEOUT_S):
+    def call(self, service_type, name: str, request, timeout_s: float = SERVICE_TIMEOUT_S,
+             wait_for_service: bool = False):
+        """The response; with wait_for_service, wait for the server as long as it takes (ros2cli's
+        `service call`), else at most timeout_s."""
         client = self.node.create_client(service_type, name)
         try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
+            if wait_for_service:
+                if not client.wait_for_service(timeout_sec=1.0):
+                    print("waiting for service to become available...", flush=True)
+                    while not client.wait_for_service(timeout_sec=1.0):
+                        pass
+            elif not client.wait_for_service(timeout_sec=timeout_s):
                 raise CliError(f"service '{name}' not available (waited {timeout_s:g} s)", 1)
             future = client.call_async(request)
             self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout_s)
@@ -178,7 +186,7 @@ def cmd_service_call(graph: Graph, args) -> None:
     set_fields(request, values)
     name = args.service_name if args.service_name.startswith("/") else "/" + args.service_name
     print("requester: making request: " + message_repr(request) + "\n")
-    response = graph.call(service_type, name, request)
+    response = graph.call(service_type, name, request, wait_for_service=True)
     print("response:\n" + message_repr(response) + "\n")
 
 

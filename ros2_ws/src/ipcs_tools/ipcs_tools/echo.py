@@ -78,11 +78,16 @@ def scalar(value) -> str:
 
 
 def wait_for_type(node, topic: str, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    """The topic's type once it is in the graph; timeout 0 waits as long as it takes (as ros2cli does)."""
+    start = time.monotonic()
+    noted = False
+    while not timeout or time.monotonic() - start < timeout:
         for name, types in node.get_topic_names_and_types():
             if name == topic and types:
                 return types[0]
+        if not noted and time.monotonic() - start > 2.0:
+            noted = True
+            print(f"waiting for topic '{topic}' to be published...", file=sys.stderr, flush=True)
         rclpy.spin_once(node, timeout_sec=0.1)
     raise TimeoutError(f"topic '{topic}' not found within {timeout:g} s")
 
@@ -96,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hz", action="store_true", help="print the receive rate instead of messages")
     parser.add_argument("--window", type=int, default=500, help="messages per rate window (--hz)")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: run until Ctrl-C)")
-    parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the topic to appear")
+    parser.add_argument("--timeout", type=float, default=0.0,
+                        help="seconds to wait for the topic to appear (0: until it does, as ros2cli)")
     parser.add_argument("--list", action="store_true", help="list topics and types")
     args, ros_args = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
     if not args.list and not args.topic:
