@@ -28,8 +28,9 @@ from pathlib import Path
 import yaml
 
 PROGRAM = "ros2"
-DISCOVERY_QUIET_S = 0.6        # the graph is complete once it has not grown for this long
-DISCOVERY_MIN_S = 0.5
+DISCOVERY_QUIET_S = 1.0        # the graph is complete once it has not grown for this long ...
+DISCOVERY_MIN_S = 1.5          # ... and every endpoint's node is known (ros_discovery_info arrived)
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 SERVICE_TIMEOUT_S = 10.0
 
 
@@ -100,8 +101,17 @@ class Graph:
         while time.monotonic() < end:
             self.rclpy.spin_once(self.node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
 
+    def endpoints_named(self) -> bool:
+        """Whether every discovered endpoint belongs to a node whose name has arrived."""
+        for topic, _types in self.node.get_topic_names_and_types():
+            for info in (*self.node.get_publishers_info_by_topic(topic),
+                         *self.node.get_subscriptions_info_by_topic(topic)):
+                if info.node_name == UNKNOWN_NODE:
+                    return False
+        return True
+
     def settled(self, read):
-        """read() once the graph has stopped growing (at most spin_time_s)."""
+        """read() once the graph has stopped growing and every endpoint's node is known (at most spin_time_s)."""
         start = time.monotonic()
         last, changed = read(), start
         while time.monotonic() - start < self.spin_time_s:
@@ -109,7 +119,8 @@ class Graph:
             now = read()
             if now != last:
                 last, changed = now, time.monotonic()
-            elif time.monotonic() - changed >= DISCOVERY_QUIET_S and time.monotonic() - start >= DISCOVERY_MIN_S:
+            elif (time.monotonic() - changed >= DISCOVERY_QUIET_S and time.monotonic() - start >= DISCOVERY_MIN_S
+                  and self.endpoints_named()):
                 break
         return last
 
@@ -355,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     def add(group, name, handler, needs_graph=True):
         sub = group.add_parser(name)
         sub.set_defaults(handler=handler, needs_graph=needs_graph)
-        sub.add_argument("--spin-time", type=float, default=5.0,
+        sub.add_argument("--spin-time", type=float, default=10.0,
                          help="longest wait for the graph to be discovered (s)")
         return sub
 
