@@ -13,9 +13,20 @@
   <exec_depend>ipcs_driver</exec_depend>
   <exec_depend>ipcs_control</exec_depend>
   <exec_depend>ipcs_sim</exec_depend>
+  <exec_depend>ipcs_description</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>ipcs_model</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md) -->
+    <pip_depend>python-can-remote</pip_depend>
+    <pip_depend>rosbags</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>

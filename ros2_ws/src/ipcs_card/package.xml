@@ -13,6 +13,8 @@
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md) -->
+    <pip_depend>python-can-remote</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>

@@ -14,6 +14,8 @@
   <exec_depend>ipcs_model</exec_depend>
   <exec_depend>ipcs_msgs</exec_depend>
   <!-- Optional, apt installs only: robot_state_publisher and rviz2 (the launch option uses them where found). -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -15,9 +15,16 @@
   <exec_depend>ipcs_sim</exec_depend>
   <exec_depend>ipcs_bringup</exec_depend>
   <exec_depend>ipcs_tools</exec_depend>
+  <exec_depend>ipcs_card</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md) -->
+    <pip_depend>rosbags</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>

@@ -12,9 +12,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md) -->
+    <pip_depend>rosbags</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>

@@ -14,6 +14,10 @@
   <exec_depend>ipcs_card</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

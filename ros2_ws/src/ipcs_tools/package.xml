@@ -10,9 +10,14 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ipcs_msgs</exec_depend>
   <exec_depend>ipcs_common</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md) -->
+    <pip_depend>rosbags</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>
