@@ -294,3 +294,44 @@ def watch_live_parameters(node: Node, specs: list[ParamSpec],
 
     node.add_on_set_parameters_callback(on_set)
     return on_set
+
+
+def render_default(value: Any) -> str:
+    """A default as the docs' tables and the YAML files write it (`""`, `true`, `0.05`, `[0.15, 0.15]`).
+
+    Parameters
+    ----------
+    value : Any
+
+    Returns
+    -------
+    str
+    """
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '""' if value == "" else value
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(render_default(v) for v in value) + "]"
+    return repr(value)
+
+
+def spec_table(specs: list[ParamSpec]) -> str:
+    """The Markdown table of a node's parameters (docs/driver.md, docs/controller_node.md).
+
+    Parameters
+    ----------
+    specs : list of ParamSpec
+
+    Returns
+    -------
+    str
+        One row per parameter: key, default, check, live, meaning.
+    """
+    rows = ["| key | default | check | live | meaning |", "|---|---|---|---|---|"]
+    for spec in specs:
+        meaning = spec.description.replace("|", "\\|")
+        check = spec.requirement_text.replace("|", "\\|")
+        rows.append(f"| `{spec.name}` | `{render_default(spec.default)}` | {check} | "
+                    f"{'yes' if spec.live else ''} | {meaning} |")
+    return "\n".join(rows)
