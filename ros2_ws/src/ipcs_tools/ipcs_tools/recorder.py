@@ -351,7 +351,8 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     node = rclpy.create_node("ipcs_recorder", start_parameter_services=False,
                              parameter_overrides=[Parameter("use_sim_time", value=True)] if use_sim_time else [])
     recorder = Recorder(node, bag, topics, namespace, use_sim_time)
-    executor = make_executor("events")
+    # The EventsExecutor of the Jazzy wheels cannot hand a callback the message info (SystemError): single.
+    executor = make_executor("single")
     executor.add_node(node)
     code = 0
     try:
