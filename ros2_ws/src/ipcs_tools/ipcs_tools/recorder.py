@@ -195,8 +195,13 @@ class Recorder:
     """Subscribes to topics as their publishers appear and writes every message to the bag."""
 
     def __init__(self, node, bag: BagWriter, topics: Sequence[str], namespace: str | None = None,
-                 use_sim_time: bool = False) -> None:
+                 use_sim_time: bool = False, taker=None) -> None:
         self.node = node
+        # The recorded subscriptions live on `taker`, a node no executor spins: take_all() takes their
+        # messages with the message info (the receive time), which the Jazzy EventsExecutor cannot pass
+        # to a callback, and in batches, faster than a SingleThreadedExecutor's callbacks.
+        self.taker = taker if taker is not None else node
+        self.takes = []
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -254,9 +259,22 @@ class Recorder:
             if gaps is not None:
                 gaps.add(getattr(deserialize_message(data, cls), counter_field))
 
-        self.subscriptions.append(self.node.create_subscription(cls, topic, on_message, qos, raw=True))
+        subscription = self.taker.create_subscription(cls, topic, on_message, qos, raw=True)
+        self.subscriptions.append(subscription)
+        self.takes.append((subscription, on_message))
         print(f"{PROGRAM}: recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'})",
               file=sys.stderr, flush=True)
+
+
+    def take_all(self) -> int:
+        """Take every message waiting on the recorded subscriptions; how many."""
+        taken = 0
+        for subscription, on_message in self.takes:
+            with subscription.handle:
+                while (message := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                    on_message(message[0], message[1])
+                    taken += 1
+        return taken
 
 
 def default_bag_name() -> str:
@@ -350,9 +368,9 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     from rclpy.parameter import Parameter
     node = rclpy.create_node("ipcs_recorder", start_parameter_services=False,
                              parameter_overrides=[Parameter("use_sim_time", value=True)] if use_sim_time else [])
-    recorder = Recorder(node, bag, topics, namespace, use_sim_time)
-    # The EventsExecutor of the Jazzy wheels cannot hand a callback the message info (SystemError): single.
-    executor = make_executor("single")
+    taker = rclpy.create_node("ipcs_recorder_take", start_parameter_services=False, enable_rosout=False)
+    recorder = Recorder(node, bag, topics, namespace, use_sim_time, taker)
+    executor = make_executor("events")     # the graph and, with --use-sim-time, /clock
     executor.add_node(node)
     code = 0
     try:
@@ -364,14 +382,14 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                 next_discovery = now + GRAPH_POLL_S
             if duration and now - start >= duration:
                 break
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.001)
+            recorder.take_all()
         # Take what had arrived before the stop, then close: the bag is complete up to the signal.
         drain_end = time.monotonic() + DRAIN_MAX_S
         quiet_since = time.monotonic()
         while time.monotonic() < drain_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
-            before = recorder.received
-            executor.spin_once(timeout_sec=0.01)
-            if recorder.received != before:
+            executor.spin_once(timeout_sec=0.001)
+            if recorder.take_all():
                 quiet_since = time.monotonic()
     except (RecordError, WriterError, OSError) as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
@@ -379,6 +397,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     finally:
         executor.shutdown(timeout_sec=0)
         node.destroy_node()
+        taker.destroy_node()
         rclpy.try_shutdown()
         bag.close()
         for sig, handler in previous.items():

@@ -1,0 +1,96 @@
+"""DDS between two "machines": two network namespaces joined by a veth pair (issue #14, item 8).
+
+The rig PC (namespace A, 10.231.14.1) runs a state publisher with the driver's topic and QoS; the laptop
+(namespace B, 10.231.14.2) runs `ros2 topic echo /ipcs/state --once`. Discovery as docs/multi_machine.md
+sets it up: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (multicast on the link), or LOCALHOST plus
+ROS_STATIC_PEERS naming the other machine (unicast to that peer only; OFF would disable the peers too). The private addresses exist only inside the two namespaces, which the test makes
+and removes; the host's own interfaces see none of this traffic. Skipped where namespaces cannot be made
+(not root, no `ip`).
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIM = ROOT / "ros2_ws" / "src" / "ipcs_tools" / "scripts" / "ros2"
+RIG_ADDRESS, LAPTOP_ADDRESS = "10.231.14.1", "10.231.14.2"
+
+PUBLISHER = """
+import time
+import rclpy
+from ipcs_common import names, qos
+from ipcs_msgs.msg import PendulumState
+rclpy.init()
+node = rclpy.create_node(names.DRIVER_NODE, namespace=names.NAMESPACE)
+publisher = node.create_publisher(PendulumState, names.relative(names.STATE), qos.SENSOR_DATA)
+k = 0
+end = time.monotonic() + 90
+while time.monotonic() < end:
+    publisher.publish(PendulumState(sample_counter=k, theta=0.001 * k))
+    k += 1
+    time.sleep(0.002)
+"""
+
+
+def run(*command, check=True):
+    return subprocess.run(list(command), capture_output=True, text=True, check=check, timeout=30)
+
+
+@pytest.fixture
+def two_namespaces():
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2's `ip`")
+    tag = f"{os.getpid() % 100000}"
+    rig, laptop = f"ipcs_rig_{tag}", f"ipcs_laptop_{tag}"
+    try:
+        run("ip", "netns", "add", rig)
+        run("ip", "netns", "add", laptop)
+    except subprocess.CalledProcessError as exc:
+        for name in (rig, laptop):
+            run("ip", "netns", "del", name, check=False)
+        pytest.skip(f"cannot create network namespaces here: {exc.stderr.strip()}")
+    try:
+        run("ip", "link", "add", f"veth_r{tag}", "netns", rig, "type", "veth", "peer", "name", f"veth_l{tag}",
+            "netns", laptop)
+        for name, device, address in ((rig, f"veth_r{tag}", RIG_ADDRESS), (laptop, f"veth_l{tag}", LAPTOP_ADDRESS)):
+            run("ip", "-n", name, "addr", "add", f"{address}/24", "dev", device)
+            run("ip", "-n", name, "link", "set", device, "up")
+            run("ip", "-n", name, "link", "set", "lo", "up")
+        yield rig, laptop
+    finally:
+        for name in (rig, laptop):
+            run("ip", "netns", "del", name, check=False)
+
+
+def environment(domain, **dds):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_STATIC_PEERS")}
+    env.update(ROS_DOMAIN_ID=str(domain), **dds)
+    return env
+
+
+@pytest.mark.parametrize("discovery", ["subnet", "static_peers"])
+def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_env, discovery):
+    rig, laptop = two_namespaces
+    domain = int(ros_env["ROS_DOMAIN_ID"])
+    if discovery == "subnet":
+        rig_env = laptop_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+    else:
+        rig_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=LAPTOP_ADDRESS)
+        laptop_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=RIG_ADDRESS)
+    publisher = subprocess.Popen(["ip", "netns", "exec", rig, sys.executable, "-c", PUBLISHER], env=rig_env,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        echo = subprocess.run(["ip", "netns", "exec", laptop, str(SHIM), "topic", "echo", "/ipcs/state", "--once",
+                               "--timeout", "60"], env=laptop_env, capture_output=True, text=True, timeout=120)
+        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.poll())
+        assert "sample_counter:" in echo.stdout and "theta:" in echo.stdout
+    finally:
+        publisher.terminate()
+        publisher.wait(20)
