@@ -103,8 +103,8 @@ def test_given_parameter_files_replace_the_default(tmp_path):
     mine.write_text("{}\n")
     suite = build_suite(SuiteOptions(can_port=1, params_files={"driver": (str(mine),)}), prefixes=NO_PREFIXES)
     args = suite.node("driver").ros_args()
-    assert args[:3] == ["--ros-args", "--params-file", str(mine)]
-    assert args[3:] == ["-p", "can_channel:=ws://127.0.0.1:1/", "-p", "use_sim_time:=true"]
+    assert args[:5] == ["--ros-args", "-r", "__ns:=/ipcs", "--params-file", str(mine)]
+    assert args[5:] == ["-p", "can_channel:=ws://127.0.0.1:1/", "-p", "use_sim_time:=true"]
 
 
 def test_missing_parameter_file_is_named(tmp_path):
@@ -258,7 +258,8 @@ def test_launch_file_declares_the_suite_arguments(launch_file):
     loaded, classes = launch_file
     description = loaded.generate_launch_description()
     declared = [a for a in description.args[0] if isinstance(a, classes["DeclareLaunchArgument"])]
-    assert [(a.args[0], a.kwargs["default_value"]) for a in declared] == [(n, d) for n, d, _ in LAUNCH_ARGUMENTS]
+    assert [(a.args[0], a.kwargs["default_value"]) for a in declared] == \
+        [(n, d) for n, d, _ in LAUNCH_ARGUMENTS] + [("viewer", "none")]
     assert isinstance(description.args[0][-1], classes["OpaqueFunction"])
 
 
@@ -287,3 +288,20 @@ def test_launch_file_maps_the_description_onto_actions(launch_file, tmp_path):
     assert driver == [str(driver_file), {"can_channel": "ws://127.0.0.1:4567/", "watchdog_ms": 40}]
     assert controller[-1] == {}
     assert all(isinstance(n.kwargs["on_exit"], classes["Shutdown"]) for n in nodes)
+
+
+def test_every_node_runs_in_the_suite_namespace_and_a_lockstep_suite_elsewhere_keeps_its_clock():
+    default = build_suite(SuiteOptions(can_port=1), prefixes=NO_PREFIXES)
+    assert {node.namespace for node in default.nodes} == {"/ipcs"}
+    assert all(node.remaps == () for node in default.nodes)
+    moved = build_suite(SuiteOptions(can_port=1, namespace="/rig2"), prefixes=NO_PREFIXES)
+    args = moved.node("controller").ros_args()
+    assert args[:5] == ["--ros-args", "-r", "__ns:=/rig2", "-r", "/clock:=/rig2/clock"]
+    realtime = build_suite(SuiteOptions(can_port=1, namespace="/rig2", mode="realtime"), prefixes=NO_PREFIXES)
+    assert all(node.remaps == () for node in realtime.nodes)
+
+
+@pytest.mark.parametrize("namespace", ["ipcs", "/ipcs/", "/2rig", "/rig-2", ""])
+def test_a_namespace_that_ros_would_refuse_is_a_suite_error(namespace):
+    with pytest.raises(SuiteError, match="namespace"):
+        build_suite(SuiteOptions(can_port=1, namespace=namespace), prefixes=NO_PREFIXES)
