@@ -225,7 +225,7 @@ def test_dry_run_prints_the_commands_and_bad_arguments_fail_clearly(ros_env):
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines() == [
         "launch: error: argument 'mdoe': unknown (known: can_channel, can_port, controller_params_files, "
-        "driver_params_files, hub_priority, mode, nodes, rig_params_files, or NODE.PARAM)"]
+        "driver_params_files, hub_priority, mode, namespace, nodes, rig_params_files, or NODE.PARAM)"]
 
 
 def test_rcl_reads_rendered_parameters_back_unchanged(ros_env):

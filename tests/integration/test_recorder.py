@@ -50,7 +50,7 @@ def status(i):
 topics = [("/ipcs/state", PendulumState, qos_profile_sensor_data, state),
           ("/ipcs/command", ActuatorCommand, control, command),
           ("/ipcs/controller/status", ControllerStatus, reliable, status),
-          ("/joint_states", JointState, qos_profile_sensor_data, joints),
+          ("/ipcs/joint_states", JointState, qos_profile_sensor_data, joints),
           ("/ipcs/rig/dac", ActuatorCommand, reliable, command)][:ntopics]   # under /ipcs/, not in names.py
 publishers = [(node.create_publisher(cls, topic, qos), make) for topic, cls, qos, make in topics]
 while not all(p.get_subscription_count() > 0 for p, _ in publishers):
@@ -151,9 +151,9 @@ def test_all_ipcs_to_sqlite3_records_every_message_published(processes, tmp_path
     assert stop(recorder.process) == 0, processes.log_tail(recorder)
     messages, counts, connections = read_bag(bag)
     assert counts == {"/ipcs/state": 600, "/ipcs/command": 600, "/ipcs/controller/status": 600,
-                      "/joint_states": 600, "/ipcs/rig/dac": 600}
+                      "/ipcs/joint_states": 600, "/ipcs/rig/dac": 600}
     assert [m.compute_time_us for m in messages["/ipcs/controller/status"]] == [float(i) for i in range(600)]
-    assert [m.position[0] for m in messages["/joint_states"]] == [float(i) for i in range(600)]
+    assert [m.position[0] for m in messages["/ipcs/joint_states"]] == [float(i) for i in range(600)]
     assert connections["/ipcs/command"].digest == rosidl_hash("ActuatorCommand")
     database = sqlite3.connect(next(bag.glob("*.db3")))
     assert database.execute("PRAGMA integrity_check").fetchone() == ("ok",)
@@ -164,7 +164,7 @@ def test_all_ipcs_to_sqlite3_records_every_message_published(processes, tmp_path
 def test_four_topics_at_500_hz_for_10_s_without_a_drop(processes, tmp_path):
     bag = tmp_path / "bag"
     recorder = start_recorder(processes, bag, "/ipcs/state", "/ipcs/command", "/ipcs/controller/status",
-                              "/joint_states")
+                              "/ipcs/joint_states")
     publisher = start_publisher(processes, count=5000, rate=500, mark=5000, ntopics=4)
     summary = wait_for_line(publisher.process, "sent 5000 per topic", 20)
     time.sleep(0.2)
@@ -172,7 +172,7 @@ def test_four_topics_at_500_hz_for_10_s_without_a_drop(processes, tmp_path):
     _, counts, _ = read_bag(bag)
     print(f"publisher: {summary}; recorded: {counts}")
     assert counts == {topic: 5000 for topic in ("/ipcs/state", "/ipcs/command", "/ipcs/controller/status",
-                                                "/joint_states")}
+                                                "/ipcs/joint_states")}
 
 
 @pytest.mark.parametrize("arguments, message", [
