@@ -33,7 +33,7 @@ node = rclpy.create_node("numbered_state_publisher")
 reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 clock_pub = node.create_publisher(Clock, "/clock", reliable)
 state_pub = node.create_publisher(PendulumState, "/ipcs/state", reliable)
-while state_pub.get_subscription_count() == 0 or clock_pub.get_subscription_count() == 0:
+while state_pub.get_subscription_count() == 0:   # (a --use-sim-time recorder subscribes to /clock at start)
     time.sleep(0.01)
 time.sleep(0.5)
 print(f"start {time.time_ns()}", flush=True)
@@ -69,7 +69,7 @@ def record(processes, tmp_path, *flags):
     publisher = processes.start("publisher", [sys.executable, "-u", "-c", PUBLISHER, str(COUNT), str(PERIOD_NS),
                                               ",".join(map(str, sorted(LEFT_OUT)))], pipe=True)
     lines = []
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (lines and lines[-1].startswith("end")):
         line = publisher.process.stdout.readline().decode()
         if line:
