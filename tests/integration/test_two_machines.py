@@ -3,9 +3,9 @@
 The rig PC (namespace A, 10.231.14.1) runs a state publisher with the driver's topic and QoS; the laptop
 (namespace B, 10.231.14.2) runs `ros2 topic echo /ipcs/state --once`. Discovery as docs/multi_machine.md
 sets it up: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (multicast on the link), or LOCALHOST plus
-ROS_STATIC_PEERS naming the other machine (unicast to that peer only; OFF would disable the peers too). The private addresses exist only inside the two namespaces, which the test makes
-and removes; the host's own interfaces see none of this traffic. Skipped where namespaces cannot be made
-(not root, no `ip`).
+ROS_STATIC_PEERS naming the other machine (OFF would disable the peers too). The private addresses exist
+only inside the two namespaces, which the test makes and removes. Skipped where namespaces cannot be
+made (not root, no `ip`).
 """
 
 import os
