@@ -219,3 +219,30 @@ def test_the_controller_answers_commands_with_its_frame(suite):
     probe.node.create_subscription(ActuatorCommand, names.COMMAND, received.append, DEEP)
     probe.wait_for(lambda: received, 30, "a command")
     assert received[-1].header.frame_id == names.FRAME_TABLE
+
+
+def test_the_marker_publisher_draws_the_live_joint_states_decimated(suite):
+    env, _, probe = suite
+    from harness import installed
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
+    arrays, joints = [], []
+    probe.node.create_subscription(MarkerArray, names.ROBOT_MARKERS, arrays.append, 10)
+    probe.node.create_subscription(JointState, names.JOINT_STATES, joints.append, DEEP)
+    markers = subprocess.Popen([installed("ipcs_description", "robot_markers"), "--ros-args", "-p", "period_s:=0.1"],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        probe.wait_for(lambda: len(arrays) >= 3, 60, "MarkerArrays from the joint states")
+        arrays.clear()
+        joints.clear()
+        time.sleep(3.0)
+        assert markers.poll() is None, markers.stderr.read()
+        received, samples = len(arrays), len(joints)
+    finally:
+        markers.terminate()
+        markers.wait(20)
+    assert 0 < received <= 3.0 / 0.1 + 3, received            # at most one per period_s (wall time)
+    assert samples > 2 * received, (samples, received)       # decimated: fewer arrays than joint states
+    last = arrays[-1]
+    assert [m.header.frame_id for m in last.markers] == [names.FRAME_TABLE] * 4
+    assert last.markers[3].pose.position.z > 0.0, "the head, above the table"

@@ -13,7 +13,9 @@ Same syntax and the same output as ros2cli (Jazzy) for:
   ros2 lifecycle set NODE TRANSITION
   ros2 bag info PATH
 The graph listings wait for discovery: ros2cli asks its daemon, which has watched the graph for
-long; here the graph is read until it has not grown for a while (`--spin-time`, as ros2cli's flag).
+long; here the graph is read until every reader and writer that the participants announce on
+ros_discovery_info has been discovered and the graph has not grown for a while (at most
+`--spin-time`, as ros2cli's flag).
 Errors: one line on stderr and exit code 1 (a node or service not found) or 2 (bad input).
 """
 
@@ -90,6 +92,21 @@ class Graph:
         self.node = rclpy.create_node(f"_ros2cli_{int(time.time() * 1000) % 100000}", start_parameter_services=False,
                                       enable_rosout=False)
         self.spin_time_s = spin_time_s
+        self.announced: dict[bytes, set[bytes]] = {}    # participant gid -> its nodes' reader and writer gids
+        try:
+            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+            from rmw_dds_common.msg import ParticipantEntitiesInfo
+            latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.node.create_subscription(ParticipantEntitiesInfo, "ros_discovery_info", self._on_entities, latched)
+        except ImportError:     # no rmw_dds_common: the quiet period alone decides
+            pass
+
+    def _on_entities(self, info) -> None:
+        gids = set()
+        for node in info.node_entities_info_seq:
+            gids.update(bytes(g.data) for g in (*node.reader_gid_seq, *node.writer_gid_seq))
+        self.announced[bytes(info.gid.data)] = gids
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -102,13 +119,16 @@ class Graph:
             self.rclpy.spin_once(self.node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
 
     def endpoints_named(self) -> bool:
-        """Whether every discovered endpoint belongs to a node whose name has arrived."""
-        for topic, _types in self.node.get_topic_names_and_types():
-            for info in (*self.node.get_publishers_info_by_topic(topic),
-                         *self.node.get_subscriptions_info_by_topic(topic)):
+        """Whether every discovered endpoint belongs to a node whose name has arrived, and every endpoint
+        that another participant announced on ros_discovery_info has been discovered."""
+        known = set()
+        for topic, _types in self.node.get_topic_names_and_types(no_demangle=True):
+            for info in (*self.node.get_publishers_info_by_topic(topic, no_mangle=True),
+                         *self.node.get_subscriptions_info_by_topic(topic, no_mangle=True)):
                 if info.node_name == UNKNOWN_NODE:
                     return False
-        return True
+                known.add(bytes(info.endpoint_gid)[:16])
+        return all({g[:16] for g in gids} <= known for gids in self.announced.values())
 
     def settled(self, read):
         """read() once the graph has stopped growing and every endpoint's node is known (at most spin_time_s)."""
