@@ -11,12 +11,14 @@ import time
 from pathlib import Path
 
 import pytest
-from harness import Probe, Stack
+from harness import Probe
 from lifecycle_msgs.srv import GetState
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
+from ipcs_bringup.stack import Stack
 from ipcs_common import names
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus
 from ipcs_msgs.srv import SetStrategy
@@ -36,13 +38,13 @@ def suite():
     saved = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({key: env[key] for key in saved})
     group = ProcessGroup(env=env, log_dir=Path(os.environ.get("TMPDIR", "/tmp")) / f"ros_conventions_{os.getpid()}")
-    stack = Stack(group)
+    stack = Stack("lockstep", group)
     probe = None
     try:
         stack.start_hub()
-        stack.start("rig", {"mode": "lockstep"})
-        stack.start("driver", {"use_sim_time": True})
-        stack.start("controller", {"use_sim_time": True})
+        stack.start("rig")
+        stack.start("driver")
+        stack.start("controller")
         probe = Probe("conventions_probe", lease.domain_id, commands=True)
         probe.statuses = []
         probe.node.create_subscription(ControllerStatus, names.CONTROLLER_STATUS, probe.statuses.append, DEEP)
@@ -181,13 +183,12 @@ def test_the_controller_is_a_managed_node_that_stops_with_a_zero_command(suite):
 
 def test_standard_parameters_do_not_stop_a_node(suite):
     env, _, _ = suite
-    from harness import installed
     common = ["-p", "start_type_description_service:=false", "-p", "use_sim_time:=true",
               "-p", "qos_overrides./parameter_events.publisher.depth:=100", "-p", "realtime_priority:=0"]
     runs = {
-        "rig": [installed("ipcs_sim", "rig"), "--ros-args", "-r", "__ns:=/standard", "-p", "can_interface:=virtual",
-                "-p", "can_channel:=standard", *common],
-        "controller": [installed("ipcs_control", "controller"), "--ros-args", "-r", "__ns:=/standard", *common],
+        "rig": [find_executable("ipcs_sim", "rig"), "--ros-args", "-r", "__ns:=/standard",
+                "-p", "can_interface:=virtual", "-p", "can_channel:=standard", *common],
+        "controller": [find_executable("ipcs_control", "controller"), "--ros-args", "-r", "__ns:=/standard", *common],
     }
     started = {name: subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                for name, command in runs.items()}
@@ -223,13 +224,13 @@ def test_the_controller_answers_commands_with_its_frame(suite):
 
 def test_the_marker_publisher_draws_the_live_joint_states_decimated(suite):
     env, _, probe = suite
-    from harness import installed
     from sensor_msgs.msg import JointState
     from visualization_msgs.msg import MarkerArray
     arrays, joints = [], []
     probe.node.create_subscription(MarkerArray, names.ROBOT_MARKERS, arrays.append, 10)
     probe.node.create_subscription(JointState, names.JOINT_STATES, joints.append, DEEP)
-    markers = subprocess.Popen([installed("ipcs_description", "robot_markers"), "--ros-args", "-p", "period_s:=0.1"],
+    markers = subprocess.Popen([find_executable("ipcs_description", "robot_markers"), "--ros-args",
+                                "-p", "period_s:=0.1"],
                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         probe.wait_for(lambda: len(arrays) >= 3, 60, "MarkerArrays from the joint states")

@@ -8,7 +8,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["config/*.yaml"]},
+    package_data={PACKAGE: ["data/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -16,6 +16,7 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},
     zip_safe=False,
     maintainer="ipcs developers",
     maintainer_email="developers@ipcs-lab.org",
@@ -23,7 +24,8 @@ setup(
                  "report."),
     license="Apache-2.0",
     entry_points={"console_scripts": [
-        "experiments = ipcs_experiments.experiments:main",
+        "experiments = ipcs_experiments.experiments_cli:main",
         "demo = ipcs_experiments.demo:main",
+        "identify = ipcs_experiments.identification:main",
     ]},
 )

@@ -99,8 +99,3 @@ CONTROLLER_CHANGE_STATE = in_namespace(f"{CONTROLLER_NODE}/change_state")
 
 JOINT_NAMES = ("cart_x", "cart_y", "pendulum_theta", "pendulum_phi")
 FRAME_TABLE = "table"          # header.frame_id of states and joint states: the fixed X-Y table frame
-
-# The status names of the nodes' /diagnostics entries.
-DRIVER_DIAGNOSTIC = f"{DRIVER_NODE}: card and safety"
-RIG_DIAGNOSTIC = f"{RIG_NODE}: simulated card and plant"
-CONTROLLER_DIAGNOSTIC = f"{CONTROLLER_NODE}: hybrid control"

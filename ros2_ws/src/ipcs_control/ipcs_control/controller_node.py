@@ -37,6 +37,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from ipcs_common import names, qos
+from ipcs_common.histogram import quantile
 from ipcs_common.parameters import (
     ParameterError,
     ParamSpec,
@@ -61,7 +62,7 @@ from .strategies import STRATEGIES
 
 PROGRAM = "controller"
 NODE_NAME = names.CONTROLLER_NODE
-DIAGNOSTIC_NAME = names.CONTROLLER_DIAGNOSTIC
+DIAGNOSTIC_NAME = f"{NODE_NAME}: hybrid control"     # its /diagnostics status
 LAW_NAMES = {ControllerStatus.LAW_OFF: "off", ControllerStatus.LAW_SWING_UP: "swing_up",
              ControllerStatus.LAW_FEEDBACK_LINEARIZATION: "feedback_linearization",
              ControllerStatus.LAW_HINF: "hinf", ControllerStatus.LAW_FAULT: "fault"}
@@ -154,13 +155,17 @@ def check_override_types(node: Node, specs: list[ParamSpec]) -> None:
                                  f"got {got} {given.value!r}{hint}")
 
 
-def quantile(sorted_values: list[float], q: float) -> float:
-    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
-
-
 class ControllerNode(LifecycleNode):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME, namespace=names.NAMESPACE)
+    """The managed `controller` node: answers each PendulumState with one ActuatorCommand while active.
+
+    Parameters come from the node's ROS parameters (docs/controller_node.md lists them); a bad
+    value raises ParameterError with a one-line message naming the parameter.
+    """
+
+    def __init__(self, **node_options) -> None:
+        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
+        node_options.setdefault("namespace", names.NAMESPACE)
+        super().__init__(NODE_NAME, **node_options)
         self.specs = NODE_SPECS + CONFIG_SPECS
         check_override_types(self, self.specs)
         values = declare_parameters(self, self.specs)

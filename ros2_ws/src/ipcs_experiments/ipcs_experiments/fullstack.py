@@ -1,7 +1,7 @@
 """The full-stack backend: an Experiment on the suite as users run it, recorded, and read back.
 
-The CAN hub, the simulated rig, the driver and the controller run as separate processes (the
-launcher's suite description, ipcs_bringup.suite), talking DDS on loopback in a ROS domain of
+The CAN hub, the simulated rig, the driver and the controller run as separate processes
+(ipcs_bringup.stack.Stack, the one start-up of the suite), talking DDS on loopback in a ROS domain of
 their own and CAN through the hub; `record` writes every suite topic to a rosbag2. A small node
 in this process (the conductor) follows the driver's samples, applies the experiment's
 disturbances through the rig's ApplyDisturbance service and publishes its setpoints at their
@@ -29,9 +29,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ipcs_bringup.launcher import child_specs, find_executable
-from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port
-from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
+from ipcs_bringup.launcher import find_executable
+from ipcs_bringup.processes import ProcessGroup
+from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import SuiteOptions
 from ipcs_common import names
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
@@ -88,8 +89,8 @@ def _write_yaml(path: Path, node: str, values: dict) -> Path:
     return path
 
 
-def suite_options(experiment: Experiment, run_dir: Path) -> SuiteOptions:
-    """The suite for one experiment: the packages' parameter files plus an overlay per node."""
+def overlay_files(experiment: Experiment, run_dir: Path) -> dict[str, tuple[Path]]:
+    """One parameter file per node for one experiment, applied over the package's own."""
     run_dir.mkdir(parents=True, exist_ok=True)
     rig_values = {"initial_state": [float(v) for v in experiment.initial_state],
                   "inclination_rad": [float(v) for v in experiment.inclination_rad],
@@ -99,20 +100,14 @@ def suite_options(experiment: Experiment, run_dir: Path) -> SuiteOptions:
         dump_rig_params(experiment.plant_params, plant_file)
         rig_values["rig_params_file"] = str(plant_file)
     controller_values = {"strategy": experiment.strategy, "auto_arm": True, **_plain(experiment.controller_config)}
-    overlays = {
-        "rig": _write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),
+    return {
+        "rig": (_write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),),
         # The conductor drives the driver's lifecycle (configure, activate) once everyone is matched; the
         # driver then arms itself as soon as the controller talks.
-        "driver": _write_yaml(run_dir / "driver_overlay.yaml", "/**",
-                              {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),
-        "controller": _write_yaml(run_dir / "controller_overlay.yaml", "/**", controller_values),
+        "driver": (_write_yaml(run_dir / "driver_overlay.yaml", "/**",
+                               {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),),
+        "controller": (_write_yaml(run_dir / "controller_overlay.yaml", "/**", controller_values),),
     }
-    files = {}
-    for name, (package, executable) in (("rig", ("ipcs_sim", "rig")), ("driver", ("ipcs_driver", "driver")),
-                                        ("controller", ("ipcs_control", "controller"))):
-        default = package_config(package, executable)
-        files[name] = tuple(f for f in (default, str(overlays[name])) if f)
-    return SuiteOptions(mode=experiment.mode, params_files=files)
 
 
 def _plain(tree) -> dict:
@@ -309,7 +304,8 @@ class Conductor:
                 _check_children(group)
                 time.sleep(0.01)
             if not future.result().success:
-                tail = group.log_tail(next(c for c in group.children if c.name == "driver"), 5)
+                driver = next(c for c in group.children if c.name in ("driver", "composed"))
+                tail = group.log_tail(driver, 5)
                 raise FullStackError(f"the driver refused '{label}'" + (f":\n{tail}" if tail else ""))
 
     def close(self) -> None:
@@ -335,8 +331,13 @@ def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
 # ---------------------------------------------------------------- the run
 
 def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | None = None,
-                  label: str | None = None) -> FullStackRun:
-    """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag)."""
+                  label: str | None = None, composed: bool = False) -> FullStackRun:
+    """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag).
+
+    `composed`: the rig, the driver and the controller in one process (ipcs_bringup composed: one
+    executor, python-can's virtual bus, no hub). Off by default: in lockstep it ran faster than the
+    recorder records (44.8 % and 68.7 % of the samples in the bag for swing_up and rapid_shift,
+    2026-12-17 at load ~15), so it changes what an experiment measures until the recorder keeps up."""
     out_dir = Path(out_dir)
     bag = out_dir / "rosbag2"
     if bag.exists():
@@ -347,27 +348,29 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
     say = progress or (lambda _m: None)
     started = time.monotonic()
 
-    options = suite_options(experiment, out_dir / "params")
-    suite = build_suite(options)
-    specs = {spec.name: spec for spec in child_specs(suite)}
-    lease = DomainLease()
-    env = ros_environment(lease.domain_id)
-    group = ProcessGroup(env=env, log_dir=log_dir)
+    # The hub at SCHED_FIFO (where allowed) in real time only, as the launcher runs it.
+    hub_priority = SuiteOptions().hub_priority if experiment.mode == "realtime" else 0
+    stack = Stack(mode=experiment.mode, log_dir=log_dir, hub_priority=hub_priority,
+                  params_files=overlay_files(experiment, out_dir / "params"))
+    group = stack.group
     conductor = None
     saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
     ended_early = ""
     try:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
-        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {lease.domain_id}, "
-            f"CAN hub {suite.hub.url})")
-        group.start("can_hub", specs["can_hub"].command)
-        wait_for_port(suite.hub.port, timeout=30.0)
-        conductor = Conductor(experiment, lease.domain_id)
-        # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
-        # the driver's first sample waits for it; in real time the driver must wait for it.
-        group.start("controller", specs["controller"].command)
-        group.start("rig", specs["rig"].command)
+        os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
+        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
+            + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
+        if not composed:
+            stack.start_hub()
+        conductor = Conductor(experiment, stack.domain_id)
+        if composed:     # the driver without autostart: nothing moves before the conductor activates it
+            stack.start_composed()
+        else:
+            # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
+            # the driver's first sample waits for it; in real time the driver must wait for it.
+            stack.start("controller")
+            stack.start("rig")
         names = conductor.names
         # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
         # a Python callback per message); lockstep records everything.
@@ -378,7 +381,8 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
                              "the recorder following the rig")
         conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
         conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
-        group.start("driver", specs["driver"].command)
+        if not composed:
+            stack.start("driver")
         # Everyone listens to the driver before its first sample: nothing of the start is missed.
         conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
                              "the recorder following the driver")
@@ -399,10 +403,9 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
         log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
                "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
     finally:
-        group.stop_all()
+        stack.stop()
         if conductor is not None:
             conductor.close()
-        lease.release()
         for key, value in saved_env.items():
             if value is None:
                 os.environ.pop(key, None)
@@ -413,7 +416,8 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
     say(f"{label}: reading the bag")
     trace, diagnostics, counts = load_bag(bag, experiment, log)
     wall = time.monotonic() - started
-    meta = {"experiment": experiment.name, "mode": experiment.mode, "wall_time_s": wall, **log}
+    meta = {"experiment": experiment.name, "mode": experiment.mode, "wall_time_s": wall,
+            "configuration": "composed" if composed else "separate", **log}
     trace.meta.update(meta)
     (out_dir / "run.json").write_text(json.dumps(meta, indent=2, default=str))
     return FullStackRun(experiment, trace, bag, diagnostics, wall, ended_early, log_dir, counts)
@@ -516,13 +520,17 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     lo = max(min(truth), min(measured))
     hi = min(max(truth), max(measured), end)
     counters = np.arange(lo, hi + 1)
+    if not counters.size:
+        raise FullStackError(f"the bag {bag} holds no sample counter with both {names.RIG_TRUTH} "
+                             f"({min(truth)}..{max(truth)}) and {names.STATE} ({min(measured)}..{max(measured)}) "
+                             f"before the run's end ({end})")
     nan8, nan4 = (math.nan,) * 8, (math.nan,) * 4
     true_state = np.array([truth.get(c, nan8) for c in counters], dtype=float)
     measured_state = np.array([measured.get(c, nan8) for c in counters], dtype=float)
     command = np.array([commands.get(c, nan4) for c in counters], dtype=float)
     law = np.array([laws.get(c, (-1, -1)) for c in counters], dtype=float)
     # A driver in FAULT or ESTOP zeroes the output whatever the controller says: count it as a fault.
-    tripped = np.array([driver_state.get(c) in FAULT_STATES for c in counters])
+    tripped = np.array([driver_state.get(c) in FAULT_STATES for c in counters], dtype=bool)
     law[tripped] = LAW_FAULT
     t = (counters - first_armed) * dt
     setpoint = np.zeros((len(counters), 2))
