@@ -20,6 +20,7 @@
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ipcs_model</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -14,6 +14,7 @@
   <exec_depend>ipcs_control</exec_depend>
   <exec_depend>ipcs_sim</exec_depend>
   <exec_depend>ipcs_driver</exec_depend>
+  <exec_depend>ipcs_identification</exec_depend>
   <exec_depend>ipcs_bringup</exec_depend>
   <exec_depend>ipcs_tools</exec_depend>
   <exec_depend>ipcs_card</exec_depend>
