@@ -39,3 +39,11 @@ def test_the_launch_option_composed_is_read_as_a_boolean_and_refuses_other_text(
     assert options_from_arguments({}).composed is False
     with pytest.raises(SuiteError, match="composed: must be true or false, got 'maybe'"):
         options_from_arguments({"composed": "maybe"})
+
+
+def test_each_composed_node_gets_the_suites_namespace_and_a_lockstep_suite_outside_ipcs_its_own_clock():
+    default = composed_arguments(SuiteOptions(mode="lockstep"), channel="c")
+    assert all(args[1:3] == ["-r", "__ns:=/ipcs"] and "/clock:=/ipcs/clock" not in args for args in default.values())
+    moved = composed_arguments(SuiteOptions(mode="lockstep", namespace="/rig2"), channel="c")
+    for args in moved.values():
+        assert args[1:5] == ["-r", "__ns:=/rig2", "-r", "/clock:=/rig2/clock"]
