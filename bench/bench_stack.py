@@ -260,7 +260,7 @@ class BenchNode:
         # The graph shows both endpoints before the two processes have matched each other: a controller
         # that answers late lets the pendulum fall before the driver can arm.
         time.sleep(2.5)
-        client = self.node.create_client(ChangeState, "/ipcs_driver/change_state")
+        client = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise RuntimeError("the driver's lifecycle service did not appear")

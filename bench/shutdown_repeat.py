@@ -26,6 +26,7 @@ from pathlib import Path
 from bench_stack import RESULTS, load_average
 
 from ipcs_bringup.stack import Stack
+from ipcs_common import names
 
 NODES = ("rig", "driver", "controller")
 CRASH_TEXTS = ("malloc", "Fatal Python error", "Traceback", "Segmentation fault", "corrupted", "double free")
@@ -43,10 +44,10 @@ def peek(env: dict) -> str:
                           timeout=60).stdout
 
 
-def _graph_has(env: dict, names: tuple[str, ...], timeout_s: float) -> bool:
+def _graph_has(env: dict, node_names: tuple[str, ...], timeout_s: float) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if all(name in peek(env).split() for name in names):
+        if all(name in peek(env).split() for name in node_names):
             return True
         time.sleep(0.5)
     return False
@@ -61,7 +62,7 @@ def one_cycle(index: int, mode: str, run_s: float, log_root: Path) -> dict:
         stack.start_hub()
         for name in NODES:
             stack.start(name, {"autostart": True, "auto_arm": True} if name == "driver" else None)
-        outcome["on_graph"] = _graph_has(stack.env, ("ipcs_rig", "ipcs_driver", "controller"), 90.0)
+        outcome["on_graph"] = _graph_has(stack.env, (names.RIG_NODE, names.DRIVER_NODE, names.CONTROLLER_NODE), 90.0)
         end = time.monotonic() + run_s
         while time.monotonic() < end:           # participants joining and leaving the graph
             peek(stack.env)

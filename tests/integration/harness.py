@@ -215,5 +215,5 @@ class Probe(TestNode):
     def change_driver_state(self, transition_id: int) -> bool:
         request = ChangeState.Request()
         request.transition.id = transition_id
-        return self.call(ChangeState, "/ipcs_driver/change_state", request).success
+        return self.call(ChangeState, names.DRIVER_CHANGE_STATE, request).success
 

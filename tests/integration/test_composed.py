@@ -18,6 +18,7 @@ from harness import Probe
 
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
 from ipcs_bringup.stack import Stack
+from ipcs_common import names
 from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
 
 pytestmark = pytest.mark.integration
@@ -73,7 +74,7 @@ def test_composed_and_separate_lockstep_runs_of_one_seed_give_the_same_states(tm
     """Rig and driver composed vs separate, the test process the controller."""
     separate, separate_truth, separate_driver, separate_nodes = _run(tmp_path, composed=False)
     composed, composed_truth, composed_driver, composed_nodes = _run(tmp_path, composed=True)
-    assert {"ipcs_rig", "ipcs_driver"} <= composed_nodes, "the same nodes on the graph"
+    assert {names.RIG_NODE, names.DRIVER_NODE} <= composed_nodes, "the same nodes on the graph"
     assert separate_driver["controller_misses"] == composed_driver["controller_misses"] == "0"
     # The rig's ground truth is reliable (every sample); the driver's states are best effort (a loaded
     # machine drops some at the probe): compare every one both runs delivered.

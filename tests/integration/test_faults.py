@@ -92,7 +92,8 @@ def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
     def following() -> bool:
         readers = {i.node_name for i in p.node.get_subscriptions_info_by_topic(names.STATE)}
         drivers = {i.node_name for i in p.node.get_subscriptions_info_by_topic(names.COMMAND)}
-        return "controller" in readers and "ipcs_driver" in drivers and p.node.count_publishers(names.STATE) > 0
+        return (names.CONTROLLER_NODE in readers and names.DRIVER_NODE in drivers
+                and p.node.count_publishers(names.STATE) > 0)
 
     p.wait_for(following, 60, "the controller and the driver to match", stack)
     # The graph shows both endpoints before the two processes have matched each other; a controller that
@@ -503,7 +504,7 @@ def bad_parameter_cases(tmp_path: Path) -> list[tuple[str, list[str], str, list[
     bad_rig.write_text("hardware: {sample_rate_hz: [500\n")
     negative = _rig_file_with(tmp_path, "rig_negative_mass.yaml", ("pendulum", "head_mass_kg"), -0.25)
     cases = []
-    for node, program in (("rig", "ipcs_rig"), ("driver", "ipcs_driver"), ("controller", "controller")):
+    for node, program in (("rig", "rig"), ("driver", "driver"), ("controller", "controller")):
         exe = find_executable(*NODES[node])
         if node != "controller":       # the controller's own test covers its parameter file
             cases.append((f"{node}: parameter file not YAML", [exe, "--ros-args", "--params-file", str(bad_params)],

@@ -72,7 +72,7 @@ def composed_arguments(options: SuiteOptions, channel: str | None = None) -> dic
             continue
         files = options.params_files.get(name)
         overrides = {**(bus if name in CAN_NODES else {}), **options.overrides.get(name, {})}
-        out[name] = node_spec(name, options.mode, None, files, overrides).ros_args()
+        out[name] = node_spec(name, options.mode, None, files, overrides, namespace=options.namespace).ros_args()
     return out
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from ipcs_common import realtime
+from ipcs_common import names, realtime
 
 MODES = ("lockstep", "realtime")
 HUB_NAME = "can_hub"
@@ -78,9 +78,13 @@ class NodeSpec:
     params_files: tuple[str, ...] = ()
     parameters: tuple[tuple[str, ParamValue], ...] = ()   # applied after the files, in this order
     required: bool = True                                 # its exit ends the run
+    namespace: str = names.NAMESPACE                      # -r __ns:=; the topics and services live under it
+    remaps: tuple[tuple[str, str], ...] = ()              # -r FROM:=TO, e.g. a namespaced /clock
 
     def ros_args(self) -> list[str]:
-        args = ["--ros-args"]
+        args = ["--ros-args", "-r", f"__ns:={self.namespace}"]
+        for source, target in self.remaps:
+            args += ["-r", f"{source}:={target}"]
         for path in self.params_files:
             args += ["--params-file", path]
         for key, value in self.parameters:
@@ -115,6 +119,7 @@ class SuiteOptions:
     params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     # node -> extra parameter overrides, applied last
     overrides: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict)
+    namespace: str = names.NAMESPACE   # of every node: two suites with two namespaces share a domain
     composed: bool = False             # the nodes in one process (ipcs_bringup composed), no hub
 
 
@@ -201,6 +206,9 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
         raise SuiteError("no nodes to run")
     if not options.can_channel:
         raise SuiteError("can_channel: must not be empty")
+    if not valid_namespace(options.namespace):
+        raise SuiteError(f"namespace '{options.namespace}': must be absolute, e.g. /ipcs or /rig2 "
+                         "(letters, digits, _ and /, no token starting with a digit)")
     port = options.can_port
     if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port <= 65535:
         raise SuiteError(f"can_port: must be 0 (any free port) or 1..65535, got {port!r}")
@@ -224,12 +232,14 @@ def build_suite(options: SuiteOptions | None = None, prefixes: Sequence[str] | N
             missing = [f for f in files if not Path(f).is_file()]
             if missing:
                 raise SuiteError(f"{name} parameter file '{missing[0]}': no such file")
-        nodes.append(node_spec(name, options.mode, hub.url, files, options.overrides.get(name, {}), prefixes))
+        nodes.append(node_spec(name, options.mode, hub.url, files, options.overrides.get(name, {}), prefixes,
+                               namespace=options.namespace))
     return Suite(mode=options.mode, hub=hub, nodes=tuple(nodes))
 
 
 def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[str] | None = None,
-              overrides: Mapping[str, ParamValue] | None = None, prefixes: Sequence[str] | None = None) -> NodeSpec:
+              overrides: Mapping[str, ParamValue] | None = None, prefixes: Sequence[str] | None = None,
+              namespace: str = names.NAMESPACE) -> NodeSpec:
     """One node of a suite run in `mode` on the hub at `hub_url`.
 
     Parameters
@@ -246,11 +256,15 @@ def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[
         Parameters applied last, after the mode's own.
     prefixes : Sequence[str] | None
         Install prefixes to find the package's file in (default: AMENT_PREFIX_PATH).
+    namespace : str
+        The node's namespace (its topics and services live under it). A lockstep suite outside the
+        default namespace keeps its /clock to itself (remapped to NAMESPACE/clock), so that two
+        lockstep rigs can share a domain.
 
     Returns
     -------
     NodeSpec
-        The node's package, executable, files and parameters.
+        The node's package, executable, files, parameters, namespace and remaps.
     """
     package, executable = NODES[name]
     if params_files is None:
@@ -264,11 +278,27 @@ def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[
     if mode == "lockstep" and name in SIM_TIME_NODES:
         parameters["use_sim_time"] = True
     parameters.update(overrides or {})
-    return NodeSpec(name, package, executable, tuple(str(f) for f in params_files), tuple(parameters.items()))
+    remaps = ((names.CLOCK, names.in_namespace("clock", namespace)),) \
+        if mode == "lockstep" and namespace != names.NAMESPACE else ()
+    return NodeSpec(name, package, executable, tuple(str(f) for f in params_files), tuple(parameters.items()),
+                    namespace=namespace, remaps=remaps)
+
+
+def valid_namespace(namespace: str) -> bool:
+    """A ROS 2 absolute namespace: "/" or "/a/b", tokens of [A-Za-z0-9_] not starting with a digit."""
+    if namespace == "/":
+        return True
+    if not namespace.startswith("/") or namespace.endswith("/"):
+        return False
+    tokens = namespace[1:].split("/")
+    return all(t and not t[0].isdigit() and all(c.isalnum() or c == "_" for c in t) and t.isascii()
+               for t in tokens)
 
 
 # Launch arguments (name, default, description), shared by the launcher and the launch file.
 LAUNCH_ARGUMENTS = (
+    ("namespace", names.NAMESPACE, "namespace of every node, topic and service (/diagnostics and /clock stay "
+     "absolute); e.g. /rig2 for a second rig in the same domain"),
     ("mode", "lockstep", "lockstep (the rig advances one sample per driver cycle, /clock) or realtime (500 Hz)"),
     ("can_port", "0", "TCP port of the CAN hub on 127.0.0.1; 0 picks a free one"),
     ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
@@ -316,4 +346,4 @@ def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) ->
         raise SuiteError(f"composed: must be true or false, got '{values['composed']}'")
     return SuiteOptions(mode=values["mode"], can_port=port, can_channel=values["can_channel"],
                         hub_priority=hub_priority, nodes=nodes, params_files=params_files, overrides=overrides,
-                        composed=composed)
+                        namespace=values["namespace"], composed=composed)

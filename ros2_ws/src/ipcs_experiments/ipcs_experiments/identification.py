@@ -32,6 +32,7 @@ import yaml
 from ipcs_bringup.launcher import child_specs, find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port
 from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
+from ipcs_common import names
 from ipcs_identification.model_check.data import load_recording, validate
 from ipcs_identification.rig_friction.fit import IdentificationInputError, identify
 from ipcs_identification.rig_friction.output import write_report
@@ -44,9 +45,9 @@ PROGRAM = "identify"
 ARMED = 2
 FAULT_STATES = (3, 4)
 STALL_TIMEOUT_S = 20.0
-DRIVER_NODE = "ipcs_driver"
+DRIVER_NODE = names.DRIVER_NODE
 RECORDER_NODE = "ipcs_recorder"
-BAG_TOPICS = ("/ipcs/state", "/ipcs/command", "/ipcs/dac")
+BAG_TOPICS = (names.STATE, names.COMMAND, names.DAC)
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ class Sequencer:
         self.sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
-        self.lifecycle = self.node.create_client(ChangeState, f"/{DRIVER_NODE}/change_state")
+        self.lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         self.gains = (params.cart["x"].servo_gain_n_per_v, params.cart["y"].servo_gain_n_per_v)
         self.sequence = 0
         self.armed_samples = 0

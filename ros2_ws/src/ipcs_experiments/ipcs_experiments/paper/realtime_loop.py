@@ -6,6 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS
+from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
+from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
+
 from .. import definitions as sc
 from .. import metrics as m
 from ..backends import FULL_STACK, single_run
@@ -35,18 +39,18 @@ def loop_statistics(stack_run) -> m.LoopStatistics:
     LoopStatistics
         From the rig's, the driver's and the controller's last diagnostics.
     """
-    controller = dict(stack_run.node_diagnostics("controller"))
-    p99s = [float(d["compute_time_p99_us"]) for d in stack_run.diagnostics_history("controller")
+    controller = dict(stack_run.node_diagnostics(CONTROLLER_STATUS))
+    p99s = [float(d["compute_time_p99_us"]) for d in stack_run.diagnostics_history(CONTROLLER_STATUS)
             if "compute_time_p99_us" in d]
     if p99s:
         controller["compute_time_p99_us"] = str(max(p99s))
-    return m.loop_statistics(stack_run.node_diagnostics("ipcs_rig"), stack_run.node_diagnostics("ipcs_driver"),
+    return m.loop_statistics(stack_run.node_diagnostics(RIG_STATUS), stack_run.node_diagnostics(DRIVER_STATUS),
                              controller)
 
 
 def add_driver_row(result: ExperimentResult, stack_run) -> None:
     """A row with the driver's state and reason at the end of the run (none without diagnostics)."""
-    driver = stack_run.node_diagnostics("ipcs_driver")
+    driver = stack_run.node_diagnostics(DRIVER_STATUS)
     if driver:
         result.rows.append(Row("driver at the end (state: reason)",
                                f"{driver.get('state', '?')}: {driver.get('reason', '-')}", "armed"))
@@ -99,7 +103,7 @@ def run(out_dir: Path, backend: str = FULL_STACK, say=quiet, duration_s: float =
     add_driver_row(result, stack_run)
     fault = m.first_fault_time(trace, before=duration_s)
     result.data["fault_time_s"] = fault
-    driver = stack_run.node_diagnostics("ipcs_driver")
+    driver = stack_run.node_diagnostics(DRIVER_STATUS)
     result.check(f"the loop ran the whole {duration_s:g} s without a driver trip (a watchdog, sample or "
                  "heartbeat timeout, a limit: each puts the driver in FAULT)",
                  fault is None and not stack_run.ended_early,
