@@ -36,6 +36,7 @@ from ipcs_bringup.suite import SuiteOptions
 from ipcs_common import names
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
+from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
 from .definitions import Experiment
 from .metrics import LAW_FAULT, AppliedEvent, Trace
@@ -46,7 +47,7 @@ STARTUP_TIMEOUT_S = 90.0       # wall time for the suite to come up (a loaded 2-
 STALL_TIMEOUT_S = 20.0         # wall time without a sample once running
 FAULT_END_S = 1.0              # a run whose driver stays in FAULT this long (run time) ends early
 DIAGNOSTICS_GRACE_S = 1.3      # real time: keep running after the end so the 1 Hz diagnostics cover it
-RECORDER_NODE = "ipcs_recorder"
+RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
 DRIVER_NODE = names.DRIVER_NODE
 CONTROLLER_NODE = names.CONTROLLER_NODE
 _SAMPLE_IN_MESSAGE = re.compile(r"during sample (\d+)")

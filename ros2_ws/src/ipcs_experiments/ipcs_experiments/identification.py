@@ -38,6 +38,7 @@ from ipcs_identification.rig_friction.fit import IdentificationInputError, ident
 from ipcs_identification.rig_friction.output import write_report
 from ipcs_identification.rig_friction.sequence import CartPlan, CartSession, JointPlan, JointSession
 from ipcs_model.params import RigParams, RigParamsError, default_params_path, dump_rig_params, load_rig_params
+from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
 from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children
 
@@ -46,7 +47,7 @@ ARMED = 2
 FAULT_STATES = (3, 4)
 STALL_TIMEOUT_S = 20.0
 DRIVER_NODE = names.DRIVER_NODE
-RECORDER_NODE = "ipcs_recorder"
+RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
 BAG_TOPICS = (names.STATE, names.COMMAND, names.DAC)
 
 

@@ -35,6 +35,10 @@ from rosbags.typesys.store import Typestore
 from ipcs_common import names
 
 PROGRAM = "record"
+NODE_NAME = "ipcs_recorder"
+# The node that holds the subscriptions (no executor spins it: the recorder takes its messages itself);
+# whoever waits for the recorder to follow a topic looks for this name in the topic's subscriptions.
+SUBSCRIBER_NODE_NAME = "ipcs_recorder_take"
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 BAG_VERSION = 9
 # After the stop signal, take what is queued: until nothing arrived for DRAIN_QUIET_S, at most DRAIN_MAX_S
@@ -366,9 +370,9 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
         rclpy.try_shutdown()
         return fail(str(exc))
     from rclpy.parameter import Parameter
-    node = rclpy.create_node("ipcs_recorder", start_parameter_services=False,
+    node = rclpy.create_node(NODE_NAME, start_parameter_services=False,
                              parameter_overrides=[Parameter("use_sim_time", value=True)] if use_sim_time else [])
-    taker = rclpy.create_node("ipcs_recorder_take", start_parameter_services=False, enable_rosout=False)
+    taker = rclpy.create_node(SUBSCRIBER_NODE_NAME, start_parameter_services=False, enable_rosout=False)
     recorder = Recorder(node, bag, topics, namespace, use_sim_time, taker)
     executor = make_executor("events")     # the graph and, with --use-sim-time, /clock
     executor.add_node(node)
