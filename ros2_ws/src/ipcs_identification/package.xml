@@ -9,6 +9,7 @@
 
   <exec_depend>ipcs_model</exec_depend>
   <exec_depend>ipcs_sim</exec_depend>
+  <exec_depend>ipcs_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

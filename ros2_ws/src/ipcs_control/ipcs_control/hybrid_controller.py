@@ -70,6 +70,8 @@ class StepRecord:
         H-inf law output (0 if inactive), in N.
     compute_time_s : float
         Wall time of the step, in s.
+    dither : numpy.ndarray
+        Dither added to the H-inf command (0 outside its angle band), in N.
     """
 
     law: tuple[Law, Law] = (Law.OFF, Law.OFF)
@@ -78,6 +80,7 @@ class StepRecord:
     disturbance_estimate: np.ndarray = field(default_factory=lambda: np.zeros(2))  # DOB's d (always estimated)
     hinf_force: np.ndarray = field(default_factory=lambda: np.zeros(2))      # H-inf law output (0 if inactive)
     compute_time_s: float = 0.0
+    dither: np.ndarray = field(default_factory=lambda: np.zeros(2))         # dither added (H-inf, small angles)
 
 
 class HybridController:
@@ -336,7 +339,7 @@ class HybridController:
             self._sent.append((forces[0], forces[1]))
         self.last = StepRecord((laws[0], laws[1]), np.array(tustin), np.array(dob_applied),
                                np.array((-dob_out[0], -dob_out[1])), np.array(hinf_force),
-                               time.perf_counter() - started)
+                               time.perf_counter() - started, np.array(dither))
         return np.array(forces)
 
     def _idle(self, law: Law, started: float) -> np.ndarray:

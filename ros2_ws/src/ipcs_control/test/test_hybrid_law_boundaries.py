@@ -184,8 +184,9 @@ def test_swing_up_force_stays_within_the_y_limit_and_is_not_cut_to_the_x_one(con
     assert abs(forces[1]) > LIMITS_N[0]
 
 
-def test_the_force_is_the_clamped_sum_of_law_tustin_and_dob_terms(controller):
-    """Force = law + Tustin compensation + DOB compensation (H-inf), saturated: each term with its own sign."""
+def test_the_force_is_the_clamped_sum_of_law_tustin_dob_and_dither_terms(controller):
+    """Force = law + Tustin compensation + DOB compensation + dither (H-inf), saturated: each term with its own
+    sign (the dither is on here: both angles are inside its band)."""
     controller.set_strategy("hinf_dob_tustin")
     controller.arm(0.0)
     moving = state(0.05, 0, -0.05, vx=0.01, vy=-0.01)
@@ -195,7 +196,8 @@ def test_the_force_is_the_clamped_sum_of_law_tustin_and_dob_terms(controller):
     last = controller.last
     assert last.law == (H, H)
     assert np.all(last.friction_comp != 0.0) and np.all(last.dob != 0.0) and np.all(last.hinf_force != 0.0)
-    expected = last.hinf_force + last.friction_comp + last.dob
+    assert np.all(last.dither != 0.0)
+    expected = last.hinf_force + last.friction_comp + last.dob + last.dither
     assert np.all(np.abs(expected) < np.array(LIMITS_N))
     assert forces == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
