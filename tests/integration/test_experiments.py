@@ -38,8 +38,6 @@ NOT_REPRODUCED = {
                 "holds about two limit cycles, too few to rank rows 0.5 mm apart (docs/experiments.md)",
     "moa": "measured (issue-12 defaults): hybrid MOA 9.0 deg (X) / 8.5 deg (Y) against 10.0/10.5 deg for H-inf alone; "
            "the FL catch at the DAC limit spends table, and no constraint-aware catch is built yet (issue 12 item 4)",
-    "head_50g": "measured: balanced before the battery (0.5/0.7 deg); the same controller recovers the 50 g head "
-                "from 0.015 N s, not from the 0.0405 N s battery (the rod reaches the stop)",
 }
 
 
@@ -209,8 +207,9 @@ def test_50g_head_balances_with_the_same_controller(head_50g):
     assert head_50g.data["before"].balanced, f"not balanced before the impact: {head_50g.data['before']}"
 
 
-@pytest.mark.xfail(strict=True, reason=NOT_REPRODUCED["head_50g"])
 def test_50g_head_survives_the_battery(head_50g):
+    """A strict xfail until issue 12's defaults (the same controller recovers the 50 g head from the 0.0405 N s
+    battery since then: measured 2026-12-17, full stack, lockstep)."""
     assert head_50g.data["balance"].balanced, "the 50 g head fell after the battery impact"
 
 
