@@ -130,6 +130,9 @@ CONFIG_RANGES: dict[str, Range] = {
     "swing_up.push_duration_s": at_least(0.0, strictly=True, unit="s"),
     "swing_up.timeout_s": at_least(0.0, strictly=True, unit="s"),
     "swing_up.travel_margin_m": in_range(0.0, 0.5, unit="m"),
+    "dither.frequency_hz": at_least(0.0, strictly=True, unit="Hz"),
+    **{f"dither.amplitude_n.{axis}": at_least(0.0, unit="N") for axis in ("x", "y")},
+    "dither.max_angle_deg": in_range(0.0, 18.0, unit="deg"),
 }
 LIVE_CONFIG = ("hinf.setpoint_rate_m_s",)
 CONFIG_SPECS = [ParamSpec(name, default, f"controller configuration {name} (ipcs_control.design; "
