@@ -145,6 +145,31 @@ def schedule_of(experiment: Experiment) -> list[_Scheduled]:
     return sorted(items, key=lambda s: s.time_s)
 
 
+def start_managed_driver(client, change_state_type, timeout: float, group: ProcessGroup) -> None:
+    """Configure, then activate the driver through its lifecycle service (Transition ids 1 and 3).
+
+    Raises FullStackError (one line, the driver's last log lines where it refused) if the service does
+    not appear, a transition is not answered within `timeout` s, or the driver refuses it; a child that
+    exits meanwhile raises too.
+    """
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise FullStackError(f"the driver's lifecycle service did not appear within {timeout:g} s")
+    for transition, label in ((1, "configure"), (3, "activate")):
+        request = change_state_type.Request()
+        request.transition.id = transition
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise FullStackError(f"the driver did not answer '{label}' within {timeout:g} s")
+            _check_children(group)
+            time.sleep(0.01)
+        if not future.result().success:
+            driver = next((c for c in group.children if c.name in ("driver", "composed")), None)
+            tail = group.log_tail(driver, 5) if driver is not None else ""
+            raise FullStackError(f"the driver refused '{label}'" + (f":\n{tail}" if tail else ""))
+
+
 class Conductor:
     """Follows /ipcs/state; applies the schedule; knows when the run is over."""
 
@@ -292,22 +317,7 @@ class Conductor:
 
     def start_driver(self, timeout: float, group: ProcessGroup) -> None:
         """configure, then activate the driver (lifecycle_msgs Transition ids 1 and 3)."""
-        if not self.driver_lifecycle.wait_for_service(timeout_sec=timeout):
-            raise FullStackError(f"the driver's lifecycle service did not appear within {timeout:g} s")
-        for transition, label in ((1, "configure"), (3, "activate")):
-            request = self._change_state_type.Request()
-            request.transition.id = transition
-            future = self.driver_lifecycle.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise FullStackError(f"the driver did not answer '{label}' within {timeout:g} s")
-                _check_children(group)
-                time.sleep(0.01)
-            if not future.result().success:
-                driver = next(c for c in group.children if c.name in ("driver", "composed"))
-                tail = group.log_tail(driver, 5)
-                raise FullStackError(f"the driver refused '{label}'" + (f":\n{tail}" if tail else ""))
+        start_managed_driver(self.driver_lifecycle, self._change_state_type, timeout, group)
 
     def close(self) -> None:
         self._running = False

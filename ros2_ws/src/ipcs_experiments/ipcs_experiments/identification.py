@@ -40,7 +40,7 @@ from ipcs_identification.rig_friction.sequence import CartPlan, CartSession, Joi
 from ipcs_model.params import RigParams, RigParamsError, default_params_path, dump_rig_params, load_rig_params
 from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
-from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children
+from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver
 
 PROGRAM = "identify"
 ARMED = 2
@@ -149,20 +149,7 @@ class Sequencer:
             time.sleep(0.05)
 
     def start_driver(self, group: ProcessGroup, timeout: float = 30.0) -> None:
-        if not self.lifecycle.wait_for_service(timeout_sec=timeout):
-            raise FullStackError(f"the driver's lifecycle service did not appear within {timeout:g} s")
-        for transition, label in ((1, "configure"), (3, "activate")):
-            request = self._change_state_type.Request()
-            request.transition.id = transition
-            future = self.lifecycle.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise FullStackError(f"the driver did not answer '{label}' within {timeout:g} s")
-                _check_children(group)
-                time.sleep(0.01)
-            if not future.result().success:
-                raise FullStackError(f"the driver refused '{label}'")
+        start_managed_driver(self.lifecycle, self._change_state_type, timeout, group)
 
     def close(self) -> None:
         self._running = False
