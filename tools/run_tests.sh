@@ -21,7 +21,12 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-python -m pytest ros2_ws/src tests -p no:cacheprovider --durations=20 "$@"
+# Two pytest-xdist workers, one per core (IPCS_TEST_WORKERS=0 runs in this process); the conftest.py at the root
+# keeps tests that share a module fixture in one worker. The integration tests go first: they are the long ones.
+workers=${IPCS_TEST_WORKERS:-2}
+xdist=()
+[ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
+python -m pytest tests ros2_ws/src -p no:cacheprovider --durations=25 "${xdist[@]}" "$@"
 rc=$?
 
 if [ ${#pids[@]} -gt 0 ]; then
