@@ -3,6 +3,9 @@
 Codes: code = round(v / range * (2^(bits-1) - 1)) clipped to [-2^(bits-1), 2^(bits-1) - 1];
 for the rig's 16-bit +-10 V DAC that is round(v / 10 * 32767) in [-32768, 32767], one code
 = 0.305 mV, and code -32768 reads back as -10.0003 V.  Rounding is half away from zero.
+
+`params` is always the rig's `RigParams` and `axis` "x" or "y"; an unknown axis or a non-finite number
+is a ValueError.
 """
 
 from __future__ import annotations
@@ -25,58 +28,18 @@ def _finite(name: str, value: float) -> float:
 
 
 def dac_code_limits(params: RigParams) -> tuple[int, int]:
-    """(lowest, highest) code of the signed DAC.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-
-    Returns
-    -------
-    tuple of int
-        (-2^(bits-1), 2^(bits-1) - 1).
-    """
+    """(lowest, highest) code of the signed DAC: (-2^(bits-1), 2^(bits-1) - 1)."""
     half = 1 << (params.hardware.dac_bits - 1)
     return -half, half - 1
 
 
 def volts_per_code(params: RigParams) -> float:
-    """One DAC code's voltage.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-
-    Returns
-    -------
-    float
-        In V per code.
-    """
+    """One DAC code's voltage, in V per code."""
     return params.hardware.dac_range_v / dac_code_limits(params)[1]
 
 
 def volts_to_code(params: RigParams, volts: float) -> int:
-    """The code nearest to `volts`, saturated at the DAC's ends.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    volts : float
-        Voltage, in V.
-
-    Returns
-    -------
-    int
-        The DAC code.
-
-    Raises
-    ------
-    ValueError
-        If `volts` is not finite.
-    """
+    """The DAC code nearest to `volts` (V), saturated at the DAC's ends."""
     volts = _finite("volts", volts)
     lo, hi = dac_code_limits(params)
     scaled = volts / params.hardware.dac_range_v * hi
@@ -85,25 +48,7 @@ def volts_to_code(params: RigParams, volts: float) -> int:
 
 
 def code_to_volts(params: RigParams, code: int) -> float:
-    """The voltage of a DAC code.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    code : int
-        A code within `dac_code_limits`.
-
-    Returns
-    -------
-    float
-        In V.
-
-    Raises
-    ------
-    ValueError
-        If `code` is not an integer in range.
-    """
+    """The voltage of a DAC `code` within `dac_code_limits` (else ValueError), in V."""
     lo, hi = dac_code_limits(params)
     if isinstance(code, bool) or not isinstance(code, int) or not lo <= code <= hi:
         raise ValueError(f"actuator: DAC code must be an integer in [{lo}, {hi}], got {code!r}")
@@ -111,79 +56,19 @@ def code_to_volts(params: RigParams, code: int) -> float:
 
 
 def force_to_volts(params: RigParams, axis: str, force_n: float) -> float:
-    """The voltage the controller commands for a force, with the nominal servo gain.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    force_n : float
-        Force, in N.
-
-    Returns
-    -------
-    float
-        In V.
-
-    Raises
-    ------
-    ValueError
-        On an unknown axis or a non-finite force.
-    """
+    """The voltage (V) the controller commands for a force `force_n` (N), with the nominal servo gain."""
     _check_axis(axis)
     return _finite("force", force_n) / params.cart[axis].servo_gain_n_per_v
 
 
 def volts_to_force(params: RigParams, axis: str, volts: float) -> float:
-    """The force the nominal servo gain makes of a voltage.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    volts : float
-        Voltage, in V.
-
-    Returns
-    -------
-    float
-        In N.
-
-    Raises
-    ------
-    ValueError
-        On an unknown axis or non-finite volts.
-    """
+    """The force (N) the nominal servo gain makes of `volts` (V)."""
     _check_axis(axis)
     return _finite("volts", volts) * params.cart[axis].servo_gain_n_per_v
 
 
 def force_to_code(params: RigParams, axis: str, force_n: float) -> int:
-    """The DAC code the controller sends for a force (`force_to_volts`, then `volts_to_code`).
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    force_n : float
-        Force, in N.
-
-    Returns
-    -------
-    int
-        The saturated DAC code.
-
-    Raises
-    ------
-    ValueError
-        On an unknown axis or a non-finite force.
-    """
+    """The saturated DAC code the controller sends for `force_n` (`force_to_volts`, then `volts_to_code`)."""
     return volts_to_code(params, force_to_volts(params, axis, force_n))
 
 
@@ -212,27 +97,7 @@ def driver_input_volts(imperfections: AxisImperfections, dac_volts: float) -> fl
 
 
 def plant_drive_force(params: RigParams, axis: str, dac_volts: float) -> float:
-    """The force the real (imperfect) drive puts on the cart for a DAC output voltage.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    dac_volts : float
-        DAC output, in V.
-
-    Returns
-    -------
-    float
-        In N.
-
-    Raises
-    ------
-    ValueError
-        On an unknown axis or non-finite volts.
-    """
+    """The force (N) the real (imperfect) drive puts on the cart for a DAC output of `dac_volts` (V)."""
     _check_axis(axis)
     imp = getattr(params.imperfections, axis)
     gain = params.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio

@@ -11,6 +11,7 @@ inside P (docs/model.md has the derivation and the comparison with the printed e
 
 The hot path (`free_accelerations`) takes plain floats: for one state, closed-form elimination
 down to a symmetric 2x2 beats numpy.linalg.solve on the 4x4 (timings: docs/model.md, section 1).
+`params` is always the rig's `RigParams`.
 """
 
 from __future__ import annotations
@@ -47,11 +48,6 @@ class LumpedMasses:
     def of(cls, params: RigParams) -> LumpedMasses:
         """The constants of a rig.
 
-        Parameters
-        ----------
-        params : RigParams
-            The rig.
-
         Returns
         -------
         LumpedMasses
@@ -62,11 +58,6 @@ class LumpedMasses:
 
 def level_gravity(params: RigParams) -> tuple[float, float, float]:
     """Gravity on a level table.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
 
     Returns
     -------
@@ -128,8 +119,6 @@ def mass_matrix(params: RigParams, q: Sequence[float]) -> np.ndarray:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     q : Sequence[float]
         [x, y, theta, phi] (only the angles matter), in m and rad.
 
@@ -170,8 +159,6 @@ def bias_terms(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     state8 : Sequence[float]
         [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
     gravity_xyz : Sequence[float] or None
@@ -228,34 +215,18 @@ def rhs_terms(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta:
 
 def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
                        gravity_xyz: Sequence[float]) -> tuple[float, float, float, float]:
-    """Accelerations qdd for plain floats: the angle rows are eliminated, leaving a symmetric 2x2 in (xdd, ydd).
+    """Accelerations qdd solving M qdd = `rhs_terms` (same arguments), for plain floats.
 
-    Parameters
-    ----------
-    m : LumpedMasses
-        The inertia constants.
-    s : Sequence[float]
-        State [x, y, theta, phi, rates] as plain floats (m, rad, m/s, rad/s); not checked.
-    qx, qy : float
-        Generalised forces on the carts, in N.
-    qtheta, qphi : float
-        Generalised torques on the angles, in N m.
-    gravity_xyz : Sequence[float]
-        Gravity in table coordinates, in m/s^2.
+    The angle rows are eliminated, leaving a symmetric 2x2 in (xdd, ydd).
 
     Returns
     -------
     tuple of float
         [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
     """
-    gx, gy, gz = gravity_xyz
+    px, py, pt, pp = rhs_terms(m, s, qx, qy, qtheta, qphi, gravity_xyz)
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
-    td, pd = s[6], s[7]
     k0x, k0y, k1, k2 = m.k0x, m.k0y, m.k1, m.k2
-    px = qx + k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd)
-    py = qy + k0y * gy + k1 * sp * pd * pd
-    pt = qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st)
-    pp = qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp)
     k1s = k1 * k1
     stsp = st * sp
     a = k0x * k2 - k1s * (ct * ct + stsp * stsp)
@@ -278,8 +249,6 @@ def accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     state8 : Sequence[float]
         [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
     force_xy : Sequence[float]
@@ -314,14 +283,7 @@ def accelerations(params: RigParams, state8: Sequence[float], force_xy: Sequence
 def energy(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> float:
     """T + V (V = 0 with the carts at the origin and the rod horizontal).
 
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    state8 : Sequence[float]
-        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
-    gravity_xyz : Sequence[float] or None
-        Gravity in table coordinates, in m/s^2; None for a level table.
+    The arguments are those of `bias_terms`.
 
     Returns
     -------
@@ -351,8 +313,6 @@ def head_jacobian(params: RigParams, q: Sequence[float]) -> np.ndarray:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     q : Sequence[float]
         [x, y, theta, phi], in m and rad.
 
@@ -375,8 +335,6 @@ def paper_printed_accelerations(params: RigParams, state8: Sequence[float], forc
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     state8 : Sequence[float]
         [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
     force_xy, friction_xy : Sequence[float]
@@ -400,55 +358,46 @@ def paper_printed_accelerations(params: RigParams, state8: Sequence[float], forc
     dx = k0x * k2 - k1 ** 2 * ct ** 2
     dy = k0y * k2 - k1 ** 2 * cp ** 2
 
-    c0 = k2 * dy * cp
     c1 = k1 ** 2 * k2 * cp ** 2 * sp * sp * st          # printed "sin(phi) sin(phi) sin(theta)"
-    c2 = (k1 * dy * ct * tau_t - k0y * k1 * k2 * cp * sp * st * tau_p
-          + k1 * k2 * dy * cp * (cp * st * (td ** 2 + pd ** 2) + 2 * td * pd * sp * ct)
-          + k0y * k1 * k2 * cp * sp ** 2 * st * (k1 * g * ct - k2 * td ** 2 * cp)
-          - k1 ** 3 * k2 * cp ** 2 * sp ** 2 * st * pd ** 2
-          - k1 * dy * cp * ct * (k1 * g * st + 2 * k2 * pd * td * sp))
-    c3 = 1.0 / (dx * dy * cp - k0y * k1 ** 2 * k2 * cp * sp ** 2 * st ** 2)
-    c4 = 1.0 / (k2 * cp)
-    c5 = k1 * g * st + 2 * k2 * pd * td * sp
-    c6 = k1 * ct
-
-    b0 = k2 * dx * ct
     b1 = k1 ** 2 * k2 * ct ** 2 * st * sp
-    b2 = (k1 * dx * cp * tau_p - k0x * k1 * k2 * ct * st * sp * tau_t
-          + k1 * k2 * dx * ct * (ct * sp * (pd ** 2 + td ** 2) + 2 * pd * td * st * cp)
-          + k0x * k1 * k2 * ct * st ** 2 * sp * (k1 * g * cp - k2 * pd ** 2 * ct)
-          - k1 ** 3 * k2 * ct ** 2 * st ** 2 * sp * td ** 2
-          - k1 * dx * ct * cp * (k1 * g * sp + 2 * k2 * td * pd * st))
-    b3 = 1.0 / (dy * dx * ct - k0x * k1 ** 2 * k2 * ct * st ** 2 * sp ** 2)
-    b4 = 1.0 / (k2 * ct)
-    b5 = k1 * g * sp + 2 * k2 * td * pd * st
-    b6 = k1 * cp
-
-    xdd = c3 * c0 * ux - c3 * c1 * uy + c3 * c2
-    ydd = -b3 * b1 * ux + b3 * b0 * uy + b3 * b2
-    tdd = -c4 * c6 * c3 * c0 * ux + c4 * c6 * c3 * c1 * uy - c4 * c6 * c3 * c2 + c4 * c5 - c4 * tau_t
-    pdd = b4 * b6 * b3 * b1 * ux - b4 * b6 * b3 * b0 * uy - b4 * b6 * b3 * b2 + b4 * b5 - b4 * tau_p
+    # The printed x and theta rows are the y and phi rows with the two axes swapped (but for c1 and b1).
+    xdd, tdd = _printed_axis_rows(k1, k2, g, k0y, dx * dy, dy, (ct, st, td, tau_t, ux), (cp, sp, pd, tau_p, uy), c1)
+    ydd, pdd = _printed_axis_rows(k1, k2, g, k0x, dx * dy, dx, (cp, sp, pd, tau_p, uy), (ct, st, td, tau_t, ux), b1)
     return np.array([xdd, ydd, tdd, pdd])
+
+
+def _printed_axis_rows(k1: float, k2: float, g: float, k0_other: float, dxdy: float, d_other: float,
+                       own: tuple[float, ...], other: tuple[float, ...], cross: float) -> tuple[float, float]:
+    """One cart's and its angle's acceleration as eq. (1) prints them (the c terms for x, the b terms for y).
+
+    `own` and `other` are (cos, sin, rate, joint torque, cart force) of this axis's angle and of the other's.
+    """
+    ca, sa, ra, ta, ua = own
+    cb, sb, rb, tb, ub = other
+    c0 = k2 * d_other * cb
+    c2 = (k1 * d_other * ca * ta - k0_other * k1 * k2 * cb * sb * sa * tb
+          + k1 * k2 * d_other * cb * (cb * sa * (ra ** 2 + rb ** 2) + 2 * ra * rb * sb * ca)
+          + k0_other * k1 * k2 * cb * sb ** 2 * sa * (k1 * g * ca - k2 * ra ** 2 * cb)
+          - k1 ** 3 * k2 * cb ** 2 * sb ** 2 * sa * rb ** 2
+          - k1 * d_other * cb * ca * (k1 * g * sa + 2 * k2 * rb * ra * sb))
+    c3 = 1.0 / (dxdy * cb - k0_other * k1 ** 2 * k2 * cb * sb ** 2 * sa ** 2)
+    c4 = 1.0 / (k2 * cb)
+    c5 = k1 * g * sa + 2 * k2 * rb * ra * sb
+    c6 = k1 * ca
+    cart = c3 * c0 * ua - c3 * cross * ub + c3 * c2
+    angle = -c4 * c6 * c3 * c0 * ua + c4 * c6 * c3 * cross * ub - c4 * c6 * c3 * c2 + c4 * c5 - c4 * ta
+    return cart, angle
 
 
 def held_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,
                        gravity_xyz: Sequence[float], held: Sequence[bool]) -> tuple[list[float], list[float]]:
     """Accelerations qdd with the coordinates flagged in `held` kept still, and the forces that holding them takes.
 
-    Used for stiction, a joint stuck by its Coulomb friction and a rod resting on its stop.
+    Used for stiction, a joint stuck by its Coulomb friction and a rod resting on its stop.  The arguments
+    before `held` are those of `rhs_terms`.
 
     Parameters
     ----------
-    m : LumpedMasses
-        The inertia constants.
-    s : Sequence[float]
-        State [x, y, theta, phi, rates] as plain floats (m, rad, m/s, rad/s); not checked.
-    qx, qy : float
-        Generalised forces on the carts, in N.
-    qtheta, qphi : float
-        Generalised torques on the angles, in N m.
-    gravity_xyz : Sequence[float]
-        Gravity in table coordinates, in m/s^2.
     held : Sequence[bool]
         Per coordinate (x, y, theta, phi): held still (zero acceleration).
 
@@ -459,14 +408,9 @@ def held_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float
     lam : list of float
         Generalised holding forces with M qdd = P + lam (N, N m), zero on the free coordinates.
     """
-    gx, gy, gz = gravity_xyz
+    p = rhs_terms(m, s, qx, qy, qtheta, qphi, gravity_xyz)
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
-    td, pd = s[6], s[7]
     k1, k2 = m.k1, m.k2
-    p = (qx + m.k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd),
-         qy + m.k0y * gy + k1 * sp * pd * pd,
-         qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st),
-         qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp))
     mxt, mxp, myp = k1 * ct * cp, -k1 * st * sp, k1 * cp
     mm = ((m.k0x, 0.0, mxt, mxp), (0.0, m.k0y, 0.0, myp), (mxt, 0.0, k2 * cp * cp, 0.0), (mxp, myp, 0.0, k2))
     hx, hy, ht, hp = held

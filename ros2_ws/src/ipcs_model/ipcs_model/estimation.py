@@ -203,17 +203,7 @@ class StateEstimator:
         return self.filters[0].beta
 
     def counts_to_si(self, counts4: Sequence[int]) -> np.ndarray:
-        """Unwrapped counts -> [m, m, rad, rad] (no int32 wrap, unlike `sensors.counts_to_si`).
-
-        Parameters
-        ----------
-        counts4 : Sequence[int]
-            Four counts.
-
-        Returns
-        -------
-        numpy.ndarray
-            The four positions.
+        """Four unwrapped counts -> [m, m, rad, rad]: `sensors.counts_to_si` without its int32 wrap.
 
         Raises
         ------
@@ -226,18 +216,7 @@ class StateEstimator:
         return counts * self.metres_or_rad_per_count
 
     def reset(self, counts4: Sequence[int]) -> np.ndarray:
-        """Start over at these counts, at rest.
-
-        Parameters
-        ----------
-        counts4 : Sequence[int]
-            Four counts.
-
-        Returns
-        -------
-        numpy.ndarray
-            The state, 8 values in m, rad, m/s, rad/s.
-        """
+        """Start over at four counts, at rest; the new `state`, as `update` returns it."""
         for f, z in zip(self.filters, self.counts_to_si(counts4), strict=True):
             f.reset(z)
         return self.state

@@ -2,6 +2,9 @@
 
 Eq. (8) is printed with sgn(Theta); Coulomb friction opposes the relative motion, so this module
 uses sgn(Theta_dot) (docs/model.md gives the argument).
+
+`params` is always the rig's `RigParams`, `axis` "x" or "y" and `angle` "theta" or "phi"
+(any other name is a ValueError).
 """
 
 from __future__ import annotations
@@ -52,10 +55,6 @@ def branch_for(params: RigParams, axis: str, direction: int) -> TustinBranch:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     direction : int
         Sign of the motion.
 
@@ -72,8 +71,7 @@ def branch_for(params: RigParams, axis: str, direction: int) -> TustinBranch:
     _check_axis(axis)
     if direction == 0:
         raise ValueError("friction: direction must be +1 or -1, got 0")
-    f = params.cart[axis].friction
-    return f.positive if direction > 0 else f.negative
+    return params.cart[axis].friction.toward(direction)
 
 
 def cart_friction(params: RigParams, axis: str, v):
@@ -83,10 +81,6 @@ def cart_friction(params: RigParams, axis: str, v):
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     v : float or numpy.ndarray
         Sliding velocity, in m/s.
 
@@ -114,75 +108,19 @@ def cart_friction(params: RigParams, axis: str, v):
 
 
 def stiction_level(params: RigParams, axis: str, direction: int) -> float:
-    """Breakaway force toward +axis (direction > 0) or -axis (direction < 0).
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    direction : int
-        Sign of the motion.
-
-    Returns
-    -------
-    float
-        In N.
-
-    Raises
-    ------
-    ValueError
-        On an unknown axis or direction 0.
-    """
+    """Breakaway force (N) toward +axis or -axis, `direction` as `branch_for` takes it."""
     return branch_for(params, axis, direction).stiction_n
 
 
 def joint_viscous_coefficient(params: RigParams, angle: str) -> float:
-    """The joint's viscous coefficient jd r^2.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    angle : str
-        "theta" or "phi".
-
-    Returns
-    -------
-    float
-        In N m s/rad.
-
-    Raises
-    ------
-    ValueError
-        On an unknown angle.
-    """
+    """The joint's viscous coefficient jd r^2, in N m s/rad."""
     _check_angle(angle)
     p = params.pendulum
     return p.joint_viscous_kg_per_s[angle] * p.joint_radius_m ** 2
 
 
 def joint_coulomb_torque(params: RigParams, angle: str) -> float:
-    """The Coulomb torque r jc: the torque while sliding and the most the joint holds while stuck.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    angle : str
-        "theta" or "phi".
-
-    Returns
-    -------
-    float
-        In N m.
-
-    Raises
-    ------
-    ValueError
-        On an unknown angle.
-    """
+    """The Coulomb torque r jc, in N m: the torque while sliding and the most the joint holds while stuck."""
     _check_angle(angle)
     p = params.pendulum
     return p.joint_radius_m * p.joint_coulomb_n[angle]
@@ -191,24 +129,7 @@ def joint_coulomb_torque(params: RigParams, angle: str) -> float:
 def joint_friction_torque(params: RigParams, angle: str, rate):
     """Eq. (8) torque jd r^2 rate + r jc sgn(rate), entering the angle equation as -tau.
 
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    angle : str
-        "theta" or "phi".
-    rate : float or numpy.ndarray
-        Joint rate, in rad/s.
-
-    Returns
-    -------
-    float or numpy.ndarray
-        In N m, shaped like `rate`.
-
-    Raises
-    ------
-    ValueError
-        On an unknown angle.
+    `rate` is the joint rate in rad/s, a float or an array; the torque, in N m, is shaped like it.
     """
     viscous, coulomb = joint_viscous_coefficient(params, angle), joint_coulomb_torque(params, angle)
     if isinstance(rate, np.ndarray):

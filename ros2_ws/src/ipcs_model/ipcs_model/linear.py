@@ -1,4 +1,7 @@
-"""Eq. (13): the per-axis linearisation about upright, state [pos, vel, angle, rate]."""
+"""Eq. (13): the per-axis linearisation about upright, state [pos, vel, angle, rate].
+
+`params` is always the rig's `RigParams` and `axis` "x" or "y".
+"""
 
 from __future__ import annotations
 
@@ -32,13 +35,6 @@ class LinearAxisModel:
 def linear_axis_model(params: RigParams, axis: str) -> LinearAxisModel:
     """Eq. (13) for one axis, linearised about upright.
 
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-
     Returns
     -------
     LinearAxisModel
@@ -59,13 +55,6 @@ def linear_axis_model(params: RigParams, axis: str) -> LinearAxisModel:
 def open_loop_poles(params: RigParams, axis: str) -> np.ndarray:
     """Poles of eq. (13)'s A.
 
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-
     Returns
     -------
     numpy.ndarray
@@ -76,11 +65,6 @@ def open_loop_poles(params: RigParams, axis: str) -> np.ndarray:
 
 def position_zeros(params: RigParams) -> np.ndarray:
     """Zeros of force -> cart position: s^2 = g k1 / k2 (Table V's +-4.9).
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
 
     Returns
     -------

@@ -37,18 +37,17 @@ class TustinBranch:
 
 @dataclass(frozen=True)
 class TustinFrictionParams:
-    """Eq. (2) friction of one cart axis, one branch per direction of motion.
+    """Eq. (2) friction of one cart axis: branch `positive` for motion toward +axis, `negative` toward -axis.
 
-    Attributes
-    ----------
-    positive : TustinBranch
-        Branch for motion toward +axis.
-    negative : TustinBranch
-        Branch for motion toward -axis (magnitudes, not signed).
+    Both hold magnitudes, not signed values.
     """
 
     positive: TustinBranch
     negative: TustinBranch
+
+    def toward(self, direction: int) -> TustinBranch:
+        """The branch for motion toward +axis (`direction` > 0) or -axis (otherwise)."""
+        return self.positive if direction > 0 else self.negative
 
 
 @dataclass(frozen=True)
@@ -220,18 +219,7 @@ class RigParams:
         return self.pendulum.head_mass_kg + self.pendulum.rod_mass_kg
 
     def k0(self, axis: str) -> float:
-        """Total mass moved by one axis's motor, m0 + m1 + m2 (eq. (1)).
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        float
-            The mass, in kg.
-        """
+        """Total mass moved by `axis`'s motor, m0 + m1 + m2 (eq. (1)), in kg."""
         return self.cart[axis].mass_kg + self.pendulum_mass_kg
 
     @property
@@ -254,18 +242,7 @@ class RigParams:
         return 1.0 / self.hardware.sample_rate_hz
 
     def nominal_viscous(self, axis: str) -> float:
-        """The DOB's nominal damping: mean of the two directions' viscous terms.
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        float
-            The damping, in N s/m.
-        """
+        """The DOB's nominal damping on `axis`: mean of the two directions' viscous terms, in N s/m."""
         f = self.cart[axis].friction
         return 0.5 * (f.positive.viscous_n_s_per_m + f.negative.viscous_n_s_per_m)
 

@@ -1,7 +1,7 @@
 """Encoder counts <-> SI: cart 1.25 um/count (pitch / counts per rev), angles 2 pi / 7200 rad/count.
 
 Counts are int32-style signed integers: the SI -> counts direction rounds to the nearest count
-(half away from zero) and wraps like a 32-bit hardware counter.
+(half away from zero) and wraps like a 32-bit hardware counter.  `params` is always the rig's `RigParams`.
 """
 
 from __future__ import annotations
@@ -33,45 +33,18 @@ def wrap_int32(n: int) -> int:
 
 
 def cart_metres_per_count(params: RigParams) -> float:
-    """Cart encoder resolution.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-
-    Returns
-    -------
-    float
-        In m per count.
-    """
+    """Cart encoder resolution, in m per count."""
     hw = params.hardware
     return hw.ball_screw_pitch_m / hw.cart_counts_per_rev
 
 
 def angle_rad_per_count(params: RigParams) -> float:
-    """Pendulum encoder resolution.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-
-    Returns
-    -------
-    float
-        In rad per count.
-    """
+    """Pendulum encoder resolution, in rad per count."""
     return 2.0 * math.pi / params.hardware.angle_counts_per_rev
 
 
 def resolutions(params: RigParams) -> tuple[float, float, float, float]:
     """Metres or radians per count for (x, y, theta, phi).
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
 
     Returns
     -------
@@ -118,95 +91,24 @@ def _count(n) -> int:
     return n
 
 
+# One axis at a time: `quantise` (SI -> counts) and an int32 check (counts -> SI) at the axis's resolution.
 def cart_counts(params: RigParams, metres: float) -> int:
-    """Cart position -> nearest encoder count.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    metres : float
-        Position, in m.
-
-    Returns
-    -------
-    int
-        The count.
-
-    Raises
-    ------
-    ValueError
-        If `metres` is not finite.
-    """
+    """Cart position in m -> the nearest encoder count, as `quantise` rounds it."""
     return quantise(metres, cart_metres_per_count(params))
 
 
 def cart_metres(params: RigParams, counts: int) -> float:
-    """Cart encoder count -> position.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    counts : int
-        An int32 count.
-
-    Returns
-    -------
-    float
-        In m.
-
-    Raises
-    ------
-    ValueError
-        If `counts` is not an int32 integer.
-    """
+    """Cart encoder count -> position in m; ValueError unless `counts` is an int32 integer."""
     return _count(counts) * cart_metres_per_count(params)
 
 
 def angle_counts(params: RigParams, radians: float) -> int:
-    """Pendulum angle -> nearest encoder count.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    radians : float
-        Angle, in rad.
-
-    Returns
-    -------
-    int
-        The count.
-
-    Raises
-    ------
-    ValueError
-        If `radians` is not finite.
-    """
+    """Pendulum angle in rad -> the nearest encoder count, as `quantise` rounds it."""
     return quantise(radians, angle_rad_per_count(params))
 
 
 def angle_radians(params: RigParams, counts: int) -> float:
-    """Pendulum encoder count -> angle.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    counts : int
-        An int32 count.
-
-    Returns
-    -------
-    float
-        In rad.
-
-    Raises
-    ------
-    ValueError
-        If `counts` is not an int32 integer.
-    """
+    """Pendulum encoder count -> angle in rad; ValueError unless `counts` is an int32 integer."""
     return _count(counts) * angle_rad_per_count(params)
 
 
@@ -215,8 +117,6 @@ def counts_to_si(params: RigParams, counts4: Sequence[int]) -> np.ndarray:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     counts4 : Sequence[int]
         Four int32 counts.
 
@@ -241,8 +141,6 @@ def si_to_counts(params: RigParams, q4: Sequence[float]) -> tuple[int, ...]:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
     q4 : Sequence[float]
         Four positions.
 

@@ -8,35 +8,30 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from ipcs_model.estimation import (
-    AlphaBetaFilter,
-    StateEstimator,
-    bandwidth_for_rate_lag,
-    critically_damped_gains,
-    noise_gains,
-)
+from ipcs_model import estimation
 from ipcs_model.params import load_rig_params
 
+# Every name taken from the module under test is spelled estimation.NAME: the expected values here come from elsewhere.
 PARAMS = load_rig_params()
 T = PARAMS.sample_time_s
 
 
 def test_default_gains_are_the_documented_figures():
-    estimator = StateEstimator(PARAMS)
+    estimator = estimation.StateEstimator(PARAMS)
     assert estimator.alpha == pytest.approx(0.5992, abs=1e-4)     # card_protocol.md: alpha = 0.5992
     assert estimator.beta == pytest.approx(0.1347, abs=1e-4)      # beta = 0.1347
-    assert bandwidth_for_rate_lag() == pytest.approx(228.6, abs=0.05)   # w = 20 / tan(5 deg)
+    assert estimation.bandwidth_for_rate_lag() == pytest.approx(228.6, abs=0.05)   # w = 20 / tan(5 deg)
 
 
 def test_bandwidth_gives_the_asked_rate_phase_lag():
-    w = bandwidth_for_rate_lag(closed_loop_rad_s=15.0, lag_deg=6.0)
+    w = estimation.bandwidth_for_rate_lag(closed_loop_rad_s=15.0, lag_deg=6.0)
     # phase of w^2 / (s + w)^2 at s = 15j is -2 atan(15 / w)
     assert math.degrees(2 * math.atan(15.0 / w)) == pytest.approx(6.0, rel=1e-12)
 
 
 @pytest.mark.parametrize("bandwidth, dt", [(228.6, 0.002), (50.0, 0.01)])
 def test_critically_damped_gains_put_a_double_pole_at_exp_minus_w_t(bandwidth, dt):
-    alpha, beta = critically_damped_gains(bandwidth, dt)
+    alpha, beta = estimation.critically_damped_gains(bandwidth, dt)
     poles = np.roots([1.0, -(2.0 - alpha - beta), 1.0 - alpha])
     assert np.allclose(poles, math.exp(-bandwidth * dt), atol=1e-6)
 
@@ -44,7 +39,7 @@ def test_critically_damped_gains_put_a_double_pole_at_exp_minus_w_t(bandwidth, d
 @pytest.mark.parametrize("bandwidth, dt", [(0.0, 0.002), (100.0, 0.0), (-1.0, 0.002), (math.inf, 0.002)])
 def test_critically_damped_gains_refuse_non_positive_or_infinite_inputs(bandwidth, dt):
     with pytest.raises(ValueError, match="alpha-beta gains"):
-        critically_damped_gains(bandwidth, dt)
+        estimation.critically_damped_gains(bandwidth, dt)
 
 
 @pytest.mark.parametrize("alpha, beta", [(0.5992, 0.1347), (0.3, 0.05), (1.2, 0.6)])
@@ -54,18 +49,18 @@ def test_noise_gains_match_the_steady_state_covariance_from_a_lyapunov_equation(
     gain = np.array([[alpha], [beta / dt]])
     error_map = (np.eye(2) - gain @ np.array([[1.0, 0.0]])) @ predict
     covariance = linalg.solve_discrete_lyapunov(error_map, gain @ gain.T)
-    position_std, rate_std = noise_gains(alpha, beta, dt)
+    position_std, rate_std = estimation.noise_gains(alpha, beta, dt)
     assert position_std == pytest.approx(math.sqrt(covariance[0, 0]), rel=1e-9)
     assert rate_std == pytest.approx(math.sqrt(covariance[1, 1]), rel=1e-9)
 
 
 def test_documented_white_noise_figures():
-    position_std, rate_std = noise_gains(0.5992, 0.1347, T)
+    position_std, rate_std = estimation.noise_gains(0.5992, 0.1347, T)
     assert position_std == pytest.approx(0.68, abs=0.005) and rate_std == pytest.approx(75.3, abs=0.05)
 
 
 def test_lost_samples_with_a_residual_follow_the_predict_correct_arithmetic():
-    f = AlphaBetaFilter(0.002, alpha=0.5, beta=0.25)
+    f = estimation.AlphaBetaFilter(0.002, alpha=0.5, beta=0.25)
     f.reset(1.0, rate=10.0)
     # predicted = 1 + 3 * 0.002 * 10 = 1.06; residual = 0.04; position = 1.06 + 0.5 * 0.04; rate = 10 + 125 * 0.04
     position, rate = f.update(1.1, steps=3)
@@ -76,13 +71,13 @@ def test_lost_samples_with_a_residual_follow_the_predict_correct_arithmetic():
 
 
 def test_the_first_update_takes_the_measurement_at_rest_whatever_the_steps():
-    f = AlphaBetaFilter(0.002, alpha=0.5, beta=0.25)
+    f = estimation.AlphaBetaFilter(0.002, alpha=0.5, beta=0.25)
     assert f.update(0.3, steps=5) == (0.3, 0.0)
 
 
 def test_estimator_bridges_lost_samples_per_channel_with_a_residual():
     alpha, beta = 0.5, 0.25
-    estimator = StateEstimator(PARAMS, alpha=alpha, beta=beta)
+    estimator = estimation.StateEstimator(PARAMS, alpha=alpha, beta=beta)
     metres_per_count = PARAMS.hardware.ball_screw_pitch_m / PARAMS.hardware.cart_counts_per_rev
     rad_per_count = 2 * math.pi / PARAMS.hardware.angle_counts_per_rev
     estimator.reset([0, 0, 0, 0])
@@ -99,7 +94,7 @@ def test_estimator_bridges_lost_samples_per_channel_with_a_residual():
 
 
 def test_an_estimator_reset_is_at_rest_at_the_counts():
-    estimator = StateEstimator(PARAMS)
+    estimator = estimation.StateEstimator(PARAMS)
     estimator.update([0, 0, 0, 0])
     estimator.update([50, 0, 0, 0])
     state = estimator.reset([8, -8, 72, -72])
@@ -110,15 +105,15 @@ def test_an_estimator_reset_is_at_rest_at_the_counts():
 
 
 def test_alpha_alone_gives_the_critically_damped_beta():
-    estimator = StateEstimator(PARAMS, alpha=0.75)
+    estimator = estimation.StateEstimator(PARAMS, alpha=0.75)
     assert estimator.beta == pytest.approx(0.25, rel=1e-12)     # (1 - sqrt(1 - 0.75))^2
-    assert StateEstimator(PARAMS, alpha=0.75, beta=0.1).beta == 0.1
+    assert estimation.StateEstimator(PARAMS, alpha=0.75, beta=0.1).beta == 0.1
 
 
 @pytest.mark.parametrize("alpha", [0.0, 1.0, -0.1])
 def test_alpha_alone_outside_0_1_is_refused(alpha):
     with pytest.raises(ValueError, match="0 < alpha < 1"):
-        StateEstimator(PARAMS, alpha=alpha)
+        estimation.StateEstimator(PARAMS, alpha=alpha)
 
 
 @pytest.mark.parametrize("alpha, beta, ok", [
@@ -127,34 +122,34 @@ def test_alpha_alone_outside_0_1_is_refused(alpha):
 ])
 def test_filter_gains_are_refused_exactly_outside_the_jury_conditions(alpha, beta, ok):
     if ok:
-        assert AlphaBetaFilter(0.002, alpha, beta).alpha == alpha
+        assert estimation.AlphaBetaFilter(0.002, alpha, beta).alpha == alpha
     else:
         with pytest.raises(ValueError, match="0 < alpha < 2"):
-            AlphaBetaFilter(0.002, alpha, beta)
+            estimation.AlphaBetaFilter(0.002, alpha, beta)
 
 
 @pytest.mark.parametrize("dt", [0.0, -0.002, math.nan, math.inf])
 def test_filter_refuses_a_bad_sample_time(dt):
     with pytest.raises(ValueError, match="dt must be finite"):
-        AlphaBetaFilter(dt, 0.5, 0.25)
+        estimation.AlphaBetaFilter(dt, 0.5, 0.25)
 
 
 @pytest.mark.parametrize("counts", [[1, 2, 3], [1, 2, 3, 4, 5], [[1, 2], [3, 4]]])
 def test_counts_of_the_wrong_shape_are_refused(counts):
     with pytest.raises(ValueError, match="expected 4 encoder counts"):
-        StateEstimator(PARAMS).update(counts)
+        estimation.StateEstimator(PARAMS).update(counts)
 
 
 def test_estimation_messages_are_exact():
     cases = [
-        (lambda: critically_damped_gains(0.0, 0.002),
+        (lambda: estimation.critically_damped_gains(0.0, 0.002),
          "alpha-beta gains: bandwidth and dt must be finite and > 0, got 0.0, 0.002"),
-        (lambda: AlphaBetaFilter(0.0, 0.5, 0.25), "alpha-beta filter: dt must be finite and > 0, got 0.0"),
-        (lambda: AlphaBetaFilter(0.002, 2.5, 0.25),
+        (lambda: estimation.AlphaBetaFilter(0.0, 0.5, 0.25), "alpha-beta filter: dt must be finite and > 0, got 0.0"),
+        (lambda: estimation.AlphaBetaFilter(0.002, 2.5, 0.25),
          "alpha-beta filter: need 0 < alpha < 2 and 0 < beta < 4 - 2 alpha, got alpha=2.5, beta=0.25"),
-        (lambda: StateEstimator(PARAMS, alpha=1.5),
+        (lambda: estimation.StateEstimator(PARAMS, alpha=1.5),
          "state estimator: a critically damped beta needs 0 < alpha < 1, got 1.5"),
-        (lambda: StateEstimator(PARAMS).counts_to_si([1, 2, 3]),
+        (lambda: estimation.StateEstimator(PARAMS).counts_to_si([1, 2, 3]),
          "state estimator: expected 4 encoder counts, got shape (3,)"),
     ]
     for make, message in cases:
@@ -164,7 +159,7 @@ def test_estimation_messages_are_exact():
 
 
 def test_a_new_filter_is_uninitialised_at_zero_and_reset_defaults_to_rest():
-    f = AlphaBetaFilter(0.002, 0.5, 0.25)
+    f = estimation.AlphaBetaFilter(0.002, 0.5, 0.25)
     assert (f.position, f.rate, f.initialised) == (0.0, 0.0, False)
     f.reset(2.0)
     assert (f.position, f.rate, f.initialised) == (2.0, 0.0, True)
@@ -172,22 +167,22 @@ def test_a_new_filter_is_uninitialised_at_zero_and_reset_defaults_to_rest():
 
 
 def test_estimator_update_defaults_to_one_step():
-    a, b = StateEstimator(PARAMS), StateEstimator(PARAMS)
+    a, b = estimation.StateEstimator(PARAMS), estimation.StateEstimator(PARAMS)
     for est in (a, b):
         est.update([0, 0, 0, 0])
         est.reset([0, 0, 0, 0])
     a.update([10, 10, 10, 10])
     b.update([10, 10, 10, 10], steps=1)
     assert np.array_equal(a.state, b.state)
-    assert np.array_equal(StateEstimator(PARAMS, alpha=0.4, beta=0.1).state, np.zeros(8))
+    assert np.array_equal(estimation.StateEstimator(PARAMS, alpha=0.4, beta=0.1).state, np.zeros(8))
 
 
 def test_gains_for_a_slow_bandwidth_below_one_rad_s():
-    alpha, beta = critically_damped_gains(0.5, 0.002)
+    alpha, beta = estimation.critically_damped_gains(0.5, 0.002)
     r = math.exp(-0.001)
     assert alpha == pytest.approx(1 - r * r, rel=1e-12) and beta == pytest.approx((1 - r) ** 2, rel=1e-12)
 
 
 def test_gains_refuse_a_pole_that_underflows():
     with pytest.raises(ValueError, match="alpha-beta gains"):
-        critically_damped_gains(1e300, 1e10)          # w T overflows to inf
+        estimation.critically_damped_gains(1e300, 1e10)          # w T overflows to inf
