@@ -5,17 +5,7 @@ import math
 import can
 import pytest
 
-from ipcs_card.protocol import (
-    CardDecoder,
-    CardEncoder,
-    CardProtocolConfig,
-    CardState,
-    CommandFlags,
-    DacCommand,
-    FaultCode,
-    NmtCommand,
-    NmtRequest,
-)
+from ipcs_card import protocol
 from ipcs_driver.driver_core import (
     AUTO_ARM_STEADY_SAMPLES,
     SILENT_CONTROLLER_MISSES,
@@ -29,7 +19,7 @@ from ipcs_model.params import load_rig_params
 from ipcs_model.sensors import resolutions
 
 PARAMS = load_rig_params()
-CONFIG = CardProtocolConfig(sync_id=None)
+CONFIG = protocol.CardProtocolConfig(sync_id=None)
 DT = PARAMS.sample_time_s
 STOP_COUNTS = round(PARAMS.pendulum.stop_angle_deg / 360 * PARAMS.hardware.angle_counts_per_rev)
 REST = (0, 0, STOP_COUNTS, 0)
@@ -40,14 +30,14 @@ class Rig:
 
     def __init__(self, core, t0=100.0):
         self.core = core
-        self.encoder = CardEncoder(CONFIG)
-        self.decoder = CardDecoder(CONFIG)
+        self.encoder = protocol.CardEncoder(CONFIG)
+        self.decoder = protocol.CardDecoder(CONFIG)
         self.t = t0
         self.k = 0
         self.written = []
         self.sequence = 0
 
-    def heartbeat(self, state=CardState.ENABLED):
+    def heartbeat(self, state=protocol.CardState.ENABLED):
         return self.core.on_frame(self.encoder.heartbeat_frame(state), self.t)
 
     def sample(self, counts=REST, status=0x01, dt=DT):
@@ -128,8 +118,8 @@ def test_real_time_keeps_the_card_fed_with_zero_while_not_armed():
         _, out = rig.sample()
         assert len(out) == 1 and (out[0].codes, out[0].output_enable) == ((0, 0), False)
     rig.command(3.0, 3.0)       # disarmed: taken, but the DAC stays at zero
-    commands = [d for d in rig.decoded(rig.written) if isinstance(d, DacCommand)]
-    assert all(d.dac_x == d.dac_y == 0 and d.flags == CommandFlags(0) for d in commands)
+    commands = [d for d in rig.decoded(rig.written) if isinstance(d, protocol.DacCommand)]
+    assert all(d.dac_x == d.dac_y == 0 and d.flags == protocol.CommandFlags(0) for d in commands)
     assert core.safety_state is SafetyState.DISARMED
 
 
@@ -148,7 +138,7 @@ def test_armed_commands_go_out_at_once_saturated_and_non_finite_never_reach_the_
     assert out[0].codes == (0, 0)
     assert core.supervisor.counters["rejected_commands"] == 2
     decoded = rig.decoded(rig.written)
-    assert all(isinstance(d, DacCommand) for d in decoded), "every frame is one the card accepts"
+    assert all(isinstance(d, protocol.DacCommand) for d in decoded), "every frame is one the card accepts"
 
 
 def test_watchdog_deadline_and_the_zero_frame_of_the_trip():
@@ -194,16 +184,17 @@ def test_error_frames_fault_and_heartbeat_disabled_asks_for_enable_again():
     _, out = core.on_frame(can.Message(is_error_frame=True), rig.t)
     assert core.safety_state is SafetyState.FAULT and "CAN error" in core.supervisor.reason
     assert [w.codes for w in out] == [(0, 0)]
-    rig.heartbeat(CardState.DISABLED)
-    assert [rig.decoder.decode(f) for f in core.nmt_outbox] == [NmtRequest(NmtCommand.ENABLE, CONFIG.node_id)]
+    rig.heartbeat(protocol.CardState.DISABLED)
+    enable = protocol.NmtRequest(protocol.NmtCommand.ENABLE, CONFIG.node_id)
+    assert [rig.decoder.decode(f) for f in core.nmt_outbox] == [enable]
 
 
 def test_a_card_fault_frame_faults_the_driver():
     core, rig = armed()
-    core.on_frame(rig.encoder.fault_frame(int(FaultCode.COMMAND_TIMEOUT)), rig.t)
+    core.on_frame(rig.encoder.fault_frame(int(protocol.FaultCode.COMMAND_TIMEOUT)), rig.t)
     assert core.safety_state is SafetyState.FAULT and core.counters["card_fault_frames"] == 1
     assert not core.arm(rig.t + 0.001), "no arming while the card reports a fault"
-    rig.heartbeat(CardState.ENABLED)
+    rig.heartbeat(protocol.CardState.ENABLED)
     rig.sample()
     assert core.arm(rig.t)
 
@@ -212,13 +203,13 @@ def test_auto_arm_waits_for_the_card_enabled_a_steady_stream_and_a_controller():
     core = make_core()
     core.auto_arm = True
     rig = Rig(core)
-    rig.heartbeat(CardState.DISABLED)
+    rig.heartbeat(protocol.CardState.DISABLED)
     for _ in range(60):
         rig.sample()
         rig.command(0.0, 0.0)
     assert core.safety_state is SafetyState.DISARMED, "card not enabled"
     rig.t += 0.1                               # the controller goes quiet
-    rig.heartbeat(CardState.ENABLED)
+    rig.heartbeat(protocol.CardState.ENABLED)
     for _ in range(60):
         rig.sample()
     assert core.safety_state is SafetyState.DISARMED, "no controller talking"
@@ -249,7 +240,7 @@ def test_lockstep_one_frame_per_sample_numbered_with_its_counter():
         assert len(out) == 1 and out[0].seq == k & 0xFF and out[0].answers == k
         assert rig.command(0.5, 0.0, answers=k) == [], "exactly one frame per sample"
     assert len(rig.written) == 299
-    assert all(isinstance(d, DacCommand) and d.gap == 0 for d in rig.decoded(rig.written))
+    assert all(isinstance(d, protocol.DacCommand) and d.gap == 0 for d in rig.decoded(rig.written))
 
 
 def test_lockstep_timeout_answers_with_the_held_output_and_a_silent_controller_is_not_waited_for():

@@ -5,27 +5,14 @@ import math
 import can
 import pytest
 
-from ipcs_card.protocol import (
-    CardProtocolConfig,
-    CardState,
-    CommandFlags,
-    DacCommand,
-    EncoderSample,
-    FaultCode,
-    FaultReport,
-    Heartbeat,
-    NmtCommand,
-    PcDecoder,
-    PcEncoder,
-    SampleStatus,
-)
+from ipcs_card import protocol
 from ipcs_model.actuator import force_to_code
 from ipcs_model.params import load_rig_params
 from ipcs_sim.card_emulator import CardEmulator, OutputChange
 from ipcs_sim.plant import RigPlant
 
 PARAMS = load_rig_params()
-CONFIG = CardProtocolConfig(sync_id=None)
+CONFIG = protocol.CardProtocolConfig(sync_id=None)
 STOP = math.radians(PARAMS.pendulum.stop_angle_deg)
 
 
@@ -44,7 +31,7 @@ class RecordingPlant:
 
 
 def decode_all(frames, decoder=None):
-    decoder = decoder or PcDecoder(CONFIG)
+    decoder = decoder or protocol.PcDecoder(CONFIG)
     return [d for d in (decoder.decode(f) for f in frames) if d is not None]
 
 
@@ -55,44 +42,44 @@ def tick(card):
 
 
 def enable(card, pc):
-    _, replies = card.receive(pc.nmt_frame(NmtCommand.ENABLE))
+    _, replies = card.receive(pc.nmt_frame(protocol.NmtCommand.ENABLE))
     return replies
 
 
 def test_sample_frames_carry_the_plants_counts_counter_and_status():
     plant = RecordingPlant()
     card = CardEmulator(plant, CONFIG)
-    decoder = PcDecoder(CONFIG)
+    decoder = protocol.PcDecoder(CONFIG)
     seen = []
     for _ in range(300):        # across the u8 counter's wrap
         counts_before = plant.counts
-        samples = [d for d in decode_all(tick(card), decoder) if isinstance(d, EncoderSample)]
+        samples = [d for d in decode_all(tick(card), decoder) if isinstance(d, protocol.EncoderSample)]
         assert len(samples) == 1
         assert samples[0].counts == counts_before
         seen.append(samples[0])
     assert [s.counter for s in seen[:3]] == [0, 1, 2] and seen[256].counter == 0
     assert decoder.rejected_total == 0 and decoder.lost_samples == 0
-    assert all(s.status == SampleStatus(0) for s in seen), "DISABLED: no status bit"
+    assert all(s.status == protocol.SampleStatus(0) for s in seen), "DISABLED: no status bit"
 
 
 def test_heartbeat_every_period_and_at_once_on_every_state_change():
     card = CardEmulator(RecordingPlant(), CONFIG)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     beats = []
     for k in range(101):
-        beats += [(k, d.state) for d in decode_all(tick(card)) if isinstance(d, Heartbeat)]
+        beats += [(k, d.state) for d in decode_all(tick(card)) if isinstance(d, protocol.Heartbeat)]
     every = round(CONFIG.heartbeat_period_s * CONFIG.sample_rate_hz)
-    assert beats == [(0, CardState.DISABLED), (every, CardState.DISABLED), (2 * every, CardState.DISABLED)]
-    assert [d.state for d in decode_all(enable(card, pc))] == [CardState.ENABLED]
+    assert beats == [(k, protocol.CardState.DISABLED) for k in (0, every, 2 * every)]
+    assert [d.state for d in decode_all(enable(card, pc))] == [protocol.CardState.ENABLED]
     assert decode_all(enable(card, pc)) == [], "no change, no extra heartbeat"
-    _, replies = card.receive(pc.nmt_frame(NmtCommand.DISABLE))
-    assert [d.state for d in decode_all(replies)] == [CardState.DISABLED]
+    _, replies = card.receive(pc.nmt_frame(protocol.NmtCommand.DISABLE))
+    assert [d.state for d in decode_all(replies)] == [protocol.CardState.DISABLED]
 
 
 def test_output_is_zero_unless_enabled_and_output_enable_and_acts_from_the_next_tick():
     plant = RecordingPlant()
     card = CardEmulator(plant, CONFIG, watchdog_samples=None)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     tick(card)
     card.receive(pc.command_frame(1000, -2000))          # DISABLED: ignored for the output
     tick(card)
@@ -106,7 +93,7 @@ def test_output_is_zero_unless_enabled_and_output_enable_and_acts_from_the_next_
     tick(card)
     assert plant.inputs[4:] == [(1500, -2500)] * 2
     assert card.output_changes == [OutputChange(4, (1500, -2500), 2)]
-    card.receive(pc.nmt_frame(NmtCommand.DISABLE))
+    card.receive(pc.nmt_frame(protocol.NmtCommand.DISABLE))
     tick(card)
     assert plant.inputs[-1] == (0, 0) and card.output_changes[-1] == OutputChange(6, (0, 0), None)
     assert card.commands_applied == 3
@@ -114,39 +101,39 @@ def test_output_is_zero_unless_enabled_and_output_enable_and_acts_from_the_next_
 
 def test_status_bits_follow_the_card_state():
     card = CardEmulator(RecordingPlant(), CONFIG, watchdog_samples=None)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     enable(card, pc)
-    status = [d for d in decode_all(tick(card)) if isinstance(d, EncoderSample)][0].status
-    assert status == SampleStatus.ENABLED
-    card.receive(pc.nmt_frame(NmtCommand.ESTOP))
-    status = [d for d in decode_all(tick(card)) if isinstance(d, EncoderSample)][0].status
-    assert status == SampleStatus.ESTOP
+    status = [d for d in decode_all(tick(card)) if isinstance(d, protocol.EncoderSample)][0].status
+    assert status == protocol.SampleStatus.ENABLED
+    card.receive(pc.nmt_frame(protocol.NmtCommand.ESTOP))
+    status = [d for d in decode_all(tick(card)) if isinstance(d, protocol.EncoderSample)][0].status
+    assert status == protocol.SampleStatus.ESTOP
 
 
 def test_command_watchdog_latches_fault_with_zero_output_until_reset():
     plant = RecordingPlant()
     card = CardEmulator(plant, CONFIG, watchdog_samples=5)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     enable(card, pc)
     for _ in range(10):                                   # fed every sample: no trip
         card.receive(pc.command_frame(300, 400))
         tick(card)
-    assert card.state is CardState.ENABLED
+    assert card.state is protocol.CardState.ENABLED
     decoded = []
     for _ in range(6):
         decoded += decode_all(tick(card))
-    faults = [d for d in decoded if isinstance(d, FaultReport)]
-    assert len(faults) == 1 and faults[0].code == FaultCode.COMMAND_TIMEOUT
-    assert card.state is CardState.FAULT and card.watchdog_trips == 1
+    faults = [d for d in decoded if isinstance(d, protocol.FaultReport)]
+    assert len(faults) == 1 and faults[0].code == protocol.FaultCode.COMMAND_TIMEOUT
+    assert card.state is protocol.CardState.FAULT and card.watchdog_trips == 1
     # Five ticks without a command: the fifth one already outputs 0 V.
     assert plant.inputs[-6:] == [(300, 400)] * 4 + [(0, 0)] * 2
-    assert any(isinstance(d, Heartbeat) and d.state is CardState.FAULT for d in decoded)
-    last_status = [d for d in decoded if isinstance(d, EncoderSample)][-1].status
-    assert last_status == SampleStatus.FAULT | SampleStatus.WATCHDOG
+    assert any(isinstance(d, protocol.Heartbeat) and d.state is protocol.CardState.FAULT for d in decoded)
+    last_status = [d for d in decoded if isinstance(d, protocol.EncoderSample)][-1].status
+    assert last_status == protocol.SampleStatus.FAULT | protocol.SampleStatus.WATCHDOG
     enable(card, pc)
-    assert card.state is CardState.FAULT, "ENABLE does not clear a latched fault"
-    card.receive(pc.nmt_frame(NmtCommand.RESET))
-    assert card.state is CardState.DISABLED
+    assert card.state is protocol.CardState.FAULT, "ENABLE does not clear a latched fault"
+    card.receive(pc.nmt_frame(protocol.NmtCommand.RESET))
+    assert card.state is protocol.CardState.DISABLED
     enable(card, pc)
     card.receive(pc.command_frame(10, 20))
     tick(card)
@@ -156,37 +143,37 @@ def test_command_watchdog_latches_fault_with_zero_output_until_reset():
 def test_estop_latches_until_reset_and_reset_never_enables():
     plant = RecordingPlant()
     card = CardEmulator(plant, CONFIG, watchdog_samples=None)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     enable(card, pc)
     card.receive(pc.command_frame(900, 900))
     tick(card)
-    card.receive(pc.nmt_frame(NmtCommand.ESTOP))
+    card.receive(pc.nmt_frame(protocol.NmtCommand.ESTOP))
     enable(card, pc)
     card.receive(pc.command_frame(901, 901))
     tick(card)
-    assert card.state is CardState.ESTOP and plant.inputs == [(900, 900), (0, 0)]
-    card.receive(pc.nmt_frame(NmtCommand.RESET))
-    assert card.state is CardState.DISABLED
+    assert card.state is protocol.CardState.ESTOP and plant.inputs == [(900, 900), (0, 0)]
+    card.receive(pc.nmt_frame(protocol.NmtCommand.RESET))
+    assert card.state is protocol.CardState.DISABLED
 
 
 def test_limit_switch_faults_an_enabled_card():
     plant = RecordingPlant()
     card = CardEmulator(plant, CONFIG, watchdog_samples=None, limit_switch_m=0.155)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     enable(card, pc)
     card.receive(pc.command_frame(100, 0))
     tick(card)
     plant.state = [0.0, -0.156] + [0.0] * 6
     decoded = decode_all(tick(card))
-    assert [d.code for d in decoded if isinstance(d, FaultReport)] == [FaultCode.LIMIT_SWITCH]
-    status = [d for d in decoded if isinstance(d, EncoderSample)][0].status
-    assert status == SampleStatus.FAULT | SampleStatus.LIMIT_Y
+    assert [d.code for d in decoded if isinstance(d, protocol.FaultReport)] == [protocol.FaultCode.LIMIT_SWITCH]
+    status = [d for d in decoded if isinstance(d, protocol.EncoderSample)][0].status
+    assert status == protocol.SampleStatus.FAULT | protocol.SampleStatus.LIMIT_Y
     assert plant.inputs[-1] == (0, 0) and card.limit_trips == 1
 
 
 def test_lockstep_answer_is_the_command_numbered_with_the_sample_counter():
     card = CardEmulator(RecordingPlant(), CONFIG, watchdog_samples=None)
-    pc = PcEncoder(CONFIG)
+    pc = protocol.PcEncoder(CONFIG)
     enable(card, pc)
     for k in range(300):
         card.begin_sample()
@@ -211,7 +198,7 @@ def test_rejected_frames_are_counted_and_change_nothing():
         decoded, replies = card.receive(frame)
         assert decoded is None and replies == []
     assert dict(card.decoder.rejected) == {"unknown_id": 1, "wrong_dlc": 1, "wrong_node": 1, "bad_value": 1}
-    assert card.state is CardState.DISABLED and card.commands_applied == 0
+    assert card.state is protocol.CardState.DISABLED and card.commands_applied == 0
 
 
 def test_hold_until_enabled_keeps_the_plant_at_its_initial_state():
@@ -220,7 +207,7 @@ def test_hold_until_enabled_keeps_the_plant_at_its_initial_state():
     for _ in range(5):
         tick(card)
     assert plant.inputs == [] and card.index == 5
-    enable(card, PcEncoder(CONFIG))
+    enable(card, protocol.PcEncoder(CONFIG))
     tick(card)
     assert plant.inputs == [(0, 0)]
 
@@ -232,7 +219,7 @@ def test_with_the_real_plant_two_cards_fed_alike_send_identical_frames():
         plant = RigPlant(PARAMS, seed=3, encoder_noise_counts=0.7)
         plant.reset([0.0, 0.0, STOP, 0.0, 0.0, 0.0, 0.0, 0.0])
         card = CardEmulator(plant, CONFIG, watchdog_samples=None)
-        pc = PcEncoder(CONFIG)
+        pc = protocol.PcEncoder(CONFIG)
         enable(card, pc)
         frames = []
         for k in range(400):
@@ -256,5 +243,5 @@ def test_bad_construction_arguments_are_refused():
 
 def test_command_flags_and_decoded_types_are_what_the_pc_sends():
     card = CardEmulator(RecordingPlant(), CONFIG)
-    decoded, _ = card.receive(PcEncoder(CONFIG).command_frame(5, 6))
-    assert isinstance(decoded, DacCommand) and decoded.flags == CommandFlags.OUTPUT_ENABLE
+    decoded, _ = card.receive(protocol.PcEncoder(CONFIG).command_frame(5, 6))
+    assert isinstance(decoded, protocol.DacCommand) and decoded.flags == protocol.CommandFlags.OUTPUT_ENABLE
