@@ -72,6 +72,11 @@ def relative(absolute_name: str) -> str:
     return absolute_name[len(prefix):] if absolute_name.startswith(prefix) else absolute_name
 
 
+def suite_node_options(node_options: dict) -> dict:
+    """rclpy Node keywords (e.g. a composed process's cli_args for one node) with the suite's default namespace."""
+    return {"namespace": NAMESPACE, **node_options}
+
+
 def node_name(node: str, namespace: str = NAMESPACE) -> str:
     """The fully qualified name of one of the suite's nodes, e.g. "/ipcs/driver"."""
     return in_namespace(node, namespace)

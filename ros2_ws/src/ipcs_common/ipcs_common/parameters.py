@@ -151,16 +151,7 @@ def one_of(*choices):
 
 
 def descriptor_of(spec: ParamSpec) -> ParameterDescriptor:
-    """The ROS parameter descriptor of a spec: description, range, constraints, read-only flag.
-
-    Parameters
-    ----------
-    spec : ParamSpec
-
-    Returns
-    -------
-    rcl_interfaces.msg.ParameterDescriptor
-    """
+    """The rcl_interfaces ParameterDescriptor of `spec`: description, range, constraints, read-only flag."""
     when = "live: may be set at run time" if spec.live else "read once at start (read-only)"
     descriptor = ParameterDescriptor(name=spec.name, description=f"{spec.description} [{when}]",
                                      additional_constraints=spec.requirement_text, read_only=not spec.live)
@@ -297,16 +288,7 @@ def watch_live_parameters(node: Node, specs: list[ParamSpec],
 
 
 def render_default(value: Any) -> str:
-    """A default as the docs' tables and the YAML files write it (`""`, `true`, `0.05`, `[0.15, 0.15]`).
-
-    Parameters
-    ----------
-    value : Any
-
-    Returns
-    -------
-    str
-    """
+    """A default `value` as the docs' tables and the YAML files write it (`""`, `true`, `0.05`, `[0.15, 0.15]`)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):

@@ -128,9 +128,7 @@ def safety_config_from(values: dict, params) -> SafetyConfig:
 
 class DriverNode(LifecycleNode):
     def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
-        node_options.setdefault("namespace", names.NAMESPACE)
-        super().__init__(NODE_NAME, **node_options)
+        super().__init__(NODE_NAME, **names.suite_node_options(node_options))
         values = declare_parameters(self, SPECS)
         self.values = values
         watch_live_parameters(self, SPECS, self._apply_live_parameters)

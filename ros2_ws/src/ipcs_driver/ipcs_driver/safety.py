@@ -157,6 +157,15 @@ _COUNTERS = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faul
              "saturated_commands", "arm_refusals", "estops", "bad_times")
 
 
+
+def _finite_numbers(values: Sequence[float], count: int) -> list[float] | None:
+    """`values` as `count` finite floats, or None if they are anything else."""
+    try:
+        numbers = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None
+    return numbers if len(numbers) == count and all(math.isfinite(v) for v in numbers) else None
+
 class SafetySupervisor:
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
@@ -182,11 +191,8 @@ class SafetySupervisor:
     def on_sample(self, t: float, state8: Sequence[float]) -> None:
         if not self._tick(t):
             return
-        try:
-            values = [float(v) for v in state8]
-        except (TypeError, ValueError):
-            values = []
-        if len(values) != 8 or not all(math.isfinite(v) for v in values):
+        values = _finite_numbers(state8, 8)
+        if values is None:
             self._counters["bad_samples"] += 1
             self._trip("invalid sample (not 8 finite numbers)")
             return
@@ -205,11 +211,8 @@ class SafetySupervisor:
         """Take a controller command (units: config.command_units); False if rejected."""
         if not self._tick(t):
             return False
-        try:
-            values = [float(v) for v in forces_or_volts]
-        except (TypeError, ValueError):
-            values = []
-        if len(values) != 2 or not all(math.isfinite(v) for v in values):
+        values = _finite_numbers(forces_or_volts, 2)
+        if values is None:
             self._counters["rejected_commands"] += 1
             self._volts = (0.0, 0.0)     # never keep acting on what came before garbage
             return False

@@ -105,9 +105,7 @@ SPECS = [
 
 class RigNode(Node):
     def __init__(self, **node_options) -> None:
-        # node_options: rclpy Node keywords, e.g. a composed process's cli_args for this node alone
-        node_options.setdefault("namespace", names.NAMESPACE)
-        super().__init__(NODE_NAME, **node_options)
+        super().__init__(NODE_NAME, **names.suite_node_options(node_options))
         v = declare_parameters(self, SPECS)
         self.values = v
         self.params = load_params_file(v["rig_params_file"])
