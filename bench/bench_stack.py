@@ -154,22 +154,20 @@ class BenchNode:
         self.node = None
 
     def open(self, domain_id: int) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+        from ipcs_common.client import BackgroundNode
         from ipcs_msgs.msg import ActuatorCommand, PendulumState
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:  # pragma: no cover
             EventsExecutor = None
 
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_bench", context=self.context, start_parameter_services=False)
+        self.ros = BackgroundNode("ipcs_bench", domain_id)
+        self.node = self.ros.node
+        context = self.ros.context
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
@@ -179,22 +177,10 @@ class BenchNode:
         self._state_sub = (self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
                            if self.record_states else None)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
-        self.executor = (EventsExecutor(context=self.context) if EventsExecutor is not None
-                         else SingleThreadedExecutor(context=self.context))
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="bench-ros", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
         # Normal scheduling: the bench must not take CPU from the suite (its figures come from the hub's
         # timestamps and the nodes' own diagnostics, not from when this process gets to run).
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
-                if self._running:
-                    raise
+        self.ros.start("bench-ros", executor=EventsExecutor(context=context) if EventsExecutor is not None
+                       else SingleThreadedExecutor(context=context))
 
     def stop_states(self) -> None:
         """Stop following the 500 Hz states (once armed: the CAN tap gives the angles, at less cost)."""
@@ -295,10 +281,5 @@ class BenchNode:
     def close(self) -> None:
         if self.node is None:
             return
-        import rclpy
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.ros.close()
         self.node = None

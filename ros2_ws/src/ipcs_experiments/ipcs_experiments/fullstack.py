@@ -174,21 +174,16 @@ class Conductor:
     """Follows /ipcs/state; applies the schedule; knows when the run is over."""
 
     def __init__(self, experiment: Experiment, domain_id: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
         from ipcs_common import names, qos
+        from ipcs_common.client import BackgroundNode
         from ipcs_msgs.msg import PendulumState, Setpoint
         from ipcs_msgs.srv import ApplyDisturbance
 
         self.names = names
         self.experiment = experiment
         self.dt = experiment.params.sample_time_s
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_experiment_conductor", context=self.context, start_parameter_services=False)
+        self.ros = BackgroundNode("ipcs_experiment_conductor", domain_id)
+        self.node = self.ros.node
         self.lock = threading.Lock()
         self.schedule = schedule_of(experiment)
         self.next_item = 0
@@ -210,20 +205,7 @@ class Conductor:
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
         self.driver_lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="conductor", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception as exc:  # a shutdown race must not kill the run silently
-                if self._running:
-                    self.errors.append(f"conductor: {exc}")
-                return
+        self.ros.start("conductor", self.errors.append)
 
     @property
     def run_time_s(self) -> float | None:
@@ -320,14 +302,7 @@ class Conductor:
         start_managed_driver(self.driver_lifecycle, self._change_state_type, timeout, group)
 
     def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        try:
-            self.executor.shutdown(timeout_sec=0)
-            self.node.destroy_node()
-        finally:
-            import rclpy
-            rclpy.try_shutdown(context=self.context)
+        self.ros.close()
 
 
 def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:

@@ -22,7 +22,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,18 +69,13 @@ class Sequencer:
     """The controller's stand-in: one /ipcs/command per /ipcs/state, from a session object."""
 
     def __init__(self, session, params: RigParams, domain_id: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
         from ipcs_common import names, qos
+        from ipcs_common.client import BackgroundNode
         from ipcs_msgs.msg import ActuatorCommand, PendulumState
 
         self.session, self.params = session, params
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_identification_sequencer", context=self.context, start_parameter_services=False)
+        self.ros = BackgroundNode("ipcs_identification_sequencer", domain_id)
+        self.node = self.ros.node
         self.names = names
         self._command_type = ActuatorCommand
         self.pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
@@ -96,20 +90,7 @@ class Sequencer:
         self.last_sample_wall = time.monotonic()
         self.fault: str = ""
         self.errors: list[str] = []
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="sequencer", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception as exc:
-                if self._running:
-                    self.errors.append(f"sequencer: {exc}")
-                return
+        self.ros.start("sequencer", self.errors.append)
 
     def _on_state(self, msg) -> None:
         self.samples += 1
@@ -152,14 +133,7 @@ class Sequencer:
         start_managed_driver(self.lifecycle, self._change_state_type, timeout, group)
 
     def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        try:
-            self.executor.shutdown(timeout_sec=0)
-            self.node.destroy_node()
-        finally:
-            import rclpy
-            rclpy.try_shutdown(context=self.context)
+        self.ros.close()
 
 
 def _overlay(path: Path, values: dict) -> str:
