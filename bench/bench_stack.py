@@ -9,6 +9,7 @@ states and diagnostics in a thread of its own.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import threading
@@ -35,6 +36,14 @@ STRATEGY = "hinf_tustin"
 NEAR_UPRIGHT = [0.0, 0.0, math.radians(0.5), math.radians(-0.3), 0.0, 0.0, 0.0, 0.0]   # H-inf catches it at once
 CONTROLLER_PRIORITY = 25         # the controller's realtime_priority default: between the rig's 20, the driver's 30
 FIFO = fifo_allowed(1)
+
+
+def write_result(result: dict, out: Path | None) -> dict:
+    """Write a benchmark's result as JSON to `out` (none when it is None); the result, for the caller to return."""
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+    return result
 
 
 def load_average() -> float:

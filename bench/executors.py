@@ -16,7 +16,6 @@ spin_once(timeout_sec=...).
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import threading
@@ -24,7 +23,7 @@ import time
 from pathlib import Path
 
 import psutil
-from bench_stack import RESULTS
+from bench_stack import RESULTS, write_result
 
 from ipcs_common.histogram import percentiles
 
@@ -198,10 +197,7 @@ def run(seconds: float, kinds: list[str], out: Path | None, progress=print) -> d
                  f"(set {TIMER_HZ:g}), child CPU {entry.get('child_cpu_percent')} %")
     summary = {"benchmark": "executors", "date": time.strftime("%Y-%m-%d %H:%M"), "seconds": seconds,
                "rate_hz": RATE_HZ, "results": results}
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(summary, indent=2))
-    return summary
+    return write_result(summary, out)
 
 
 def main(argv=None) -> int:

@@ -82,10 +82,7 @@ def run(seconds: float, out: Path | None, progress=print, wall_limit_s: float = 
               "controller_callback_p99_us": controller.get("callback_time_p99_us"),
               "max_abs_angle_while_armed_deg": round(max_angle * 180 / 3.141592653589793, 2),
               "last_driver_state_code": driver_state}
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
-    return result
+    return shared.write_result(result, out)
 
 
 def main(argv=None) -> int:

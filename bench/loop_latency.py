@@ -50,6 +50,7 @@ from bench_stack import (
     start_composed,
     start_suite,
     stop_suite,
+    write_result,
 )
 from process_memory import MemoryWatch
 
@@ -355,10 +356,7 @@ def run(seconds: float, out: Path | None, theta0_deg: float = 0.5, phi0_deg: flo
     result["balance"] = {"max_abs_angle_deg": result.get("max_abs_angle_while_armed_deg"),
                          "max_abs_angle_at_arming_deg": round(math.degrees(start_angle), 3)}
     result["memory_peak_rss_mb"] = memory_mb
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
-    return result
+    return write_result(result, out)
 
 
 def soak(seconds: float, out: Path | None, progress=print, controller_priority: int = CONTROLLER_PRIORITY) -> dict:
@@ -432,10 +430,7 @@ def soak(seconds: float, out: Path | None, progress=print, controller_priority: 
                       "card_watchdog_trips": _delta(rig, before[RIG_STATUS], "card_watchdog_trips"),
                       "command_after_tick_us": {k: diag_number(rig, f"command_after_tick_{k}_us")
                                                 for k in ("p50", "p99", "p999", "max")}}}
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
-    return result
+    return write_result(result, out)
 
 
 def _delta(after: dict, before: dict, key: str):

@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from bench_stack import RESULTS, load_average
+from bench_stack import RESULTS, load_average, write_result
 
 from ipcs_bringup.stack import Stack
 from ipcs_common import names
@@ -103,10 +103,7 @@ def run(cycles: int, run_s: float, mode: str, out: Path | None, progress=print) 
     result = {"benchmark": "shutdown_repeat", "date": time.strftime("%Y-%m-%d %H:%M"), "mode": mode,
               "cycles": cycles, "run_s": run_s, "clean": cycles - len(bad),
               "load_average_1min": [load_before, load_average()], "not_clean": bad}
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
-    return result
+    return write_result(result, out)
 
 
 def main(argv=None) -> int:
