@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 
 SRC = Path(__file__).resolve().parent.parent / "ros2_ws" / "src"
 for package in ("ipcs_model", "ipcs_sim"):
@@ -25,27 +24,10 @@ for package in ("ipcs_model", "ipcs_sim"):
 
 from ipcs_model import dynamics  # noqa: E402
 from ipcs_model.actuator import force_to_code  # noqa: E402
-from ipcs_model.linear import linear_axis_model  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
 from ipcs_sim.plant import DEFAULT_SUBSTEPS, RigPlant  # noqa: E402
 from ipcs_sim.scenario import Scenario  # noqa: E402
-from ipcs_sim.simulate import simulate  # noqa: E402
-
-
-class Lqr:
-    """u = -K (state - setpoint) per axis, K from the continuous Riccati equation of eq. (13)."""
-
-    def __init__(self, params):
-        self.gains = []
-        for axis in ("x", "y"):
-            m = linear_axis_model(params, axis)
-            p = scipy.linalg.solve_continuous_are(m.A, m.B, np.diag([1e4, 10.0, 1e3, 1.0]), np.array([[1.0]]))
-            self.gains.append((m.B.T @ p).ravel())
-
-    def step(self, t, state, setpoint):
-        ex = np.array([state[0] - setpoint[0], state[4], state[2], state[6]])
-        ey = np.array([state[1] - setpoint[1], state[5], state[3], state[7]])
-        return np.array([-self.gains[0] @ ex, -self.gains[1] @ ey])
+from ipcs_sim.simulate import ReferenceLqr, simulate  # noqa: E402
 
 
 def time_plant(params, substeps, seconds, drive, start, repeats=3):
@@ -73,7 +55,7 @@ def main(argv=None) -> int:
     parser.add_argument("--substeps", type=int, default=DEFAULT_SUBSTEPS)
     args = parser.parse_args(argv)
     params = load_rig_params()
-    lqr = Lqr(params)
+    lqr = ReferenceLqr(params)
 
     def balance(k, plant):
         f = lqr.step(0.0, plant.state, (0.0, 0.0))

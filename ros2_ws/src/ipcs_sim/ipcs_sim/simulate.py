@@ -20,12 +20,36 @@ import numpy as np
 
 from ipcs_model.actuator import code_to_volts, volts_to_code
 from ipcs_model.estimation import StateEstimator
+from ipcs_model.linear import linear_axis_model
+from ipcs_model.params import AXES, RigParams
 
 from .scenario import Scenario
 
 
 class Controller(Protocol):
     def step(self, t: float, estimated_state8: np.ndarray, setpoint_xy: tuple[float, float]) -> Any: ...
+
+
+class ReferenceLqr:
+    """u = -K (state - setpoint) per axis, K from the continuous Riccati equation of eq. (13).
+
+    A balancer independent of ipcs_control, for exercising the plant (its tests and bench/sim_speed.py).
+    """
+
+    def __init__(self, params: RigParams) -> None:
+        import scipy.linalg
+
+        self.gains = []
+        for axis in AXES:
+            m = linear_axis_model(params, axis)
+            p = scipy.linalg.solve_continuous_are(m.A, m.B, np.diag([1e4, 10.0, 1e3, 1.0]), np.array([[1.0]]))
+            self.gains.append((m.B.T @ p).ravel())
+
+    def step(self, t: float, state: np.ndarray, setpoint: tuple[float, float]) -> np.ndarray:
+        """Forces (N) for the estimated state and the cart setpoint (m)."""
+        ex = np.array([state[0] - setpoint[0], state[4], state[2], state[6]])
+        ey = np.array([state[1] - setpoint[1], state[5], state[3], state[7]])
+        return np.array([-self.gains[0] @ ex, -self.gains[1] @ ey])
 
 
 @dataclass

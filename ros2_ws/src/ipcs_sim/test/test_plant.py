@@ -10,12 +10,11 @@ import scipy.linalg
 
 from ipcs_model import dynamics
 from ipcs_model.actuator import force_to_code, volts_to_code
-from ipcs_model.linear import linear_axis_model
 from ipcs_model.params import load_rig_params, rig_params_from_mapping, rig_params_to_mapping
 from ipcs_model.sensors import cart_metres_per_count, si_to_counts
 from ipcs_sim.plant import RigPlant
 from ipcs_sim.scenario import CartForce, HeadImpulse, Inclination, Scenario
-from ipcs_sim.simulate import simulate
+from ipcs_sim.simulate import ReferenceLqr, simulate
 
 STOP = math.radians(18.0)
 
@@ -43,21 +42,13 @@ def on_stop(theta=-STOP):
     return [0.0, 0.0, theta, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
-class Lqr:
-    """State feedback designed here from eq. (13) (continuous Riccati), per axis."""
+class Lqr(ReferenceLqr):
+    """The reference balancer, also reporting what `simulate` records as info."""
 
-    def __init__(self, params):
-        self.gains = []
-        for axis in ("x", "y"):
-            m = linear_axis_model(params, axis)
-            p = scipy.linalg.solve_continuous_are(m.A, m.B, np.diag([1e4, 10.0, 1e3, 1.0]), np.array([[1.0]]))
-            self.gains.append((m.B.T @ p).ravel())
-        self.last_info = None
+    last_info = None
 
     def step(self, t, state, setpoint):
-        ex = np.array([state[0] - setpoint[0], state[4], state[2], state[6]])
-        ey = np.array([state[1] - setpoint[1], state[5], state[3], state[7]])
-        forces = np.array([-self.gains[0] @ ex, -self.gains[1] @ ey])
+        forces = super().step(t, state, setpoint)
         self.last_info = {"angle_error": float(state[2]), "setpoint_x": setpoint[0], "pair": (t, -t)}
         return forces
 
