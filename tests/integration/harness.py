@@ -37,6 +37,18 @@ PROBE_PRIORITY = 10               # SCHED_FIFO of the probe's executor: a test c
 FIFO_ALLOWED = fifo_allowed(max(PROBE_PRIORITY, HUB_PRIORITY))
 
 
+def wait_for_line(process, prefix, timeout):
+    """The first line a child process prints that starts with `prefix` (AssertionError after `timeout` s)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = process.stdout.readline().decode()
+        if line.startswith(prefix):
+            return line.strip()
+        if not line and process.poll() is not None:
+            break
+    raise AssertionError(f"publisher did not print '{prefix}...' within {timeout} s")
+
+
 def stamp_s(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 

@@ -14,8 +14,8 @@ import json
 import pytest
 
 from ipcs_experiments.identification import run_identification
-from ipcs_identification.rig_friction.simulated import perturbed_friction
-from ipcs_model.params import ANGLES, AXES, dump_rig_params, load_rig_params
+from ipcs_identification.rig_friction.simulated import perturbed_friction, relative_errors
+from ipcs_model.params import dump_rig_params, load_rig_params
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 # In the fresh clone of 2026-12-17 06:40 the joint session's bag had a 0.748 s gap (the recorder fell behind
@@ -24,20 +24,6 @@ pytestmark = [*pytestmark, pytest.mark.xfail(strict=False, reason="the recorder 
                                              "on a loaded machine (0.748 s once); the fit then refuses the bag")]
 
 SEED = 1
-DIRECTIONS = ("positive", "negative")
-
-
-def _errors(identified, true) -> dict[str, float]:
-    out = {}
-    for axis in AXES:
-        for direction in DIRECTIONS:
-            a, b = (getattr(p.cart[axis].friction, direction) for p in (identified, true))
-            for key in ("coulomb_n", "stiction_n", "stribeck_velocity_m_s", "viscous_n_s_per_m"):
-                out[f"{axis}.{direction}.{key}"] = getattr(a, key) / getattr(b, key) - 1.0
-    for angle in ANGLES:
-        for key in ("joint_coulomb_n", "joint_viscous_kg_per_s"):
-            out[f"{angle}.{key}"] = getattr(identified.pendulum, key)[angle] / getattr(true.pendulum, key)[angle] - 1
-    return out
 
 
 def _misses(errors):
@@ -57,12 +43,12 @@ def run(tmp_path_factory):
 def test_the_ros_experiment_recovers_every_perturbed_parameter(run):
     true, directory, _ = run
     identified = load_rig_params(directory / "identified_params.yaml")
-    assert _misses(_errors(identified, true)) == {}
+    assert _misses(relative_errors(identified, true)) == {}
 
 
 def test_the_papers_values_in_place_of_the_fit_fail_the_same_check(run):
     true, _, _ = run
-    assert len(_misses(_errors(load_rig_params(), true))) >= 10
+    assert len(_misses(relative_errors(load_rig_params(), true))) >= 10
 
 
 def test_both_sessions_were_recorded_through_the_driver(run):

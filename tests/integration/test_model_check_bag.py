@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from harness import wait_for_line
 
 from ipcs_identification.model_check import data, simulated_recordings
 from ipcs_identification.model_check.cli import main as model_check
@@ -66,17 +67,6 @@ def simulated_csv(path):
     scenario = simulated_recordings.balancing_scenario(truth, SECONDS, 7)
     result = simulate(simulated_recordings.LqrBalancer(nominal), scenario, SECONDS, 7)
     data.write_csv(simulated_recordings.recording_from_sim(result, nominal), path)
-
-
-def wait_for_line(process, prefix, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = process.stdout.readline().decode()
-        if line.startswith(prefix):
-            return line.strip()
-        if not line and process.poll() is not None:
-            break
-    raise AssertionError(f"publisher did not print '{prefix}...' within {timeout} s")
 
 
 def test_a_recorder_bag_checks_the_same_as_the_csv_of_the_run(processes, tmp_path):

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from harness import wait_for_line
 from rosbags.rosbag2 import Reader
 
 from ipcs_tools.recorder import ipcs_typestore
@@ -80,17 +81,6 @@ def start_recorder(processes, bag: Path, *arguments):
 def start_publisher(processes, count, rate, mark, ntopics):
     return processes.start("publisher", [sys.executable, "-u", "-c", PUBLISHER, str(count), str(rate), str(mark),
                                          str(ntopics)], pipe=True)
-
-
-def wait_for_line(process, prefix, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = process.stdout.readline().decode()
-        if line.startswith(prefix):
-            return line.strip()
-        if not line and process.poll() is not None:
-            break
-    raise AssertionError(f"publisher did not print '{prefix}...' within {timeout} s")
 
 
 def stop(process, timeout=10):

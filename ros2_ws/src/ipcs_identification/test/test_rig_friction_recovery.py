@@ -14,28 +14,12 @@ from ipcs_identification.model_check.data import Recording, write_csv
 from ipcs_identification.rig_friction import cli
 from ipcs_identification.rig_friction.fit import identify
 from ipcs_identification.rig_friction.output import write_report
-from ipcs_identification.rig_friction.simulated import perturbed_friction, simulate_identification
-from ipcs_model.params import ANGLES, AXES, default_params_path, load_rig_params
+from ipcs_identification.rig_friction.simulated import perturbed_friction, relative_errors, simulate_identification
+from ipcs_model.params import AXES, default_params_path, load_rig_params
 
 SEEDS = (1, 2, 3)
 TOLERANCE = 0.10
 VS_TOLERANCE = 0.25
-DIRECTIONS = {1: "positive", -1: "negative"}
-
-
-def recovery_errors(identified, true) -> dict[str, float]:
-    """Relative error of every identified parameter (identified and true are RigParams)."""
-    errors = {}
-    for axis in AXES:
-        for direction in DIRECTIONS.values():
-            a = getattr(identified.cart[axis].friction, direction)
-            b = getattr(true.cart[axis].friction, direction)
-            for key in ("coulomb_n", "stiction_n", "stribeck_velocity_m_s", "viscous_n_s_per_m"):
-                errors[f"{axis}.{direction}.{key}"] = getattr(a, key) / getattr(b, key) - 1.0
-    for angle in ANGLES:
-        for key in ("joint_coulomb_n", "joint_viscous_kg_per_s"):
-            errors[f"{angle}.{key}"] = getattr(identified.pendulum, key)[angle] / getattr(true.pendulum, key)[angle] - 1
-    return errors
 
 
 def misses(errors: dict[str, float]) -> dict[str, float]:
@@ -61,20 +45,20 @@ def runs(tmp_path_factory):
 def test_the_perturbation_moves_every_parameter_by_20_to_50_percent(runs):
     paper = load_rig_params()
     for run in runs.values():
-        changes = [abs(e) for e in recovery_errors(run["true"], paper).values()]
+        changes = [abs(e) for e in relative_errors(run["true"], paper).values()]
         assert min(changes) >= 0.2 - 1e-9 and max(changes) <= 0.5 + 1e-9
 
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_every_parameter_is_recovered_within_10_percent_and_v_s_within_25(runs, seed):
     run = runs[seed]
-    assert misses(recovery_errors(run["identified"], run["true"])) == {}
+    assert misses(relative_errors(run["identified"], run["true"])) == {}
 
 
 def test_the_papers_values_in_place_of_the_fit_fail_the_same_check(runs):
     paper = load_rig_params()
     for run in runs.values():
-        assert len(misses(recovery_errors(paper, run["true"]))) >= 10
+        assert len(misses(relative_errors(paper, run["true"]))) >= 10
 
 
 def test_the_identified_file_changes_only_the_friction_keys_of_the_base_file(runs):
@@ -107,7 +91,7 @@ def test_the_cli_refits_csv_recordings_to_the_same_file(runs, tmp_path):
         paths.append(str(path))
     assert cli.main([*paths, "--out", str(tmp_path / "out"), "--no-figures"]) == 0
     refit = load_rig_params(tmp_path / "out" / "identified_params.yaml")
-    errors = recovery_errors(refit, run["identified"])
+    errors = relative_errors(refit, run["identified"])
     # The CSV's 9 significant digits move the data by 1e-9; the points that sit on the Stribeck
     # region's limit (3 v_s) may then fall on the other side (measured: 0.56 % on one parameter).
     assert {k: e for k, e in errors.items() if abs(e) > 0.01} == {}

@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from ipcs_model import actuator, sensors
-from ipcs_model.params import AXES, RigParams
+from ipcs_model.params import ANGLES, AXES, RigParams
 from ipcs_sim.plant import RigPlant
 
 from ..model_check.data import Recording
@@ -118,3 +118,33 @@ def perturbed_friction(params: RigParams, seed: int, low: float = 0.2, high: flo
     pend = replace(pend, joint_coulomb_n={a: pend.joint_coulomb_n[a] * factor() for a in ("theta", "phi")},
                    joint_viscous_kg_per_s={a: pend.joint_viscous_kg_per_s[a] * factor() for a in ("theta", "phi")})
     return params.with_changes(cart=cart, pendulum=pend)
+
+
+FRICTION_KEYS = ("coulomb_n", "stiction_n", "stribeck_velocity_m_s", "viscous_n_s_per_m")
+JOINT_KEYS = ("joint_coulomb_n", "joint_viscous_kg_per_s")
+
+
+def relative_errors(identified: RigParams, true: RigParams) -> dict[str, float]:
+    """Relative error identified / true - 1 of every parameter the identification fits.
+
+    Parameters
+    ----------
+    identified, true : RigParams
+        The fitted rig and the one the recordings came from.
+
+    Returns
+    -------
+    dict of str to float
+        Keyed "x.positive.coulomb_n" (each axis, direction and `FRICTION_KEYS`) and "theta.joint_coulomb_n"
+        (each angle and `JOINT_KEYS`).
+    """
+    errors = {}
+    for axis in AXES:
+        for direction in ("positive", "negative"):
+            a, b = (getattr(p.cart[axis].friction, direction) for p in (identified, true))
+            for key in FRICTION_KEYS:
+                errors[f"{axis}.{direction}.{key}"] = getattr(a, key) / getattr(b, key) - 1.0
+    for angle in ANGLES:
+        for key in JOINT_KEYS:
+            errors[f"{angle}.{key}"] = getattr(identified.pendulum, key)[angle] / getattr(true.pendulum, key)[angle] - 1
+    return errors
