@@ -21,6 +21,7 @@ from ipcs_bringup.suite import fifo_allowed
 from ipcs_common import names
 from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS  # noqa: F401  (the benchmarks')
 from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS  # noqa: F401
+from ipcs_experiments.fullstack import start_managed_driver
 from ipcs_model.params import load_rig_params
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS  # noqa: F401
 
@@ -240,7 +241,7 @@ class BenchNode:
                 stack.check_alive()
             time.sleep(0.05)
 
-    def start_driver(self, stack: Stack | None = None, timeout: float = 30.0) -> None:
+    def start_driver(self, stack: Stack, timeout: float = 30.0) -> None:
         """configure + activate the driver (started with autostart: false) once the controller follows it,
         so that the card is enabled (and the rig lets the pendulum go) when a controller already answers."""
         from lifecycle_msgs.srv import ChangeState
@@ -249,27 +250,14 @@ class BenchNode:
                 names.STATE)) or self.node.count_subscribers(names.COMMAND) == 0:
             if time.monotonic() > deadline:
                 raise RuntimeError("the controller and the driver did not match within the timeout")
-            if stack is not None:
-                stack.check_alive()
+            stack.check_alive()
             time.sleep(0.05)
         # The graph shows both endpoints before the two processes have matched each other: a controller
         # that answers late lets the pendulum fall before the driver can arm.
         time.sleep(2.5)
         client = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise RuntimeError("the driver's lifecycle service did not appear")
-            for transition in (1, 3):      # configure, activate
-                request = ChangeState.Request()
-                request.transition.id = transition
-                future = client.call_async(request)
-                end = time.monotonic() + timeout
-                while not future.done():
-                    if time.monotonic() > end:
-                        raise RuntimeError(f"the driver did not answer transition {transition}")
-                    time.sleep(0.01)
-                if not future.result().success:
-                    raise RuntimeError(f"the driver refused transition {transition}")
+            start_managed_driver(client, ChangeState, timeout, stack.group)
         finally:
             self.node.destroy_client(client)
 

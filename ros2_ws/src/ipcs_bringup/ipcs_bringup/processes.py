@@ -6,6 +6,7 @@ tests, so that every run keeps DDS on loopback in a ROS domain of its own.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import signal
@@ -13,6 +14,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,6 +55,22 @@ def ros_environment(domain_id: int, base: dict | None = None) -> dict:
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+@contextlib.contextmanager
+def local_ros_domain(domain_id: int) -> Iterator[None]:
+    """This process's own rclpy contexts on `domain_id`, discovery on this machine only; restored on exit."""
+    keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")
+    saved = {key: os.environ.get(key) for key in keys}
+    os.environ.update({key: ros_environment(domain_id, {})[key] for key in keys})
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def free_tcp_port() -> int:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import threading
 import time
@@ -30,7 +29,7 @@ import numpy as np
 import yaml
 
 from ipcs_bringup.launcher import find_executable
-from ipcs_bringup.processes import ProcessGroup
+from ipcs_bringup.processes import ProcessGroup, local_ros_domain
 from ipcs_bringup.stack import Stack
 from ipcs_bringup.suite import SuiteOptions
 from ipcs_common import names
@@ -143,6 +142,23 @@ def schedule_of(experiment: Experiment) -> list[_Scheduled]:
             raise FullStackError(f"event {event!r}: the full stack applies head impulses and cart forces only "
                                  "(an inclination is a rig parameter, set from the start)")
     return sorted(items, key=lambda s: s.time_s)
+
+
+def wait_on_graph(node, topic: str, node_name: str | None, publishers: bool, timeout: float,
+                  group: ProcessGroup, what: str) -> None:
+    """Until `node` sees a publisher (or a subscriber) of `topic` [of node `node_name`] in the graph.
+
+    Raises FullStackError naming `what` after `timeout` s; a child of `group` that exits meanwhile raises too.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        infos = (node.get_publishers_info_by_topic(topic) if publishers
+                 else node.get_subscriptions_info_by_topic(topic))
+        if any(node_name is None or info.node_name == node_name for info in infos):
+            return
+        _check_children(group)
+        time.sleep(0.05)
+    raise FullStackError(f"{what}: not seen on the graph after {timeout:g} s")
 
 
 def start_managed_driver(client, change_state_type, timeout: float, group: ProcessGroup) -> None:
@@ -276,15 +292,7 @@ class Conductor:
     def wait_ready(self, topic: str, node_name: str | None, publishers: bool, timeout: float,
                    group: ProcessGroup, what: str) -> None:
         """Until `topic` has a publisher (or a subscriber) [of node `node_name`] in the graph."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            infos = (self.node.get_publishers_info_by_topic(topic) if publishers
-                     else self.node.get_subscriptions_info_by_topic(topic))
-            if any(node_name is None or info.node_name == node_name for info in infos):
-                return
-            _check_children(group)
-            time.sleep(0.05)
-        raise FullStackError(f"{what}: not seen on the graph after {timeout:g} s")
+        wait_on_graph(self.node, topic, node_name, publishers, timeout, group, what)
 
     def services_ready(self, timeout: float) -> bool:
         return self.disturbance.wait_for_service(timeout_sec=timeout)
@@ -340,63 +348,56 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
                   params_files=overlay_files(experiment, out_dir / "params"))
     group = stack.group
     conductor = None
-    saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
     ended_early = ""
-    try:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
-        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
-            + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
-        if not composed:
-            stack.start_hub()
-        conductor = Conductor(experiment, stack.domain_id)
-        if composed:     # the driver without autostart: nothing moves before the conductor activates it
-            stack.start_composed()
-        else:
-            # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
-            # the driver's first sample waits for it; in real time the driver must wait for it.
-            stack.start("controller")
-            stack.start("rig")
-        names = conductor.names
-        # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
-        # a Python callback per message); lockstep records everything.
-        topics = ["--all-ipcs"] if experiment.mode == "lockstep" else [
-            names.RIG_TRUTH, names.STATE, names.COMMAND, names.CONTROLLER_STATUS, names.SETPOINT, names.DIAGNOSTICS]
-        recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *topics])
-        conductor.wait_ready(names.RIG_TRUTH, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
-                             "the recorder following the rig")
-        conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
-        conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
-        if not composed:
-            stack.start("driver")
-        # Everyone listens to the driver before its first sample: nothing of the start is missed.
-        conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
-                             "the recorder following the driver")
-        conductor.wait_following_driver(STARTUP_TIMEOUT_S, group)
-        if not conductor.services_ready(STARTUP_TIMEOUT_S):
-            raise FullStackError("the rig's disturbance service did not appear")
-        time.sleep(0.3)    # let the matching settle both ways
-        conductor.start_driver(30.0, group)
-        ended_early = _follow(experiment, conductor, group, say, label, started)
-        if experiment.mode == "realtime" and not ended_early:
-            time.sleep(DIAGNOSTICS_GRACE_S)
-        _check_children(group)
-        _wait_pending(conductor, 5.0)
-        group.stop(recorder, timeout=15.0)
-        if recorder.process.returncode not in (0, None):
-            raise FullStackError(f"the recorder exited with code {recorder.process.returncode}:\n"
-                                 f"{group.log_tail(recorder, 8)}")
-        log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
-               "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
-    finally:
-        stack.stop()
-        if conductor is not None:
-            conductor.close()
-        for key, value in saved_env.items():
-            if value is None:
-                os.environ.pop(key, None)
+    with local_ros_domain(stack.domain_id):
+        try:
+            say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
+                + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
+            if not composed:
+                stack.start_hub()
+            conductor = Conductor(experiment, stack.domain_id)
+            if composed:     # the driver without autostart: nothing moves before the conductor activates it
+                stack.start_composed()
             else:
-                os.environ[key] = value
+                # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
+                # the driver's first sample waits for it; in real time the driver must wait for it.
+                stack.start("controller")
+                stack.start("rig")
+            names = conductor.names
+            # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
+            # a Python callback per message); lockstep records everything.
+            topics = ["--all-ipcs"] if experiment.mode == "lockstep" else [
+                names.RIG_TRUTH, names.STATE, names.COMMAND, names.CONTROLLER_STATUS, names.SETPOINT, names.DIAGNOSTICS]
+            recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *topics])
+            conductor.wait_ready(names.RIG_TRUTH, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
+                                 "the recorder following the rig")
+            conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
+            conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
+            if not composed:
+                stack.start("driver")
+            # Everyone listens to the driver before its first sample: nothing of the start is missed.
+            conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
+                                 "the recorder following the driver")
+            conductor.wait_following_driver(STARTUP_TIMEOUT_S, group)
+            if not conductor.services_ready(STARTUP_TIMEOUT_S):
+                raise FullStackError("the rig's disturbance service did not appear")
+            time.sleep(0.3)    # let the matching settle both ways
+            conductor.start_driver(30.0, group)
+            ended_early = _follow(experiment, conductor, group, say, label, started)
+            if experiment.mode == "realtime" and not ended_early:
+                time.sleep(DIAGNOSTICS_GRACE_S)
+            _check_children(group)
+            _wait_pending(conductor, 5.0)
+            group.stop(recorder, timeout=15.0)
+            if recorder.process.returncode not in (0, None):
+                raise FullStackError(f"the recorder exited with code {recorder.process.returncode}:\n"
+                                     f"{group.log_tail(recorder, 8)}")
+            log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
+                   "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
+        finally:
+            stack.stop()
+            if conductor is not None:
+                conductor.close()
     if log["errors"]:
         raise FullStackError("; ".join(log["errors"]))
     say(f"{label}: reading the bag")

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import signal
 import sys
 import time
@@ -29,7 +28,7 @@ from pathlib import Path
 import yaml
 
 from ipcs_bringup.launcher import child_specs, find_executable
-from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment, wait_for_port
+from ipcs_bringup.processes import DomainLease, ProcessGroup, local_ros_domain, ros_environment, wait_for_port
 from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
 from ipcs_common import names
 from ipcs_identification.model_check.data import load_recording, validate
@@ -39,7 +38,7 @@ from ipcs_identification.rig_friction.sequence import CartPlan, CartSession, Joi
 from ipcs_model.params import RigParams, RigParamsError, default_params_path, dump_rig_params, load_rig_params
 from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
-from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver
+from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver, wait_on_graph
 
 PROGRAM = "identify"
 ARMED = 2
@@ -111,15 +110,7 @@ class Sequencer:
         self.pub.publish(cmd)
 
     def wait_graph(self, topic: str, node_name: str | None, publishers: bool, group: ProcessGroup, what: str) -> None:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while time.monotonic() < deadline:
-            infos = (self.node.get_publishers_info_by_topic(topic) if publishers
-                     else self.node.get_subscriptions_info_by_topic(topic))
-            if any(node_name is None or info.node_name == node_name for info in infos):
-                return
-            _check_children(group)
-            time.sleep(0.05)
-        raise FullStackError(f"{what}: not seen on the graph after {STARTUP_TIMEOUT_S:g} s")
+        wait_on_graph(self.node, topic, node_name, publishers, STARTUP_TIMEOUT_S, group, what)
 
     def wait_node(self, name: str, group: ProcessGroup) -> None:
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -163,60 +154,54 @@ def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: s
     lease = DomainLease()
     group = ProcessGroup(env=ros_environment(lease.domain_id), log_dir=out_dir / "logs")
     sequencer = None
-    saved = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
-    try:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
-        say(f"{spec.name}: operator: {spec.operator}")
-        say(f"{spec.name}: starting hub, rig, recorder and driver ({mode}, ROS domain {lease.domain_id})")
-        group.start("can_hub", specs["can_hub"].command)
-        wait_for_port(suite.hub.port, timeout=30.0)
-        sequencer = Sequencer(session, known, lease.domain_id)
-        group.start("rig", specs["rig"].command)
-        recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *BAG_TOPICS])
-        sequencer.wait_node(RECORDER_NODE, group)
-        group.start("driver", specs["driver"].command)
-        sequencer.wait_graph(sequencer.names.COMMAND, DRIVER_NODE, False, group, "the driver")
-        # the recorder subscribes once the driver publishes: nothing of the session is missed
-        sequencer.wait_graph(sequencer.names.STATE, RECORDER_NODE, False, group, "the recorder following the driver")
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while sequencer.sub.get_publisher_count() == 0:
-            if time.monotonic() > deadline:
-                raise FullStackError("the driver's state publisher did not match")
-            _check_children(group)
-            time.sleep(0.05)
-        time.sleep(0.3)
-        sequencer.start_driver(group)
-        next_report = 0.0
-        while not session.done:
-            _check_children(group)
-            if sequencer.errors:
-                raise FullStackError(sequencer.errors[0])
-            if sequencer.fault:
-                raise FullStackError(sequencer.fault)
-            if time.monotonic() - sequencer.last_sample_wall > STALL_TIMEOUT_S:
-                raise FullStackError(f"no sample for {STALL_TIMEOUT_S:g} s (phase '{session.phase}')")
-            if time.monotonic() >= next_report:
-                say(f"{spec.name}: {session.phase}: t = {sequencer.armed_samples * known.sample_time_s:6.1f} s")
-                next_report = time.monotonic() + 5.0
-            time.sleep(0.05)
-        time.sleep(0.2)
-        group.stop(recorder, timeout=15.0)
-        if recorder.process.returncode not in (0, None):
-            raise FullStackError(f"the recorder exited with code {recorder.process.returncode}")
-        failures = getattr(session, "failures", [])
-        if failures:
-            say(f"{spec.name}: the sequence reports: {'; '.join(failures)}")
-    finally:
-        group.stop_all()
-        if sequencer is not None:
-            sequencer.close()
-        lease.release()
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+    with local_ros_domain(lease.domain_id):
+        try:
+            say(f"{spec.name}: operator: {spec.operator}")
+            say(f"{spec.name}: starting hub, rig, recorder and driver ({mode}, ROS domain {lease.domain_id})")
+            group.start("can_hub", specs["can_hub"].command)
+            wait_for_port(suite.hub.port, timeout=30.0)
+            sequencer = Sequencer(session, known, lease.domain_id)
+            group.start("rig", specs["rig"].command)
+            recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *BAG_TOPICS])
+            sequencer.wait_node(RECORDER_NODE, group)
+            group.start("driver", specs["driver"].command)
+            sequencer.wait_graph(sequencer.names.COMMAND, DRIVER_NODE, False, group, "the driver")
+            # the recorder subscribes once the driver publishes: nothing of the session is missed
+            sequencer.wait_graph(sequencer.names.STATE, RECORDER_NODE, False, group,
+                                 "the recorder following the driver")
+            deadline = time.monotonic() + STARTUP_TIMEOUT_S
+            while sequencer.sub.get_publisher_count() == 0:
+                if time.monotonic() > deadline:
+                    raise FullStackError("the driver's state publisher did not match")
+                _check_children(group)
+                time.sleep(0.05)
+            time.sleep(0.3)
+            sequencer.start_driver(group)
+            next_report = 0.0
+            while not session.done:
+                _check_children(group)
+                if sequencer.errors:
+                    raise FullStackError(sequencer.errors[0])
+                if sequencer.fault:
+                    raise FullStackError(sequencer.fault)
+                if time.monotonic() - sequencer.last_sample_wall > STALL_TIMEOUT_S:
+                    raise FullStackError(f"no sample for {STALL_TIMEOUT_S:g} s (phase '{session.phase}')")
+                if time.monotonic() >= next_report:
+                    say(f"{spec.name}: {session.phase}: t = {sequencer.armed_samples * known.sample_time_s:6.1f} s")
+                    next_report = time.monotonic() + 5.0
+                time.sleep(0.05)
+            time.sleep(0.2)
+            group.stop(recorder, timeout=15.0)
+            if recorder.process.returncode not in (0, None):
+                raise FullStackError(f"the recorder exited with code {recorder.process.returncode}")
+            failures = getattr(session, "failures", [])
+            if failures:
+                say(f"{spec.name}: the sequence reports: {'; '.join(failures)}")
+        finally:
+            group.stop_all()
+            if sequencer is not None:
+                sequencer.close()
+            lease.release()
     return bag
 
 
