@@ -61,18 +61,7 @@ def compensated_branch(branch: TustinBranch, terms: TustinTerms) -> TustinBranch
 
 
 def velocity_quantum(params: RigParams) -> float:
-    """One cart encoder count per sample.
-
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-
-    Returns
-    -------
-    float
-        In m/s.
-    """
+    """One cart encoder count per sample of the rig `params`, in m/s."""
     hw = params.hardware
     return hw.ball_screw_pitch_m / hw.cart_counts_per_rev * hw.sample_rate_hz
 

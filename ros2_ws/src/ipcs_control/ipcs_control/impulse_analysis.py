@@ -24,12 +24,10 @@ from .design import design_hinf
 
 @dataclass(frozen=True)
 class ImpulseResponse:
-    """The linear closed loop's peak response to a unit head impulse, per N s.
+    """The linear closed loop's peak response to a unit head impulse on `axis` ("x" or "y"), per N s.
 
     Attributes
     ----------
-    axis : str
-        "x" or "y".
     excursion_m_per_ns : float
         Largest |cart position|, in m per N s.
     force_n_per_ns : float
@@ -63,14 +61,10 @@ def head_impulse_response(params: RigParams, axis: str, config: Mapping[str, Any
                           seconds: float = 10.0, dt: float = 1e-3) -> ImpulseResponse:
     """Simulate the linear closed loop after a unit horizontal impulse at the head.
 
+    `params`, `axis` and `config` are those of `design.design_hinf`, whose controller this simulates.
+
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
-    config : Mapping or None
-        Controller configuration (see `design.controller_config`); None for `DEFAULT_CONFIG`.
     seconds : float
         Length of the run, in s.
     dt : float

@@ -65,18 +65,7 @@ class StateSpace:
         return np.linalg.eigvals(self.A) if self.order else np.zeros(0)
 
     def freqresp(self, w: np.ndarray) -> np.ndarray:
-        """Frequency response, shape (len(w), outputs, inputs); w in rad/s.
-
-        Parameters
-        ----------
-        w : numpy.ndarray
-            Frequencies, in rad/s.
-
-        Returns
-        -------
-        numpy.ndarray
-            Complex responses.
-        """
+        """Complex frequency response at the frequencies `w` (rad/s), shape (len(w), outputs, inputs)."""
         w = np.atleast_1d(np.asarray(w, dtype=float))
         z = np.exp(1j * w * self.dt) if self.dt else 1j * w
         n = self.order
@@ -148,34 +137,12 @@ def series(first: StateSpace, second: StateSpace) -> StateSpace:
 
 
 def negate(sys: StateSpace) -> StateSpace:
-    """The system -sys.
-
-    Parameters
-    ----------
-    sys : StateSpace
-        The system.
-
-    Returns
-    -------
-    StateSpace
-        Same A and B, negated C and D.
-    """
+    """The system -`sys`: the same A and B, C and D negated."""
     return StateSpace(sys.A, sys.B, -sys.C, -sys.D, sys.dt)
 
 
 def inverse(sys: StateSpace) -> StateSpace:
-    """The inverse of a square system with invertible D (a biproper weight).
-
-    Parameters
-    ----------
-    sys : StateSpace
-        The system.
-
-    Returns
-    -------
-    StateSpace
-        The inverse.
-    """
+    """The inverse system of a square `sys` with invertible D (a biproper weight)."""
     Dinv = np.linalg.inv(sys.D)
     return StateSpace(sys.A - sys.B @ Dinv @ sys.C, sys.B @ Dinv, -Dinv @ sys.C, Dinv, sys.dt)
 
@@ -390,18 +357,7 @@ def four_block(plant: StateSpace, controller: StateSpace) -> StateSpace:
 
 
 def is_stable(sys: StateSpace) -> bool:
-    """All poles inside the unit circle (sampled) or in the open left half-plane (continuous).
-
-    Parameters
-    ----------
-    sys : StateSpace
-        The system.
-
-    Returns
-    -------
-    bool
-        Whether the system is stable.
-    """
+    """Whether `sys` is stable: all poles inside the unit circle (sampled) or in the open left half-plane."""
     p = sys.poles()
     return bool(np.all(np.abs(p) < 1.0)) if sys.dt else bool(np.all(p.real < 0.0))
 

@@ -460,18 +460,7 @@ def load_rig_params(path: str | Path | None = None) -> RigParams:
 
 
 def rig_params_to_mapping(params: RigParams) -> dict:
-    """The inverse of rig_params_from_mapping, for writing extended models.
-
-    Parameters
-    ----------
-    params : RigParams
-        The parameters.
-
-    Returns
-    -------
-    dict
-        Plain nested dicts and numbers, in the file schema.
-    """
+    """`params` as plain nested dicts and numbers in the file schema: rig_params_from_mapping's inverse."""
     def plain(obj):
         if hasattr(obj, "__dataclass_fields__"):
             return {f.name: plain(getattr(obj, f.name)) for f in fields(obj)}

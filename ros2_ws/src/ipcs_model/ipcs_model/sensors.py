@@ -17,18 +17,7 @@ _INT32 = 1 << 32
 
 
 def wrap_int32(n: int) -> int:
-    """Two's-complement wrap of an integer into [-2^31, 2^31 - 1].
-
-    Parameters
-    ----------
-    n : int
-        Any integer.
-
-    Returns
-    -------
-    int
-        The wrapped value.
-    """
+    """The integer `n`, two's-complement wrapped into [-2^31, 2^31 - 1]."""
     return ((int(n) + (1 << 31)) % _INT32) - (1 << 31)
 
 
