@@ -290,17 +290,7 @@ def check_by_applying(module: dict, work: Path, relative: str, log: Path) -> dic
     whose closures are module-level constants, like params.py's ``_number``) always runs its original
     body: its mutants can only be tested by putting them into the source. Each is applied to the staging
     copy with ``mutmut apply``, the module's tests run in a fresh pytest process, and the copy is restored.
-
-    Parameters
-    ----------
-    module : dict
-        One entry of the config's modules.
-    work : Path
-        The staging directory.
-    relative : str
-        The mutated file relative to ``work``.
-    log : Path
-        Where the test output goes.
+    The parameters are those of `mutate_module` (``log`` gets the test output).
 
     Returns
     -------
