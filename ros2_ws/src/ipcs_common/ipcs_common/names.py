@@ -5,9 +5,9 @@ namespace: `NAMESPACE` by default, another one with `--ros-args -r __ns:=/rig2` 
 launcher's `--namespace`). Two rigs therefore share a domain under two namespaces.
 `/diagnostics` and `/clock` stay absolute, as ROS 2 tools expect them.
 
-The module-level constants (STATE, ARM, ...) are the absolute names under the default
-namespace: what a client outside the nodes (a test, a tool) uses; `in_namespace` gives them
-for another namespace.
+The module's attributes named after the keys of `RELATIVE` (STATE, ARM, ...) are the absolute
+names under the default namespace, derived from the table when read: what a client outside the
+nodes (a test, a tool) uses; `in_namespace` gives them for another namespace.
 """
 
 NAMESPACE = "/ipcs"
@@ -77,28 +77,18 @@ def suite_node_options(node_options: dict) -> dict:
     return {"namespace": NAMESPACE, **node_options}
 
 
+def __getattr__(key: str) -> str:
+    """names.STATE, names.ARM, ...: the absolute name of each entry of `RELATIVE` under the default namespace."""
+    if key in RELATIVE:
+        return in_namespace(RELATIVE[key])
+    raise AttributeError(f"module 'ipcs_common.names' has no attribute '{key}'")
+
+
 def node_name(node: str, namespace: str = NAMESPACE) -> str:
     """The fully qualified name of one of the suite's nodes, e.g. "/ipcs/driver"."""
     return in_namespace(node, namespace)
 
 
-STATE = in_namespace(RELATIVE["STATE"])
-JOINT_STATES = in_namespace(RELATIVE["JOINT_STATES"])
-COMMAND = in_namespace(RELATIVE["COMMAND"])
-DAC = in_namespace(RELATIVE["DAC"])
-CONTROLLER_STATUS = in_namespace(RELATIVE["CONTROLLER_STATUS"])
-SETPOINT = in_namespace(RELATIVE["SETPOINT"])
-ROBOT_MARKERS = in_namespace(RELATIVE["ROBOT_MARKERS"])
-DIAGNOSTICS = RELATIVE["DIAGNOSTICS"]
-CLOCK = RELATIVE["CLOCK"]
-RIG_TRUTH = in_namespace(RELATIVE["RIG_TRUTH"])
-RIG_DAC = in_namespace(RELATIVE["RIG_DAC"])
-ARM = in_namespace(RELATIVE["ARM"])
-DISARM = in_namespace(RELATIVE["DISARM"])
-ESTOP = in_namespace(RELATIVE["ESTOP"])
-SET_STRATEGY = in_namespace(RELATIVE["SET_STRATEGY"])
-CONTROLLER_ARM = in_namespace(RELATIVE["CONTROLLER_ARM"])
-APPLY_DISTURBANCE = in_namespace(RELATIVE["APPLY_DISTURBANCE"])
 DRIVER_CHANGE_STATE = in_namespace(f"{DRIVER_NODE}/change_state")       # lifecycle_msgs/ChangeState
 CONTROLLER_CHANGE_STATE = in_namespace(f"{CONTROLLER_NODE}/change_state")
 
