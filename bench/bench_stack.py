@@ -9,6 +9,7 @@ states and diagnostics in a thread of its own.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import threading
@@ -20,6 +21,7 @@ from ipcs_bringup.suite import fifo_allowed
 from ipcs_common import names
 from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS  # noqa: F401  (the benchmarks')
 from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS  # noqa: F401
+from ipcs_experiments.fullstack import start_managed_driver
 from ipcs_model.params import load_rig_params
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS  # noqa: F401
 
@@ -35,6 +37,14 @@ STRATEGY = "hinf_tustin"
 NEAR_UPRIGHT = [0.0, 0.0, math.radians(0.5), math.radians(-0.3), 0.0, 0.0, 0.0, 0.0]   # H-inf catches it at once
 CONTROLLER_PRIORITY = 25         # the controller's realtime_priority default: between the rig's 20, the driver's 30
 FIFO = fifo_allowed(1)
+
+
+def write_result(result: dict, out: Path | None) -> dict:
+    """Write a benchmark's result as JSON to `out` (none when it is None); the result, for the caller to return."""
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+    return result
 
 
 def load_average() -> float:
@@ -154,22 +164,20 @@ class BenchNode:
         self.node = None
 
     def open(self, domain_id: int) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+        from ipcs_common.client import BackgroundNode
         from ipcs_msgs.msg import ActuatorCommand, PendulumState
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:  # pragma: no cover
             EventsExecutor = None
 
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_bench", context=self.context, start_parameter_services=False)
+        self.ros = BackgroundNode("ipcs_bench", domain_id)
+        self.node = self.ros.node
+        context = self.ros.context
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
@@ -179,22 +187,10 @@ class BenchNode:
         self._state_sub = (self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
                            if self.record_states else None)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
-        self.executor = (EventsExecutor(context=self.context) if EventsExecutor is not None
-                         else SingleThreadedExecutor(context=self.context))
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="bench-ros", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
         # Normal scheduling: the bench must not take CPU from the suite (its figures come from the hub's
         # timestamps and the nodes' own diagnostics, not from when this process gets to run).
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:
-                if self._running:
-                    raise
+        self.ros.start("bench-ros", executor=EventsExecutor(context=context) if EventsExecutor is not None
+                       else SingleThreadedExecutor(context=context))
 
     def stop_states(self) -> None:
         """Stop following the 500 Hz states (once armed: the CAN tap gives the angles, at less cost)."""
@@ -245,7 +241,7 @@ class BenchNode:
                 stack.check_alive()
             time.sleep(0.05)
 
-    def start_driver(self, stack: Stack | None = None, timeout: float = 30.0) -> None:
+    def start_driver(self, stack: Stack, timeout: float = 30.0) -> None:
         """configure + activate the driver (started with autostart: false) once the controller follows it,
         so that the card is enabled (and the rig lets the pendulum go) when a controller already answers."""
         from lifecycle_msgs.srv import ChangeState
@@ -254,27 +250,14 @@ class BenchNode:
                 names.STATE)) or self.node.count_subscribers(names.COMMAND) == 0:
             if time.monotonic() > deadline:
                 raise RuntimeError("the controller and the driver did not match within the timeout")
-            if stack is not None:
-                stack.check_alive()
+            stack.check_alive()
             time.sleep(0.05)
         # The graph shows both endpoints before the two processes have matched each other: a controller
         # that answers late lets the pendulum fall before the driver can arm.
         time.sleep(2.5)
         client = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
         try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise RuntimeError("the driver's lifecycle service did not appear")
-            for transition in (1, 3):      # configure, activate
-                request = ChangeState.Request()
-                request.transition.id = transition
-                future = client.call_async(request)
-                end = time.monotonic() + timeout
-                while not future.done():
-                    if time.monotonic() > end:
-                        raise RuntimeError(f"the driver did not answer transition {transition}")
-                    time.sleep(0.01)
-                if not future.result().success:
-                    raise RuntimeError(f"the driver refused transition {transition}")
+            start_managed_driver(client, ChangeState, timeout, stack.group)
         finally:
             self.node.destroy_client(client)
 
@@ -295,10 +278,5 @@ class BenchNode:
     def close(self) -> None:
         if self.node is None:
             return
-        import rclpy
-        self._running = False
-        self._thread.join(2.0)
-        self.executor.shutdown(timeout_sec=0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.ros.close()
         self.node = None

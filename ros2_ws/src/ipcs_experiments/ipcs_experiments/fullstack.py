@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import threading
 import time
@@ -30,7 +29,7 @@ import numpy as np
 import yaml
 
 from ipcs_bringup.launcher import find_executable
-from ipcs_bringup.processes import ProcessGroup
+from ipcs_bringup.processes import ProcessGroup, local_ros_domain
 from ipcs_bringup.stack import Stack
 from ipcs_bringup.suite import SuiteOptions
 from ipcs_common import names
@@ -145,6 +144,23 @@ def schedule_of(experiment: Experiment) -> list[_Scheduled]:
     return sorted(items, key=lambda s: s.time_s)
 
 
+def wait_on_graph(node, topic: str, node_name: str | None, publishers: bool, timeout: float,
+                  group: ProcessGroup, what: str) -> None:
+    """Until `node` sees a publisher (or a subscriber) of `topic` [of node `node_name`] in the graph.
+
+    Raises FullStackError naming `what` after `timeout` s; a child of `group` that exits meanwhile raises too.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        infos = (node.get_publishers_info_by_topic(topic) if publishers
+                 else node.get_subscriptions_info_by_topic(topic))
+        if any(node_name is None or info.node_name == node_name for info in infos):
+            return
+        _check_children(group)
+        time.sleep(0.05)
+    raise FullStackError(f"{what}: not seen on the graph after {timeout:g} s")
+
+
 def start_managed_driver(client, change_state_type, timeout: float, group: ProcessGroup) -> None:
     """Configure, then activate the driver through its lifecycle service (Transition ids 1 and 3).
 
@@ -174,21 +190,16 @@ class Conductor:
     """Follows /ipcs/state; applies the schedule; knows when the run is over."""
 
     def __init__(self, experiment: Experiment, domain_id: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
         from ipcs_common import names, qos
+        from ipcs_common.client import BackgroundNode
         from ipcs_msgs.msg import PendulumState, Setpoint
         from ipcs_msgs.srv import ApplyDisturbance
 
         self.names = names
         self.experiment = experiment
         self.dt = experiment.params.sample_time_s
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node("ipcs_experiment_conductor", context=self.context, start_parameter_services=False)
+        self.ros = BackgroundNode("ipcs_experiment_conductor", domain_id)
+        self.node = self.ros.node
         self.lock = threading.Lock()
         self.schedule = schedule_of(experiment)
         self.next_item = 0
@@ -210,20 +221,7 @@ class Conductor:
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
         self.driver_lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="conductor", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception as exc:  # a shutdown race must not kill the run silently
-                if self._running:
-                    self.errors.append(f"conductor: {exc}")
-                return
+        self.ros.start("conductor", self.errors.append)
 
     @property
     def run_time_s(self) -> float | None:
@@ -294,15 +292,7 @@ class Conductor:
     def wait_ready(self, topic: str, node_name: str | None, publishers: bool, timeout: float,
                    group: ProcessGroup, what: str) -> None:
         """Until `topic` has a publisher (or a subscriber) [of node `node_name`] in the graph."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            infos = (self.node.get_publishers_info_by_topic(topic) if publishers
-                     else self.node.get_subscriptions_info_by_topic(topic))
-            if any(node_name is None or info.node_name == node_name for info in infos):
-                return
-            _check_children(group)
-            time.sleep(0.05)
-        raise FullStackError(f"{what}: not seen on the graph after {timeout:g} s")
+        wait_on_graph(self.node, topic, node_name, publishers, timeout, group, what)
 
     def services_ready(self, timeout: float) -> bool:
         return self.disturbance.wait_for_service(timeout_sec=timeout)
@@ -320,14 +310,7 @@ class Conductor:
         start_managed_driver(self.driver_lifecycle, self._change_state_type, timeout, group)
 
     def close(self) -> None:
-        self._running = False
-        self._thread.join(2.0)
-        try:
-            self.executor.shutdown(timeout_sec=0)
-            self.node.destroy_node()
-        finally:
-            import rclpy
-            rclpy.try_shutdown(context=self.context)
+        self.ros.close()
 
 
 def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
@@ -365,63 +348,56 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
                   params_files=overlay_files(experiment, out_dir / "params"))
     group = stack.group
     conductor = None
-    saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
     ended_early = ""
-    try:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_DOMAIN_ID"] = str(stack.domain_id)
-        say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
-            + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
-        if not composed:
-            stack.start_hub()
-        conductor = Conductor(experiment, stack.domain_id)
-        if composed:     # the driver without autostart: nothing moves before the conductor activates it
-            stack.start_composed()
-        else:
-            # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
-            # the driver's first sample waits for it; in real time the driver must wait for it.
-            stack.start("controller")
-            stack.start("rig")
-        names = conductor.names
-        # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
-        # a Python callback per message); lockstep records everything.
-        topics = ["--all-ipcs"] if experiment.mode == "lockstep" else [
-            names.RIG_TRUTH, names.STATE, names.COMMAND, names.CONTROLLER_STATUS, names.SETPOINT, names.DIAGNOSTICS]
-        recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *topics])
-        conductor.wait_ready(names.RIG_TRUTH, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
-                             "the recorder following the rig")
-        conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
-        conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
-        if not composed:
-            stack.start("driver")
-        # Everyone listens to the driver before its first sample: nothing of the start is missed.
-        conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
-                             "the recorder following the driver")
-        conductor.wait_following_driver(STARTUP_TIMEOUT_S, group)
-        if not conductor.services_ready(STARTUP_TIMEOUT_S):
-            raise FullStackError("the rig's disturbance service did not appear")
-        time.sleep(0.3)    # let the matching settle both ways
-        conductor.start_driver(30.0, group)
-        ended_early = _follow(experiment, conductor, group, say, label, started)
-        if experiment.mode == "realtime" and not ended_early:
-            time.sleep(DIAGNOSTICS_GRACE_S)
-        _check_children(group)
-        _wait_pending(conductor, 5.0)
-        group.stop(recorder, timeout=15.0)
-        if recorder.process.returncode not in (0, None):
-            raise FullStackError(f"the recorder exited with code {recorder.process.returncode}:\n"
-                                 f"{group.log_tail(recorder, 8)}")
-        log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
-               "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
-    finally:
-        stack.stop()
-        if conductor is not None:
-            conductor.close()
-        for key, value in saved_env.items():
-            if value is None:
-                os.environ.pop(key, None)
+    with local_ros_domain(stack.domain_id):
+        try:
+            say(f"{label}: starting the suite ({experiment.mode}, ROS domain {stack.domain_id}, "
+                + ("composed, virtual CAN bus)" if composed else f"CAN hub {stack.channel})"))
+            if not composed:
+                stack.start_hub()
+            conductor = Conductor(experiment, stack.domain_id)
+            if composed:     # the driver without autostart: nothing moves before the conductor activates it
+                stack.start_composed()
             else:
-                os.environ[key] = value
+                # The controller is the slowest to start (imports, the H-inf design): it goes first. In lockstep
+                # the driver's first sample waits for it; in real time the driver must wait for it.
+                stack.start("controller")
+                stack.start("rig")
+            names = conductor.names
+            # Real time on two cores: the recorder records only what the trace needs (a 500 Hz topic costs it
+            # a Python callback per message); lockstep records everything.
+            topics = ["--all-ipcs"] if experiment.mode == "lockstep" else [
+                names.RIG_TRUTH, names.STATE, names.COMMAND, names.CONTROLLER_STATUS, names.SETPOINT, names.DIAGNOSTICS]
+            recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *topics])
+            conductor.wait_ready(names.RIG_TRUTH, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
+                                 "the recorder following the rig")
+            conductor.wait_ready(names.COMMAND, CONTROLLER_NODE, True, STARTUP_TIMEOUT_S, group, "the controller")
+            conductor.wait_ready(names.STATE, CONTROLLER_NODE, False, STARTUP_TIMEOUT_S, group, "the controller")
+            if not composed:
+                stack.start("driver")
+            # Everyone listens to the driver before its first sample: nothing of the start is missed.
+            conductor.wait_ready(names.STATE, RECORDER_NODE, False, STARTUP_TIMEOUT_S, group,
+                                 "the recorder following the driver")
+            conductor.wait_following_driver(STARTUP_TIMEOUT_S, group)
+            if not conductor.services_ready(STARTUP_TIMEOUT_S):
+                raise FullStackError("the rig's disturbance service did not appear")
+            time.sleep(0.3)    # let the matching settle both ways
+            conductor.start_driver(30.0, group)
+            ended_early = _follow(experiment, conductor, group, say, label, started)
+            if experiment.mode == "realtime" and not ended_early:
+                time.sleep(DIAGNOSTICS_GRACE_S)
+            _check_children(group)
+            _wait_pending(conductor, 5.0)
+            group.stop(recorder, timeout=15.0)
+            if recorder.process.returncode not in (0, None):
+                raise FullStackError(f"the recorder exited with code {recorder.process.returncode}:\n"
+                                     f"{group.log_tail(recorder, 8)}")
+            log = {"first_armed_counter": conductor.first_armed, "applied": conductor.applied,
+                   "setpoints": conductor.setpoints, "errors": conductor.errors, "ended_early": ended_early}
+        finally:
+            stack.stop()
+            if conductor is not None:
+                conductor.close()
     if log["errors"]:
         raise FullStackError("; ".join(log["errors"]))
     say(f"{label}: reading the bag")
