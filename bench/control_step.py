@@ -1,11 +1,15 @@
 """Benchmark (not a test) of one HybridController.step: hybrid law + Tustin + DOB, pure Python.
 
-It records the estimated states of a closed-loop run (swing-up from the 18 deg rest on X, then
-balancing) with ipcs_sim.simulate, then times `step` on a fresh controller fed the same states
+It records the estimated states of a closed-loop run (swing-up from the 18 deg rest on X at the
+centre, then balancing) with ipcs_sim.simulate, then times `step` on a fresh controller fed the same states
 (the controller is deterministic, so it takes the same laws). Prints p50/p99/max in us, overall
 and per law. Target: p99 <= 50 us.
 
-    python bench/control_step.py [--seconds 20] [--strategy hybrid] [--repeat 3]
+With --catch-release DEG it also times the MPC catch (catch.law: mpc; ipcs_control.catch_mpc) apart:
+releases at rest at DEG on X, the LP solve per block (it runs once every block_samples, not every step) and
+the steps between solves.
+
+    python bench/control_step.py [--seconds 20] [--strategy hybrid] [--repeat 3] [--catch-release 9.0]
 """
 
 from __future__ import annotations
@@ -42,9 +46,11 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--strategy", default="hybrid")
     parser.add_argument("--repeat", type=int, default=3, help="timed passes over the recorded states")
+    parser.add_argument("--catch-release", type=float, default=None, metavar="DEG",
+                        help="also time the MPC catch from a release at rest at DEG on X")
     args = parser.parse_args()
     params = load_rig_params()
-    start = (0.15, 0.0, math.radians(18.0), 0.0, 0.0, 0.0, 0.0, 0.0)
+    start = (0.0, 0.0, math.radians(18.0), 0.0, 0.0, 0.0, 0.0, 0.0)     # swing-up from the centre
     run = simulate(HybridController(params, strategy=args.strategy), Scenario(params=params, initial_state=start),
                    args.seconds)
     states = [tuple(float(v) for v in row) for row in run.estimated_state]
@@ -79,7 +85,43 @@ def main() -> int:
         mask = laws == name
         if mask.any():
             print(line(f"  {name.lower()}", us[mask]))
+    if args.catch_release is not None:
+        _time_the_mpc_catch(params, args.catch_release, args.repeat, line)
     return 0
+
+
+def _time_the_mpc_catch(params, angle_deg: float, repeat: int, line) -> None:
+    """Step times of the MPC catch from a release at rest: the steps that solve the LP, and the others."""
+    from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
+
+    config = {"catch": {"law": "mpc"}}
+    start = (0.0, 0.0, math.radians(angle_deg), 0.0, 0.0, 0.0, 0.0, 0.0)
+    run = simulate(HybridController(params, config), Scenario(params=params, initial_state=start), 1.0,
+                   command_delay_samples=COMMAND_DELAY_SAMPLES)
+    states = [tuple(float(v) for v in row) for row in run.estimated_state]
+    controller = HybridController(params, config)
+    solving, between = [], []
+    clock = time.perf_counter
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            controller.reset()
+            for t, s in zip(run.t, states):
+                solves = controller.catches[0].solves
+                t0 = clock()
+                controller.step(float(t), s)
+                elapsed = clock() - t0
+                if controller.catches[0].solves > solves:
+                    solving.append(elapsed)
+                elif controller.last.law[0] == Law.FEEDBACK_LINEARIZATION:
+                    between.append(elapsed)
+    finally:
+        gc.enable()
+    print(f"MPC catch, release at rest at {angle_deg:g} deg on X, {repeat} passes")
+    if solving:
+        print(line("  steps that solve the LP", np.array(solving) * 1e6))
+    if between:
+        print(line("  catch steps between", np.array(between) * 1e6))
 
 
 if __name__ == "__main__":

@@ -31,3 +31,7 @@
     #             hinf_start: cost_to_go, start_cost: {position: 1.0e6, angle: 8100.0, force: 1.0}}
     # swing_up: {voltage_v: 6.0, reference_angle_deg: 18.0, push_duration_s: 0.5, timeout_s: 3.0,
     #            first_push: away_from_head, travel_margin_m: 0.01}
+    # catch: {law: feedback_linearization, horizon_s: 1.5, block_samples: 5, travel_limit_m: 0.15,
+    #         force_fraction: 0.95, handover_rate_deg_s: 5.0, handover_speed_m_s: 0.05}
+    # (law: mpc is the constraint-aware catch; its LP takes ms per re-plan, too slow for the 2 ms loop:
+    #  docs/control.md, section 5b)

@@ -133,6 +133,12 @@ CONFIG_RANGES: dict[str, Range] = {
     "dither.frequency_hz": at_least(0.0, strictly=True, unit="Hz"),
     **{f"dither.amplitude_n.{axis}": at_least(0.0, unit="N") for axis in ("x", "y")},
     "dither.max_angle_deg": in_range(0.0, 18.0, unit="deg"),
+    "catch.horizon_s": in_range(0.0, 10.0, low_open=True, unit="s"),
+    "catch.block_samples": integer_in(1, 100),
+    "catch.travel_limit_m": in_range(0.0, 0.5, low_open=True, unit="m"),
+    "catch.force_fraction": in_range(0.0, 1.0, low_open=True),
+    "catch.handover_rate_deg_s": at_least(0.0, strictly=True, unit="deg/s"),
+    "catch.handover_speed_m_s": at_least(0.0, strictly=True, unit="m/s"),
 }
 LIVE_CONFIG = ("hinf.setpoint_rate_m_s",)
 CONFIG_SPECS = [ParamSpec(name, default, f"controller configuration {name} (ipcs_control.design; "

@@ -64,10 +64,18 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 3.0, "y": 1.5}, "max_angle_deg": 1.5},
     "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
                  "first_push": "away_from_head", "travel_margin_m": 0.01},
+    # The catch between the H-inf region and fl_max_deg when it starts from a release or an H-inf exit (after
+    # the swing-up it is always FL): "feedback_linearization" (eq. (11)) or "mpc" (ipcs_control.catch_mpc: a
+    # shrinking-horizon LP on eq. (13) that keeps |F| within force_fraction of the DAC and |x| within
+    # travel_limit_m; re-planned every block_samples; the H-inf law takes over inside its region once the rod
+    # is slower than handover_rate_deg_s and the cart than handover_speed_m_s).
+    "catch": {"law": "feedback_linearization", "horizon_s": 1.5, "block_samples": 5, "travel_limit_m": 0.15,
+              "force_fraction": 0.95, "handover_rate_deg_s": 5.0, "handover_speed_m_s": 0.05},
 }
 
 
 NOMINAL_CART_DAMPING = ("none", "table_iv", "table_iv_dob_only")
+CATCH_LAWS = ("feedback_linearization", "mpc")
 
 # The paper's design as printed (Table IV's DOB, eq. (13)'s H-inf plant, W2 = diag(30, 90), no anti-windup,
 # no dither): the defaults depart from it in these keys only (docs/control.md, "Design choices").
@@ -174,6 +182,14 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _number("swing_up.timeout_s", w["timeout_s"], 0.0)
     _number("swing_up.travel_margin_m", w["travel_margin_m"], 0.0, high=0.5, low_open=False)
     _choice("swing_up.first_push", w["first_push"], ("away_from_head", "toward_head"))
+    k = c["catch"]
+    _choice("catch.law", k["law"], CATCH_LAWS)
+    _number("catch.horizon_s", k["horizon_s"], 0.0, high=10.0)
+    _number("catch.block_samples", k["block_samples"], 1, high=100, low_open=False, integer=True)
+    _number("catch.travel_limit_m", k["travel_limit_m"], 0.0, high=0.5)
+    _number("catch.force_fraction", k["force_fraction"], 0.0, high=1.0)
+    _number("catch.handover_rate_deg_s", k["handover_rate_deg_s"], 0.0)
+    _number("catch.handover_speed_m_s", k["handover_speed_m_s"], 0.0)
     return c
 
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from ipcs_model.params import AXES, RigParams
 
+from .catch_mpc import CatchMPC, CatchPlanner, CatchSettings
 from .design import controller_config, design_hinf, nominal_damping, validate_against_rig
 from .dob import DisturbanceObserver
 from .feedback_linearization import FeedbackLinearization
@@ -150,6 +151,13 @@ class HybridController:
         self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
         self._timeout = su["timeout_s"]
         self._reference_rate = cfg["hinf"]["setpoint_rate_m_s"]
+        catch = cfg["catch"]
+        self.catches: tuple[CatchMPC, ...] | None = None
+        if catch["law"] == "mpc":
+            settings = CatchSettings(**{k: v for k, v in catch.items() if k != "law"})
+            self.catches = tuple(CatchMPC(CatchPlanner(params, a, settings, cfg["timing"]["command_delay_samples"],
+                                                       limit), params.sample_time_s)
+                                 for a, limit in zip(AXES, self.force_limit))
         self.set_strategy(strategy)
         self.reset()
 
@@ -180,6 +188,8 @@ class HybridController:
         self.laws = [Law.OFF, Law.OFF]
         self._fresh = True
         self._entering = [False, False]
+        self._handing_over = [False, False]
+        self._handover_force = [0.0, 0.0]
         self._reference = [0.0, 0.0]
         self._sent = deque([(0.0, 0.0)] * self.config["timing"]["command_delay_samples"])
         self._t_last: float | None = None
@@ -188,6 +198,8 @@ class HybridController:
             k.reset()
         for d in self.dobs:
             d.reset()
+        for c in self.catches or ():
+            c.stop()
         self.swing_up.restart()
         self.last = StepRecord()
 
@@ -291,10 +303,23 @@ class HybridController:
                     dob_applied[i] = dob_out[i]
             elif law == Law.SWING_UP:
                 law_force[i] = self.swing_up.force(i, s[2 + i], t - self.t_arm, s[i], s[4 + i])
+            elif law == Law.FEEDBACK_LINEARIZATION and self._catching(i):
+                planned = self.catches[i].force(self._axis_state(s, i), [sent[i] for sent in self._sent])  # type: ignore[index]  # _catching: catches set
+                if planned is None:
+                    self.catches[i].stop()   # type: ignore[index]  # no plan fits: FL takes the catch
+                else:
+                    law_force[i] = planned
             if self._tustin is not None and law != Law.SWING_UP:
                 tustin[i] = self._tustin[i](s[4 + i])
-        fl = (laws[0] == Law.FEEDBACK_LINEARIZATION or entering[0],
-              laws[1] == Law.FEEDBACK_LINEARIZATION or entering[1])
+        mpc = (self._catching(0) or self._handing_over[0], self._catching(1) or self._handing_over[1])
+        fl = ((laws[0] == Law.FEEDBACK_LINEARIZATION and not mpc[0]) or (entering[0] and not mpc[0]),
+              (laws[1] == Law.FEEDBACK_LINEARIZATION and not mpc[1]) or (entering[1] and not mpc[1]))
+        for i in (0, 1):
+            if entering[i] and mpc[i]:
+                # Bumpless from the catch: the H-inf output continues the catch's planned force.
+                self._start_hinf(i, s, errors[i], self._handover_force[i] - dob_applied[i])  # type: ignore[arg-type]  # entering: H-inf set it
+                law_force[i] = hinf_force[i] = self._handover_force[i] - dob_applied[i]
+                self._handing_over[i] = False
         if fl[0] or fl[1]:
             # An axis not under FL moves the rod with its net force: its command less the friction.
             net = [0.0, 0.0]
@@ -311,12 +336,7 @@ class HybridController:
                 if entering[i]:
                     # Bumpless: the H-inf output (with the DOB term it brings in) continues this step's FL force.
                     law_force[i] -= dob_applied[i]
-                    if self._starts is None:
-                        self.hinf[i].match_output(errors[i], law_force[i])
-                    else:
-                        plant = (s[i] - self._reference[i], s[4 + i], s[2 + i], s[6 + i])
-                        pending = [sent[i] for sent in self._sent]
-                        self.hinf[i].x = self._starts[i].state(plant, pending, errors[i], law_force[i])  # type: ignore[arg-type]  # entering: H-inf set it
+                    self._start_hinf(i, s, errors[i], law_force[i])  # type: ignore[arg-type]  # entering: H-inf set it
                     hinf_force[i] = law_force[i]
 
         forces = [0.0, 0.0]
@@ -341,6 +361,23 @@ class HybridController:
                                np.array((-dob_out[0], -dob_out[1])), np.array(hinf_force),
                                time.perf_counter() - started, np.array(dither))
         return np.array(forces)
+
+    def _start_hinf(self, i: int, s: list[float], error: tuple[float, float], force: float) -> None:
+        """Set the H-inf state so that its output continues `force` (bumpless transfer)."""
+        if self._starts is None:
+            self.hinf[i].match_output(error, force)
+        else:
+            plant = (s[i] - self._reference[i], s[4 + i], s[2 + i], s[6 + i])
+            pending = [sent[i] for sent in self._sent]
+            self.hinf[i].x = self._starts[i].state(plant, pending, error, force)
+
+    def _catching(self, i: int) -> bool:
+        return self.catches is not None and self.catches[i].active
+
+    @staticmethod
+    def _axis_state(s: list[float], i: int) -> tuple[float, float, float, float]:
+        """[x, v, Theta, Theta_dot] of one axis (eq. (13)'s state)."""
+        return (s[i], s[4 + i], s[2 + i], s[6 + i])
 
     def _idle(self, law: Law, started: float) -> np.ndarray:
         self.laws = [law, law]
@@ -382,16 +419,27 @@ class HybridController:
                 elif t - self.t_arm > self._timeout:
                     law = Law.FAULT
             if law == Law.FEEDBACK_LINEARIZATION:
+                if self.catches is not None and hybrid and self._fresh:
+                    self.catches[i].start()   # a release or an H-inf exit: the constraint-aware catch
+                catching = self._catching(i)
                 if angle > self._fault:
                     law = Law.FAULT
-                elif angle < self._enter or not hybrid:
+                elif not hybrid or (not catching and angle < self._enter):
                     law = Law.HINF
                     entering[i] = True
+                elif catching and self.catches[i].settled(self._axis_state(s, i), self._enter):  # type: ignore[index]  # catching
+                    law = Law.HINF
+                    entering[i] = True
+                    self._handing_over[i] = True
+                    self._handover_force[i] = self.catches[i].last_force   # type: ignore[index]  # catching
+                    self.catches[i].stop()   # type: ignore[index]  # catching
             elif law == Law.HINF and not entering[i]:
                 if angle > self._fault:
                     law = Law.FAULT
                 elif hybrid and angle > self._exit:
                     law = Law.FEEDBACK_LINEARIZATION
+                    if self.catches is not None:
+                        self.catches[i].start()
             self.laws[i] = law
         self._fresh = False
         self._entering = entering

@@ -7,6 +7,11 @@ with |F_k| <= F_max. The least max_k |x_k| over all such sequences is a linear p
 controller on the same model and limits travels at least that far (|x| is constrained every
 `check_every_samples` samples, which only lowers the bound, by well under 1 % at 10 ms). The MOA bound is the largest
 Theta0 whose least travel fits the table (bisection on the angle, one LP each).
+
+With `cart_friction=True` the forces are the net forces on the cart and the DAC must also supply what the
+carts' friction of eq. (2) takes: |F_k + Td v_k| <= F_max - Tc (viscous and Coulomb, the Stribeck bump
+left out; checked every `check_every_samples`, so still a lower bound on travel). Accelerating, the friction
+eats part of the DAC's force; this is the bound the rig's drive allows with the paper's friction.
 """
 
 from __future__ import annotations
@@ -52,7 +57,7 @@ def _sampled_responses(params: RigParams, axis: str, steps: int, delay_samples: 
 
 def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: float = 0.0,
                  horizon_s: float = 3.0, delay_samples: int = 1, travel_limit_m: float | None = None,
-                 check_every_samples: int = 5) -> TravelBound:
+                 check_every_samples: int = 5, cart_friction: bool = False) -> TravelBound:
     """The least cart travel that brings the rod back, on the sampled linear model.
 
     Parameters
@@ -73,6 +78,8 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
         Also require |x| <= this (the answer is then a feasibility check: None if it cannot).
     check_every_samples : int
         |x| is bounded at every this many samples (1: every sample; more: a smaller, faster LP).
+    cart_friction : bool
+        The DAC also supplies the carts' viscous and Coulomb friction (module docstring).
 
     Returns
     -------
@@ -92,6 +99,17 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
     ones = np.ones((rows.size, 1))
     a_ub = np.vstack([np.hstack([pos, -ones]), np.hstack([-pos, -ones])])
     b_ub = np.concatenate([-drift[rows, 0], drift[rows, 0]])
+    if cart_friction:
+        friction = params.cart[axis].friction
+        viscous = params.nominal_viscous(axis)
+        room = limit - max(friction.positive.coulomb_n, friction.negative.coulomb_n)
+        sent = np.arange(0, steps - delay_samples, check_every_samples)
+        # F_j acts while the cart moves at v_{j + delay}: the DAC gives F_j + Td v_{j + delay}.
+        dac = np.eye(n)[sent] + viscous * forced[sent + delay_samples, 1, :]
+        v0 = drift[sent + delay_samples, 1]
+        column = np.zeros((sent.size, 1))
+        a_ub = np.vstack([a_ub, np.hstack([dac, column]), np.hstack([-dac, column])])
+        b_ub = np.concatenate([b_ub, room - viscous * v0, room + viscous * v0])
     a_eq = np.hstack([forced[-1, 1:, :], np.zeros((3, 1))])
     b_eq = -drift[-1, 1:]
     bounds = [(-limit, limit)] * n + [(0.0, travel_limit_m)]
@@ -102,7 +120,8 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
 
 
 def moa_bound_deg(params: RigParams, axis: str, rate_deg_s: float = 0.0, travel_limit_m: float | None = None,
-                  resolution_deg: float = 0.05, horizon_s: float = 3.0, delay_samples: int = 1) -> float:
+                  resolution_deg: float = 0.05, horizon_s: float = 3.0, delay_samples: int = 1,
+                  cart_friction: bool = False) -> float:
     """The largest release angle from which some force sequence recovers within the table.
 
     Parameters
@@ -117,7 +136,7 @@ def moa_bound_deg(params: RigParams, axis: str, rate_deg_s: float = 0.0, travel_
         The allowed |x| (default: half the table's travel).
     resolution_deg : float
         Bisection resolution.
-    horizon_s, delay_samples
+    horizon_s, delay_samples, cart_friction
         As in least_travel.
 
     Returns
@@ -128,7 +147,8 @@ def moa_bound_deg(params: RigParams, axis: str, rate_deg_s: float = 0.0, travel_
     limit = 0.5 * params.hardware.table_travel_m if travel_limit_m is None else travel_limit_m
 
     def fits(angle: float) -> bool:
-        return least_travel(params, axis, angle, rate_deg_s, horizon_s, delay_samples, limit).travel_m is not None
+        return least_travel(params, axis, angle, rate_deg_s, horizon_s, delay_samples, limit,
+                            cart_friction=cart_friction).travel_m is not None
 
     low, high = 0.0, 5.0
     while fits(high):

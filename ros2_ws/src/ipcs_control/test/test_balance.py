@@ -145,7 +145,10 @@ def test_the_default_balances_within_table_vi_on_the_suite_simulator(suite_runs)
 
 @pytest.mark.xfail(strict=True, reason="measured (seed 0): 2.11 / 3.20 mm on the smooth-friction RK4 plant against "
                                        "1.01 / 0.56 mm on the suite's simulator; the defaults were chosen on the "
-                                       "suite's simulator (exact Coulomb switching); the tanh knees change the cycle")
+                                       "suite's simulator (exact Coulomb switching). On this plant Y's 3.1-3.2 mm "
+                                       "cycle does not answer to the dither or the position weight: no dither "
+                                       "3.22 / 3.08 mm, dither 3 / 3 N 1.36 / 3.14 mm, W2 position 100 3.94 / 3.88 "
+                                       "mm (2026-12-17); no default tried holds both plants")
 def test_the_default_balances_within_table_vi_on_a_smooth_friction_rk4_plant(smooth_runs):
     assert_within_table_vi(smooth_runs)
 

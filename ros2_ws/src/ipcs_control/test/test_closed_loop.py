@@ -2,8 +2,9 @@
 the pendulum up from the 18 deg rest and balances it for 60 s; and every Table VI strategy balances.
 Every run has the card's timing: the answer to sample k acts from tick k + 1.
 
-The swing-up of eq. (21) needs about 0.33 m of table (docs/control.md), so the cart starts at the
-end of the table on the side the rod leans to, as it would on the 320 mm rig.
+The swing-up starts with the carts at the centre of the table: the travel guard ends eq. (21)'s first
+push when braking would need the rest of the table (docs/control.md), so every lean combination swings
+up with the carts within 0.140 m of the centre.
 """
 
 import math
@@ -23,7 +24,9 @@ from ipcs_sim.scenario import Scenario  # noqa: E402
 
 P = load_rig_params()
 HALF_TABLE = 0.5 * P.hardware.table_travel_m
-START = 0.15   # 1 cm from the table's end
+SWING_TRAVEL_M = 0.140   # the carts stay this close to the centre during a swing-up from the centre (issue 12)
+LEANS = [(18.0, 18.0), (18.0, -18.0), (-18.0, 18.0), (-18.0, -18.0), (18.0, 0.0), (-18.0, 0.0), (0.0, 18.0),
+         (0.0, -18.0)]
 
 
 def run(initial, seconds, strategy="hybrid", config=None, plant=P):
@@ -37,22 +40,26 @@ TWO_DEGREES = [0.0, 0.0, math.radians(2.0), math.radians(-1.5), 0, 0, 0, 0]
 
 
 def rest_on_the_stop(lean):
-    return [math.copysign(START, lean[0]) if lean[0] else 0.0, math.copysign(START, lean[1]) if lean[1] else 0.0,
-            math.radians(lean[0]), math.radians(lean[1]), 0.0, 0.0, 0.0, 0.0]
+    """At rest on the stops, the carts at the centre of the table."""
+    return [0.0, 0.0, math.radians(lean[0]), math.radians(lean[1]), 0.0, 0.0, 0.0, 0.0]
 
 
-def test_swing_up_on_x_reaches_hinf_quickly():
-    controller, r = run(rest_on_the_stop((18.0, 0.0)), 4.0)
-    assert r.info["law_x"][0] == Law.SWING_UP
-    assert np.all(r.info["law_x"][r.t >= 2.0] == Law.HINF)
-    assert np.max(np.abs(r.true_state[:, 0])) < HALF_TABLE - 0.004
-    assert abs(math.degrees(r.true_state[-1, 2])) < 1.0
+@pytest.mark.parametrize("lean", LEANS, ids=[f"{a:+g},{b:+g}" for a, b in LEANS])
+def test_every_lean_swings_up_from_the_centre_and_balances_with_the_carts_within_140_mm(lean):
+    controller, r = run(rest_on_the_stop(lean), 4.0)
+    laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
+    for i in (0, 1):
+        if lean[i]:
+            assert laws[0, i] == Law.SWING_UP
+    assert not np.any(laws == Law.FAULT)
+    assert np.all(laws[r.t >= 2.0] == Law.HINF)
+    assert np.max(np.abs(r.true_state[:, :2])) <= SWING_TRAVEL_M, np.max(np.abs(r.true_state[:, :2]), axis=0)
+    assert np.max(np.abs(np.degrees(r.true_state[-1, 2:4]))) < 1.0
 
 
 @pytest.mark.slow
-# Both axes at once (the issue's "done when"), and one axis leaning the other way; the single-axis
-# starts add a minute of CI time and nothing the two-axis run does not already check.
-@pytest.mark.parametrize("lean", [(18.0, 18.0), (-18.0, 0.0)], ids=["both", "x-negative"])
+# Both axes at once from the centre (the issue's "done when"); the 8 starts of 4 s above check each lean.
+@pytest.mark.parametrize("lean", [(18.0, 18.0)], ids=["both"])
 def test_swing_up_from_rest_and_balance_for_60_s(lean):
     controller, r = run(rest_on_the_stop(lean), 62.0)
     laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)

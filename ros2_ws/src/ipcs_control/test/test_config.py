@@ -50,6 +50,9 @@ def test_partial_mapping_is_merged_and_defaults_untouched():
     ({"hinf": {"anti_windup": "hanus"}}, "hinf.anti_windup"),
     ({"dither": {"amplitude_n": {"x": -1.0}}}, "dither.amplitude_n.x"),
     ({"dither": {"frequency_hz": 0.0}}, "dither.frequency_hz"),
+    ({"catch": {"law": "lqr"}}, "catch.law"),
+    ({"catch": {"block_samples": 0}}, "catch.block_samples"),
+    ({"catch": {"force_fraction": 1.5}}, "catch.force_fraction"),
 ])
 def test_bad_configuration_names_the_key(mapping, key):
     with pytest.raises(ControllerConfigError, match=f"'{key}'"):

@@ -106,15 +106,17 @@ class Experiment:
         return replace(self, **changes)
 
 
-# Where the swing-up starts: eq. (21)'s 0.5 s push needs about 0.33 m of the 0.32 m table (docs/control.md),
-# so the carts start at the end of the table on the side the rod leans to, 1 cm inside the driver's
-# 0.15 m soft limits.
-SWING_START_M = 0.14
+# Where the swing-up starts: the carts at the centre of the table. The swing-up's travel guard ends eq. (21)'s
+# first push when braking would need the rest of the table, so all 8 lean combinations swing up from the centre
+# with the carts within 0.140 m (docs/control.md). `at_rest_on_stops(start_m=0.14)` is the table-end start the
+# suite used before (eq. (21)'s full 0.5 s push there needs about 0.33 m of the 0.32 m table).
+SWING_START_M = 0.0
 
 
-def at_rest_on_stops(theta_sign: float = 1.0, phi_sign: float = 1.0) -> tuple[float, ...]:
-    """At rest on the 18 deg stops, the carts at the table's end on the side the rod leans to."""
-    return (theta_sign * SWING_START_M, phi_sign * SWING_START_M, theta_sign * STOP_RAD, phi_sign * STOP_RAD,
+def at_rest_on_stops(theta_sign: float = 1.0, phi_sign: float = 1.0,
+                     start_m: float = SWING_START_M) -> tuple[float, ...]:
+    """At rest on the 18 deg stops; each cart `start_m` from the centre on the side its rod leans to."""
+    return (theta_sign * start_m, phi_sign * start_m, theta_sign * STOP_RAD, phi_sign * STOP_RAD,
             0.0, 0.0, 0.0, 0.0)
 
 

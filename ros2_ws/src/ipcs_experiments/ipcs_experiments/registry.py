@@ -22,6 +22,7 @@ from .results import ExperimentResult
 EXPERIMENT_MODULES = MappingProxyType({
     "swing_up": "swing_up_from_stops",
     "table_vi": "table_vi",
+    "table_vi_mismatch": "table_vi_mismatch",
     "balance": "balance",
     "moa": "moa",
     "moa_bound": "moa_bound",

@@ -179,11 +179,14 @@ def balancing(runs):
 BALANCING_S = 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured (seed 1, 20 s): with the issue-12 defaults (dither, W2 position 150, "
-                   "observer anti-windup) the hybrid controller designed from the identified file leaves the 3 deg "
-                   "H-inf region on the perturbed rig (3.40 deg, the angle growing through the run); before issue 12 "
-                   "the largest angle was 1.57 deg. Open in issue 12: the new default's robustness to friction "
-                   "mismatch")
+@pytest.mark.xfail(strict=True, reason=(
+    "measured (seed 1, 20 s): with the issue-12 defaults the hybrid controller leaves the 3 deg H-inf"
+    " region on the perturbed rig (3.40 deg) while the cart setpoint follows the 3 cm multisine; "
+    "before issue 12 1.57 deg. The cause is the faster position loop, not the friction mismatch: the "
+    "same run with hinf.w2_position 30 and every other issue-12 default gives 0.99 deg, the paper's "
+    "design 1.56 deg (controller on the perturbed rig's own parameters, 2026-12-17). W2 150 is kept "
+    "for the balance within Table VI (docs/control.md, section 0); a default for both is still open"
+))
 def test_the_default_controller_balances_the_rig_with_the_identified_file(balancing):
     from ipcs_control.design import controller_config
 
