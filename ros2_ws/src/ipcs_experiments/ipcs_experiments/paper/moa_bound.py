@@ -21,10 +21,15 @@ from ..results import ExperimentResult, Row, quiet
 DESCRIPTION = "3b. MOA bound on the linear model (LP) and MOA against inward rate (in process)"
 RATES_DEG_S = (0.0, -10.0, -20.0)      # inward: against the angle's sign
 STRATEGIES = ("hybrid", "hinf_only")
+# Simulated MOA columns: key -> (strategy, controller configuration); the MPC catch is issue 12's
+# constraint-aware catch (catch.law: mpc, docs/control.md section 5b).
+VARIANTS = {"hybrid": ("hybrid", None), "hinf_only": ("hinf_only", None),
+            "hybrid_mpc_catch": ("hybrid", {"catch": {"law": "mpc"}})}
 DURATION_S = 5.0
 
 
-def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, duration_s: float = DURATION_S) -> bool:
+def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, duration_s: float = DURATION_S,
+             config: dict | None = None) -> bool:
     """Let go at `angle_deg` with `rate_deg_s` on one axis, cart at rest at the centre: no fault, the carts
     never on the end stops, both angles inside the H-inf region over the last 1.5 s.
 
@@ -36,6 +41,8 @@ def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, dura
         The release.
     duration_s : float
         The run's length.
+    config : dict, optional
+        Controller configuration over the defaults.
 
     Returns
     -------
@@ -49,7 +56,7 @@ def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, dura
     from ipcs_sim.simulate import simulate
 
     params = load_rig_params()
-    controller = HybridController(params, strategy=strategy)
+    controller = HybridController(params, config, strategy=strategy)
     state = [0.0] * 8
     j = 0 if axis == "x" else 1
     state[2 + j], state[6 + j] = math.radians(angle_deg), math.radians(rate_deg_s)
@@ -64,13 +71,13 @@ def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, dura
 
 
 def simulated_moa(strategy: str, axis: str, rate_deg_s: float, low: float = 4.0, high: float = 16.0,
-                  resolution_deg: float = 0.5) -> float:
+                  resolution_deg: float = 0.5, config: dict | None = None) -> float:
     """The largest release angle that recovers, by bisection between `low` (assumed to recover) and `high`."""
-    if not recovers(strategy, axis, low, rate_deg_s):
+    if not recovers(strategy, axis, low, rate_deg_s, config=config):
         return 0.0
     while high - low > resolution_deg:
         mid = 0.5 * (low + high)
-        low, high = (mid, high) if recovers(strategy, axis, mid, rate_deg_s) else (low, mid)
+        low, high = (mid, high) if recovers(strategy, axis, mid, rate_deg_s, config=config) else (low, mid)
     return low
 
 
@@ -108,17 +115,22 @@ def run(out_dir: Path, backend: str = IN_PROCESS, say=quiet, rates_deg_s=RATES_D
             say(f"moa_bound: {axis} {rate:g} deg/s")
             entry = {"axis": axis, "rate_deg_s": rate, "bound_deg": moa_bound_deg(params, axis, rate)}
             if simulate_moa:
-                for strategy in STRATEGIES:
-                    entry[f"moa_{strategy}_deg"] = simulated_moa(strategy, axis, rate)
+                for key, (strategy, config) in VARIANTS.items():
+                    entry[f"moa_{key}_deg"] = simulated_moa(strategy, axis, rate, config=config)
             rows.append(entry)
     travel = {axis: {f"{a:g}": least_travel(params, axis, a).travel_m for a in (10.0, 12.0, 14.0)}
               for axis in ("x", "y")}
+    say("moa_bound: least travel with the carts' friction (single-sample LPs)")
+    with_friction = {axis: {f"{a:g}": least_travel(params, axis, a, horizon_s=1.5, check_every_samples=1,
+                                                   cart_friction=True).travel_m for a in (10.0, 10.5)}
+                     for axis in ("x", "y")}
     data = {"half_table_m": half_table, "rows": rows, "least_travel_from_rest_m": travel,
+            "least_travel_with_cart_friction_m": with_friction,
             "simulation": {"duration_s": DURATION_S, "resolution_deg": 0.5, "card_delay_samples": 1}}
     result.data = data
     for entry in rows:
-        sim = (f", hybrid {entry['moa_hybrid_deg']:.2f}, H-inf alone {entry['moa_hinf_only_deg']:.2f}"
-               if simulate_moa else "")
+        sim = (f", hybrid {entry['moa_hybrid_deg']:.2f}, H-inf alone {entry['moa_hinf_only_deg']:.2f}, "
+               f"hybrid with the MPC catch {entry['moa_hybrid_mpc_catch_deg']:.2f}" if simulate_moa else "")
         result.rows.append(Row(f"MOA bound {entry['axis'].upper()}, inward {0.0 - entry['rate_deg_s']:g} deg/s",
                                f"{entry['bound_deg']:.2f} deg{sim}", "14 / 13 deg (MOA)"))
     out_dir.mkdir(parents=True, exist_ok=True)
