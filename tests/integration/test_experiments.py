@@ -68,6 +68,7 @@ def test_swing_up_from_the_stops_then_balance(tmp_path):
     start = trace.measured_state[trace.t <= 0.0][-1]
     assert abs(start[2]) == pytest.approx(sc.STOP_RAD, abs=math.radians(0.1)), "did not start on the stop"
     assert abs(start[3]) == pytest.approx(sc.STOP_RAD, abs=math.radians(0.1))
+    assert all(abs(v) < 1e-3 for v in start[:2]), "the carts did not start at the centre of the table"
     up, final = result.data["swing_up"], result.data["balance"]
     assert up.hinf_time_s["x"] is not None and up.hinf_time_s["y"] is not None, "never reached the H-inf region"
     assert final.balanced, f"not balanced over the last 3 s: {final}"
