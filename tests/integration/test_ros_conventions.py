@@ -28,6 +28,8 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]
 SHIM = ROOT / "ros2_ws" / "src" / "ipcs_tools" / "scripts" / "ros2"
 NODES = (names.node_name(names.CONTROLLER_NODE), names.node_name(names.DRIVER_NODE), names.node_name(names.RIG_NODE))
+MARKER_WINDOW_S = 1.5      # wall-clock window over which the marker publisher's rate is counted
+UNANSWERED_STATES = 5      # states the driver publishes to an inactive controller before the check
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
@@ -74,28 +76,37 @@ def describe_all(probe, node):
     return list(zip(listed, described, values))
 
 
+def parameter(probe, node, name):
+    """The ParameterValue of `name` on `node`, read with the probe's client (the shim's `param get` output is
+    checked in test_setting_the_strategy_live_changes_what_the_controller_reports)."""
+    return probe.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name])).values[0]
+
+
 def test_node_and_topic_lists_are_the_whole_graph_every_time(suite):
     env, _, _ = suite
     nodes = ros2(env, "node", "list")
     assert nodes.returncode == 0, nodes.stderr
     assert set(NODES) <= set(nodes.stdout.split()), nodes.stdout
-    listings = [ros2(env, "topic", "list") for _ in range(3)]
+    listings = [ros2(env, "topic", "list"), ros2(env, "topic", "list"), ros2(env, "topic", "list", "-t")]
     assert all(r.returncode == 0 for r in listings), [r.stderr for r in listings]
+    typed = listings[2].stdout.splitlines()
+    assert f"{names.STATE} [ipcs_msgs/msg/PendulumState]" in typed
+    assert all(" [" in line for line in typed), "-t prints each topic's type"
     expected = {names.STATE, names.JOINT_STATES, names.COMMAND, names.DAC, names.CONTROLLER_STATUS,
                 names.RIG_TRUTH, names.RIG_DAC, names.DIAGNOSTICS, names.CLOCK, names.SETPOINT}
-    for listing in listings:
-        assert expected <= set(listing.stdout.split()), listing.stdout
-        assert "[" not in listing.stdout, "names only without -t"
-    assert listings[0].stdout == listings[1].stdout == listings[2].stdout
-    typed = ros2(env, "topic", "list", "-t")
-    assert f"{names.STATE} [ipcs_msgs/msg/PendulumState]" in typed.stdout.splitlines()
+    topic_sets = [listings[0].stdout.split(), listings[1].stdout.split(), [line.split(" [")[0] for line in typed]]
+    assert all("[" not in listing.stdout for listing in listings[:2]), "names only without -t"
+    for topics in topic_sets:
+        assert expected <= set(topics), topics
+    assert topic_sets[0] == topic_sets[1] == topic_sets[2], "the same whole graph on every call"
 
 
 def test_every_parameter_of_the_three_nodes_is_described_with_its_range(suite):
     _, _, probe = suite
     missing = []
-    for node in NODES:
-        for name, descriptor, value in describe_all(probe, node):
+    by_node = {node: describe_all(probe, node) for node in NODES}
+    for node, parameters in by_node.items():
+        for name, descriptor, value in parameters:
             if name in ("use_sim_time", "start_type_description_service") or name.startswith("qos_overrides."):
                 continue
             if not descriptor.description:
@@ -104,7 +115,7 @@ def test_every_parameter_of_the_three_nodes_is_described_with_its_range(suite):
             if numeric and not (descriptor.integer_range or descriptor.floating_point_range):
                 missing.append(f"{node} {name}: no range")
     assert not missing, missing
-    described = {name: d for name, d, _ in describe_all(probe, NODES[0])}
+    described = {name: d for name, d, _ in by_node[NODES[0]]}
     assert not described["strategy"].read_only and described["rig_params_file"].read_only
     gamma = described["hinf.gamma_factor"].floating_point_range[0]
     assert (gamma.from_value, gamma.to_value) == (1.0, 10.0)
@@ -142,7 +153,7 @@ def test_setting_the_strategy_live_changes_what_the_controller_reports(suite):
         "String value is: hinf_tustin"
     answer = probe.call(SetStrategy, names.SET_STRATEGY, SetStrategy.Request(strategy="hybrid"))
     assert answer.success, answer.message
-    assert ros2(env, "param", "get", "/ipcs/controller", "strategy").stdout.strip() == "String value is: hybrid", \
+    assert parameter(probe, NODES[0], "strategy").string_value == "hybrid", \
         "the service and the parameter are one setting"
 
 
@@ -151,7 +162,7 @@ def test_safety_limits_change_only_while_the_driver_is_disarmed(suite):
     assert not probe.armed()
     changed = ros2(env, "param", "set", "/ipcs/driver", "safety.watchdog_s", "0.06")
     assert changed.returncode == 0, changed.stderr
-    assert ros2(env, "param", "get", "/ipcs/driver", "safety.watchdog_s").stdout.strip() == "Double value is: 0.06"
+    assert parameter(probe, NODES[1], "safety.watchdog_s").double_value == 0.06
     armed = ros2(env, "service", "call", "/ipcs/driver/arm", "std_srvs/srv/Trigger")
     assert "success=True" in armed.stdout, armed.stdout + armed.stderr
     try:
@@ -159,7 +170,7 @@ def test_safety_limits_change_only_while_the_driver_is_disarmed(suite):
         assert refused.returncode == 1 and "only while disarmed" in refused.stderr, refused.stderr
     finally:
         ros2(env, "service", "call", "/ipcs/driver/disarm", "std_srvs/srv/Trigger")
-    assert ros2(env, "param", "get", "/ipcs/driver", "safety.watchdog_s").stdout.strip() == "Double value is: 0.06"
+    assert parameter(probe, NODES[1], "safety.watchdog_s").double_value == 0.06, "the refused value is not applied"
 
 
 def test_the_controller_is_a_managed_node_that_stops_with_a_zero_command(suite):
@@ -169,20 +180,22 @@ def test_the_controller_is_a_managed_node_that_stops_with_a_zero_command(suite):
     result = ros2(env, "lifecycle", "set", "/ipcs/controller", "deactivate")
     assert result.returncode == 0 and "Transitioning successful" in result.stdout, result.stderr
     assert ros2(env, "lifecycle", "get", "/ipcs/controller").stdout.strip() == "inactive [2]"
-    time.sleep(1.0)
-    silent_since = len(probe.commands)
-    time.sleep(1.0)
-    assert len(probe.commands) == silent_since, "an inactive controller publishes no command"
     assert probe.commands, "commands until the deactivation"
-    _, fx, fy = probe.commands[-1]
+    last_answered, fx, fy = probe.commands[-1]
     assert fx == 0.0 and fy == 0.0, "the last command zeroes the output"
+    # Lockstep: the driver goes on without an answer after lockstep_controller_timeout_s; the states it
+    # publishes meanwhile are the ones an active controller would have answered.
+    silent_since = len(probe.commands)
+    probe.wait_for(lambda: sum(s.sample_counter > last_answered for s in probe.states[-50:]) >= UNANSWERED_STATES,
+                   30, f"{UNANSWERED_STATES} states after the zero command")
+    assert len(probe.commands) == silent_since, f"an inactive controller answers none of {UNANSWERED_STATES} states"
     result = ros2(env, "lifecycle", "set", "/ipcs/controller", "activate")
     assert result.returncode == 0, result.stderr
     probe.wait_for(lambda: len(probe.commands) > silent_since + 10, 30, "commands again after activate")
 
 
 def test_standard_parameters_do_not_stop_a_node(suite):
-    env, _, _ = suite
+    env, _, probe = suite
     common = ["-p", "start_type_description_service:=false", "-p", "use_sim_time:=true",
               "-p", "qos_overrides./parameter_events.publisher.depth:=100", "-p", "realtime_priority:=0"]
     runs = {
@@ -198,8 +211,13 @@ def test_standard_parameters_do_not_stop_a_node(suite):
         while time.monotonic() < deadline and seen != {"/standard/rig", "/standard/controller"}:
             assert all(p.poll() is None for p in started.values()), \
                 {n: p.stderr.read() for n, p in started.items() if p.poll() is not None}
-            seen = set(ros2(env, "node", "list").stdout.split()) & {"/standard/rig", "/standard/controller"}
+            seen = {f"{ns}/{name}" for name, ns in probe.node.get_node_names_and_namespaces()} & \
+                {"/standard/rig", "/standard/controller"}
+            time.sleep(0.1)
         assert seen == {"/standard/rig", "/standard/controller"}
+        # Answers from the nodes' executors: both finished their start-up with these parameters and spin.
+        assert probe.call(GetState, "/standard/controller/get_state", timeout=60).current_state.label == "active"
+        assert parameter(probe, "/standard/rig", "use_sim_time").bool_value
         assert all(p.poll() is None for p in started.values())
     finally:
         for process in started.values():
@@ -236,13 +254,13 @@ def test_the_marker_publisher_draws_the_live_joint_states_decimated(suite):
         probe.wait_for(lambda: len(arrays) >= 3, 60, "MarkerArrays from the joint states")
         arrays.clear()
         joints.clear()
-        time.sleep(3.0)
+        time.sleep(MARKER_WINDOW_S)     # the marker node's period is wall time: a wall-clock window
         assert markers.poll() is None, markers.stderr.read()
         received, samples = len(arrays), len(joints)
     finally:
         markers.terminate()
         markers.wait(20)
-    assert 0 < received <= 3.0 / 0.1 + 3, received            # at most one per period_s (wall time)
+    assert 0 < received <= MARKER_WINDOW_S / 0.1 + 3, received     # at most one per period_s
     assert samples > 2 * received, (samples, received)       # decimated: fewer arrays than joint states
     last = arrays[-1]
     assert [m.header.frame_id for m in last.markers] == [names.FRAME_TABLE] * 4

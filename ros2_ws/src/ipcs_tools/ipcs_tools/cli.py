@@ -13,9 +13,10 @@ Same syntax and the same output as ros2cli (Jazzy) for:
   ros2 lifecycle set NODE TRANSITION
   ros2 bag info PATH
 The graph listings wait for discovery: ros2cli asks its daemon, which has watched the graph for
-long; here the graph is read until every reader and writer that the participants announce on
-ros_discovery_info has been discovered and the graph has not grown for a while (at most
-`--spin-time`, as ros2cli's flag).
+long; here the graph is read until every ROS reader and writer discovered has its node's name
+(the participant's ros_discovery_info arrived) and the graph has not grown for a while (at most
+`--spin-time`, as ros2cli's flag). The verbs that address one node wait only until that node is
+in the graph.
 Errors: one line on stderr and exit code 1 (a node or service not found) or 2 (bad input).
 """
 
@@ -33,6 +34,8 @@ PROGRAM = "ros2"
 DISCOVERY_QUIET_S = 1.0        # the graph is complete once it has not grown for this long ...
 DISCOVERY_MIN_S = 1.5          # ... and every endpoint's node is known (ros_discovery_info arrived)
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+# DDS names of ROS topics, service requests and replies; rmw's own ros_discovery_info belongs to no node
+ROS_TOPIC_PREFIXES = ("rt/", "rq/", "rr/")
 SERVICE_TIMEOUT_S = 10.0
 
 
@@ -92,21 +95,6 @@ class Graph:
         self.node = rclpy.create_node(f"_ros2cli_{int(time.time() * 1000) % 100000}", start_parameter_services=False,
                                       enable_rosout=False)
         self.spin_time_s = spin_time_s
-        self.announced: dict[bytes, set[bytes]] = {}    # participant gid -> its nodes' reader and writer gids
-        try:
-            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-            from rmw_dds_common.msg import ParticipantEntitiesInfo
-            latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self.node.create_subscription(ParticipantEntitiesInfo, "ros_discovery_info", self._on_entities, latched)
-        except ImportError:     # no rmw_dds_common: the quiet period alone decides
-            pass
-
-    def _on_entities(self, info) -> None:
-        gids = set()
-        for node in info.node_entities_info_seq:
-            gids.update(bytes(g.data) for g in (*node.reader_gid_seq, *node.writer_gid_seq))
-        self.announced[bytes(info.gid.data)] = gids
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -119,16 +107,15 @@ class Graph:
             self.rclpy.spin_once(self.node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
 
     def endpoints_named(self) -> bool:
-        """Whether every discovered endpoint belongs to a node whose name has arrived, and every endpoint
-        that another participant announced on ros_discovery_info has been discovered."""
-        known = set()
+        """Whether every discovered ROS endpoint belongs to a node whose name has arrived."""
         for topic, _types in self.node.get_topic_names_and_types(no_demangle=True):
+            if not topic.startswith(ROS_TOPIC_PREFIXES):
+                continue
             for info in (*self.node.get_publishers_info_by_topic(topic, no_mangle=True),
                          *self.node.get_subscriptions_info_by_topic(topic, no_mangle=True)):
                 if info.node_name == UNKNOWN_NODE:
                     return False
-                known.add(bytes(info.endpoint_gid)[:16])
-        return all({g[:16] for g in gids} <= known for gids in self.announced.values())
+        return True
 
     def settled(self, read):
         """read() once the graph has stopped growing and every endpoint's node is known (at most spin_time_s)."""
@@ -147,11 +134,21 @@ class Graph:
     def own(self, name: str) -> bool:
         return name.endswith(self.node.get_name()) or f"/{self.node.get_name()}/" in name
 
+    def _read_node_names(self) -> list[str]:
+        return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
+                      if name != self.node.get_name())
+
     def node_names(self) -> list[str]:
-        def read():
-            return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
-                          if name != self.node.get_name())
-        return self.settled(read)
+        return self.settled(self._read_node_names)
+
+    def has_node(self, name: str) -> bool:
+        """Whether node `name` (absolute) is in the graph: True as soon as it is seen, False after spin_time_s."""
+        start = time.monotonic()
+        while name not in self._read_node_names():
+            if time.monotonic() - start >= self.spin_time_s:
+                return False
+            self.spin(0.05)
+        return True
 
     def topics(self) -> list[tuple[str, list[str]]]:
         return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_topic_names_and_types()))
@@ -242,7 +239,7 @@ TYPE_NAMES = {1: "boolean", 2: "integer", 3: "double", 4: "string", 5: "byte arr
 
 def _parameter_services(graph: Graph, node: str, verb: str):
     node = absolute_node(node)
-    if node not in graph.node_names():
+    if not graph.has_node(node):
         raise CliError(f"Node not found: {node}", 1)
     return node, f"{node}/{verb}"
 
