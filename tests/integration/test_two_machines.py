@@ -10,8 +10,10 @@ made (not root, no `ip`).
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -23,13 +25,18 @@ SHIM = ROOT / "ros2_ws" / "src" / "ipcs_tools" / "scripts" / "ros2"
 RIG_ADDRESS, LAPTOP_ADDRESS = "10.231.14.1", "10.231.14.2"
 
 PUBLISHER = """
+import faulthandler
+import signal
+import sys
 import time
+faulthandler.register(signal.SIGUSR1)   # the test asks for the stack when the laptop saw nothing
 import rclpy
 from ipcs_common import names, qos
 from ipcs_msgs.msg import PendulumState
 rclpy.init()
 node = rclpy.create_node(names.DRIVER_NODE, namespace=names.NAMESPACE)
 publisher = node.create_publisher(PendulumState, names.relative(names.STATE), qos.SENSOR_DATA)
+print("publishing", file=sys.stderr, flush=True)
 k = 0
 end = time.monotonic() + 90
 while time.monotonic() < end:
@@ -92,8 +99,14 @@ def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_en
     try:
         echo = subprocess.run(["ip", "netns", "exec", laptop, str(SHIM), "topic", "echo", "/ipcs/state", "--once",
                                "--timeout", "60"], env=laptop_env, capture_output=True, text=True, timeout=120)
-        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.poll())
+        if echo.returncode != 0 and publisher.poll() is None:
+            publisher.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+        publisher.terminate()
+        publisher_log = publisher.communicate(timeout=20)[1]
+        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.returncode, publisher_log)
         assert "sample_counter:" in echo.stdout and "theta:" in echo.stdout
     finally:
-        publisher.terminate()
-        publisher.wait(20)
+        if publisher.poll() is None:
+            publisher.kill()
+            publisher.wait(20)
