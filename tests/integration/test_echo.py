@@ -73,7 +73,7 @@ def test_once_prints_the_message_as_yaml(processes, ros_env):
 
 def test_hz_reports_the_publishing_rate(processes, ros_env):
     start_publisher(processes, 500, 30)
-    result = subprocess.run(["ros2", "topic", "hz", "/ipcs/state", "--duration", "3"], env=ros_env,
+    result = subprocess.run(["ros2", "topic", "hz", "/ipcs/state", "--duration", "1.5"], env=ros_env,
                             capture_output=True, text=True, timeout=20)
     assert result.returncode == 0, result.stderr
     rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", result.stdout)]

@@ -24,6 +24,7 @@ LEFT_OUT = {37, 38, 39, 200, 333}   # 5 samples the "driver" never sent
 PUBLISHER = """
 import sys, time
 import rclpy
+from rclpy.duration import Duration
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from ipcs_msgs.msg import PendulumState
@@ -47,8 +48,12 @@ for k in range(count):
         state.header.stamp = stamp.clock
         state_pub.publish(state)
     time.sleep(0.002)
-print(f"end {time.time_ns()}", flush=True)
-time.sleep(5.0)   # stay matched while the recorder takes the last samples
+end_ns = time.time_ns()
+# Reliable: once the recorder's reader has acknowledged every sample, the recorder holds them all (it takes
+# what has arrived before it closes at SIGINT).
+acked = all(p.wait_for_all_acked(Duration(seconds=30)) for p in (clock_pub, state_pub))
+print(f"end {end_ns} {'acked' if acked else 'not acked'}", flush=True)
+time.sleep(30.0)   # stay matched until the test stops the recorder
 """
 
 
@@ -76,8 +81,7 @@ def record(processes, tmp_path, *flags):
             lines.append(line.strip())
         elif publisher.process.poll() is not None:
             break
-    assert lines and lines[-1].startswith("end"), lines
-    time.sleep(3.0)   # the recorder takes what is queued (a loaded machine lags by a second or two)
+    assert lines and lines[-1].startswith("end") and lines[-1].split()[2] == "acked", lines
     recorder.process.send_signal(signal.SIGINT)
     assert recorder.process.wait(30) == 0
     window = (int(lines[0].split()[1]), int(lines[-1].split()[1]))
