@@ -9,6 +9,7 @@ made (not root, no `ip`).
 """
 
 import os
+import select
 import shutil
 import signal
 import subprocess
@@ -23,6 +24,7 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[2]
 SHIM = ROOT / "ros2_ws" / "src" / "ipcs_tools" / "scripts" / "ros2"
 RIG_ADDRESS, LAPTOP_ADDRESS = "10.231.14.1", "10.231.14.2"
+STARTUP_TIMEOUT_S = 60.0
 
 PUBLISHER = """
 import faulthandler
@@ -76,15 +78,38 @@ def two_namespaces():
             run("ip", "netns", "del", name, check=False)
 
 
+# Variables that steer DDS: a "machine" gets exactly the ones docs/multi_machine.md sets, nothing that the
+# test process (after a thousand other tests) happens to carry.
+DDS_PREFIXES = ("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_", "CYCLONEDDS_")
+
+
 def environment(domain, **dds):
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ROS_STATIC_PEERS")}
-    env.update(ROS_DOMAIN_ID=str(domain), **dds)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(DDS_PREFIXES)}
+    env.update(ROS_DOMAIN_ID=str(domain), RMW_IMPLEMENTATION="rmw_fastrtps_cpp", **dds)
     return env
 
 
-@pytest.mark.xfail(strict=False, reason="failed in the fresh clone of 2026-12-17 06:40 (both cases: the "
-                   "laptop's echo kept "
-                   "waiting for /ipcs/state) after passing in its branch; cause not found before the stop")
+def read_until(process, line, timeout_s):
+    """What `process` wrote to stderr up to and including `line`, or up to the timeout or its exit."""
+    text, deadline = "", time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not text.endswith(line + "\n"):
+        if not select.select([process.stderr], [], [], 0.2)[0]:
+            continue
+        chunk = process.stderr.readline()
+        if not chunk:
+            break
+        text += chunk
+    return text
+
+
+def on_machine(namespace, *command):
+    """`command` in network namespace `namespace`, with a /dev/shm of its own: two machines share no memory,
+    and Fast DDS's shared-memory segments of the processes outside (same port numbers, some left behind by
+    killed processes) cannot reach into the "machine"."""
+    mount_private_shm = 'mount -t tmpfs -o size=64m,mode=1777 ipcs_machine_shm /dev/shm && exec "$@"'
+    return ["ip", "netns", "exec", namespace, "sh", "-c", mount_private_shm, "machine", *command]
+
+
 @pytest.mark.parametrize("discovery", ["subnet", "static_peers"])
 def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_env, discovery):
     rig, laptop = two_namespaces
@@ -94,17 +119,21 @@ def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_en
     else:
         rig_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=LAPTOP_ADDRESS)
         laptop_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=RIG_ADDRESS)
-    publisher = subprocess.Popen(["ip", "netns", "exec", rig, sys.executable, "-c", PUBLISHER], env=rig_env,
+    publisher = subprocess.Popen(on_machine(rig, sys.executable, "-c", PUBLISHER), env=rig_env,
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        echo = subprocess.run(["ip", "netns", "exec", laptop, str(SHIM), "topic", "echo", "/ipcs/state", "--once",
-                               "--timeout", "60"], env=laptop_env, capture_output=True, text=True, timeout=120)
+        # The rig PC runs before the laptop starts watching (the user's order).
+        started = read_until(publisher, "publishing", STARTUP_TIMEOUT_S)
+        assert started.endswith("publishing\n"), (started, publisher.poll())
+        echo = subprocess.run(on_machine(laptop, str(SHIM), "topic", "echo", "/ipcs/state", "--once",
+                                         "--timeout", "60"), env=laptop_env, capture_output=True, text=True,
+                              timeout=120)
         if echo.returncode != 0 and publisher.poll() is None:
             publisher.send_signal(signal.SIGUSR1)
             time.sleep(1.0)
         publisher.terminate()
         publisher_log = publisher.communicate(timeout=20)[1]
-        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.returncode, publisher_log)
+        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.returncode, started + publisher_log)
         assert "sample_counter:" in echo.stdout and "theta:" in echo.stdout
     finally:
         if publisher.poll() is None:
