@@ -16,6 +16,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from ipcs_tools.recorder import ipcs_typestore
+from ipcs_tools.recorder import main as recorder_main
 
 pytestmark = pytest.mark.integration
 
@@ -180,10 +181,11 @@ def test_four_topics_at_500_hz_for_10_s_without_a_drop(processes, tmp_path):
     (["/ipcs/state", "--bogus"], "record: error: unknown option '--bogus'"),
     (["/ipcs/state", "--duration", "-1"], "record: error: --duration -1: must be >= 0"),
 ])
-def test_bad_arguments_give_one_line_and_exit_2(tmp_path, ros_env, arguments, message):
-    result = subprocess.run(["ros2", "run", "ipcs_tools", "record", "-o", str(tmp_path / "bag"), *arguments],
-                            env=ros_env, capture_output=True, text=True, timeout=20)
-    assert (result.returncode, result.stderr.strip().splitlines()) == (2, [message])
+def test_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, arguments, message):
+    # The recorder's own argument checks, in this process; the executable's exit path (the same main()) is
+    # run by test_an_existing_bag_is_never_overwritten.
+    code = recorder_main(["-o", str(tmp_path / "bag"), *arguments])
+    assert (code, capsys.readouterr().err.strip().splitlines()) == (2, [message])
     assert not (tmp_path / "bag").exists()
 
 
