@@ -13,10 +13,9 @@ Same syntax and the same output as ros2cli (Jazzy) for:
   ros2 lifecycle set NODE TRANSITION
   ros2 bag info PATH
 The graph listings wait for discovery: ros2cli asks its daemon, which has watched the graph for
-long; here the graph is read until every ROS reader and writer discovered has its node's name
-(the participant's ros_discovery_info arrived) and the graph has not grown for a while (at most
-`--spin-time`, as ros2cli's flag). The verbs that address one node wait only until that node is
-in the graph.
+long; here the graph is read for `--spin-time` (ros2cli's flag), longer while a discovered ROS
+reader or writer has no node name yet. The verbs that address one node wait only until that node
+is in the graph.
 Errors: one line on stderr and exit code 1 (a node or service not found) or 2 (bad input).
 """
 
@@ -31,8 +30,6 @@ from pathlib import Path
 import yaml
 
 PROGRAM = "ros2"
-DISCOVERY_QUIET_S = 1.0        # the graph is complete once it has not grown for this long ...
-DISCOVERY_MIN_S = 1.5          # ... and every endpoint's node is known (ros_discovery_info arrived)
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 # DDS names of ROS topics, service requests and replies; rmw's own ros_discovery_info belongs to no node
 ROS_TOPIC_PREFIXES = ("rt/", "rq/", "rr/")
@@ -118,17 +115,18 @@ class Graph:
         return True
 
     def settled(self, read):
-        """read() once the graph has stopped growing and every endpoint's node is known (at most spin_time_s)."""
+        """read() after spin_time_s of discovery, and later while an endpoint's node is still unknown.
+
+        A quiet graph is no proof of a whole one: with a 1 s quiet period a listing on a loaded machine
+        (load 20, two cores) missed a participant's endpoints that came later. Until the reader of the
+        participants' announced endpoints works (rclpy names it /ros_discovery_info, rmw publishes
+        ros_discovery_info), the listings read for the whole --spin-time, as before."""
         start = time.monotonic()
-        last, changed = read(), start
-        while time.monotonic() - start < self.spin_time_s:
+        last = read()
+        while time.monotonic() - start < self.spin_time_s or (
+                not self.endpoints_named() and time.monotonic() - start < 2 * self.spin_time_s):
             self.spin(0.1)
-            now = read()
-            if now != last:
-                last, changed = now, time.monotonic()
-            elif (time.monotonic() - changed >= DISCOVERY_QUIET_S and time.monotonic() - start >= DISCOVERY_MIN_S
-                  and self.endpoints_named()):
-                break
+            last = read()
         return last
 
     def own(self, name: str) -> bool:
