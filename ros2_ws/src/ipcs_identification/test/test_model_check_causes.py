@@ -81,3 +81,46 @@ def test_fitter_respects_bounds():
     assert f.linear(3.0 * g, [g], upper=[1.0])[0] == pytest.approx(1.0)
     two = f.linear(2.0 * g + g ** 2, [g, g ** 2], lower=[0.0, 1.5])
     assert two[1] == pytest.approx(1.5) and two[0] > 0
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> set[str]:
+    """Dotted keys whose values differ between two parameter mappings of the same shape."""
+    keys = set()
+    for key in a:
+        if isinstance(a[key], dict):
+            keys |= _differences(a[key], b[key], f"{prefix}{key}.")
+        elif a[key] != b[key]:
+            keys.add(prefix + key)
+    return keys
+
+
+# What each cause may change in the parameter file (docs/model_check.md, section 5); {a} is its axis.
+OWN_KEYS = {"input_delay": {"imperfections.input_delay_s"},
+            "encoder_offset": {"imperfections.encoder_offset_rad.theta", "imperfections.encoder_offset_rad.phi"},
+            "joint_friction": {"pendulum.joint_coulomb_n.{a}"},
+            "stribeck": {f"cart.{{a}}.friction.{d}.{k}" for d in ("positive", "negative")
+                         for k in ("stiction_n", "stribeck_velocity_m_s")},
+            "coulomb_asymmetry": {f"cart.{{a}}.friction.{d}.{k}" for d in ("positive", "negative")
+                                  for k in ("coulomb_n", "stiction_n")},
+            "viscous": {"cart.{a}.friction.positive.viscous_n_s_per_m", "cart.{a}.friction.negative.viscous_n_s_per_m"},
+            "dac_offset": {"imperfections.{a}.dac_offset_v"}, "dac_deadzone": {"imperfections.{a}.dac_deadzone_v"},
+            "servo_gain": {"imperfections.{a}.servo_gain_ratio"}, "cart_mass": {"cart.{a}.mass_kg"},
+            "cable_spring": {"imperfections.{a}.cable_spring_n_per_m"},
+            "cogging": {"imperfections.{a}.cogging_amplitude_n", "imperfections.{a}.cogging_period_m"},
+            "backlash": {"imperfections.{a}.backlash_m"}}
+
+
+def test_no_candidate_fits_a_nuisance_term_that_the_none_model_lacks(fitted):
+    """The `none` model and every candidate have the same freedom besides the cause's own parameters.
+
+    Each candidate's extended model differs from the nominal one only in the cause's own entries of the
+    parameter file: no offset, bias or estimator term is fitted along with a cause, so no candidate can
+    win on nuisance fitting alone (issue 16, item 2): with those entries pinned at nominal the candidate
+    is the nominal model.
+    """
+    ee, cands = fitted
+    nominal = rig_params_to_mapping(P)
+    for c in cands:
+        changed = _differences(rig_params_to_mapping(c.params), nominal)
+        own = {k.format(a=c.axis) for k in OWN_KEYS[c.cause]}
+        assert changed <= own, f"{c.label} also changes {sorted(changed - own)}"

@@ -8,7 +8,6 @@ multisine cart setpoint, or (for the Stribeck term, which lives below a few mm/s
 velocity-loop friction experiment, cart-only.
 """
 
-import numpy as np
 import pytest
 
 from ipcs_control.hybrid_controller import HybridController
@@ -74,12 +73,6 @@ def assert_found(cause: str, seed: int) -> None:
 @pytest.mark.parametrize("cause", CAUSES)
 def test_hidden_cause_is_found(cause):
     assert_found(cause, 1000 + CAUSES.index(cause))
-
-
-@pytest.mark.parametrize("seed", [77, 78])
-def test_randomly_chosen_cause_is_found(seed):
-    cause = CAUSES[int(np.random.default_rng(seed).integers(len(CAUSES)))]
-    assert_found(cause, seed)
 
 
 @pytest.mark.parametrize("cart_only,seed", [(False, 501), (True, 502)])

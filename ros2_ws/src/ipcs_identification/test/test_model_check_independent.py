@@ -114,3 +114,17 @@ def test_report_json_carries_the_interval_of_the_named_parameter(results):
     assert ci["nominal"] == 1.0 and ci["excludes_nominal"]
     # The interval is a real uncertainty: the block estimates spread, and the planted value is inside.
     assert ci["block_spread"] > 0 and ci["low"] <= 1.1 <= ci["high"]
+
+
+def test_the_evidence_shows_the_dead_zone_near_0_v_and_the_cogging_in_position(results):
+    """report.json's evidence: P04's Y dead zone is a negative odd step of the residual near 0 V (the drive
+    makes less force than commanded on both sides), P03's Y cogging a position-domain peak at its 5 mm;
+    the clean P01 shows neither."""
+    ev = {name: report_dict(results[name], name)["evidence"] for name in ("P01", "P03", "P04")}
+    dead = ev["P04"]["near_zero_command"]["y"]
+    assert dead["step_n"] < -5.0 * dead["step_se_n"], dead
+    clean = ev["P01"]["near_zero_command"]["y"]
+    assert abs(clean["step_n"]) < 3.0 * clean["step_se_n"], clean
+    cogging = ev["P03"]["position_spectrum"]["y"]
+    assert cogging["peak_period_m"] == pytest.approx(0.005, rel=0.05) and cogging["peak_over_floor"] > 5.0, cogging
+    assert ev["P01"]["position_spectrum"]["y"]["peak_over_floor"] < 5.0, ev["P01"]["position_spectrum"]["y"]

@@ -12,6 +12,7 @@ from ipcs_model.params import AXES, dump_rig_params, load_rig_params
 
 from .analysis import CheckResult, own_rms, significant
 from .causes import MAIN_PARAMETER, Candidate
+from .evidence import evidence
 from .friction_map import FrictionMapResult, result_to_json
 
 EXTENDED_PARAMS = "extended_params.yaml"
@@ -141,7 +142,39 @@ def report_dict(result: CheckResult, source: str) -> dict:
                  "held_out_fraction": float(np.mean(result.split.held)),
                  "rod_on_stop_fraction": float(np.mean(result.ee.on_stop))},
         "nominal_rms": {ch: {"value": v, "unit": UNITS[ch]} for ch, v in result.baseline_rms.items()},
+        "evidence": evidence(result.ee),
     })
+
+
+def evidence_markdown(ev: dict) -> list[str]:
+    """The report.md lines of the near-zero-command and position-spectrum evidence.
+
+    Parameters
+    ----------
+    ev : dict
+        report.json's "evidence".
+
+    Returns
+    -------
+    list of str
+        Markdown lines.
+    """
+    lines = ["", "## Evidence on the carts (nominal residual, N)", "",
+             "| axis | near 0 V: level | near 0 V: odd step | position spectrum: peak period | peak amplitude | "
+             "peak / floor |", "|---|---|---|---|---|---|"]
+    for axis, z in ev["near_zero_command"].items():
+        sp = ev["position_spectrum"][axis]
+
+        def pm(value, se):
+            return "–" if value is None else f"{value:+.4g} ± {se:.2g}"
+        period = "–" if sp["peak_period_m"] is None else f"{1000 * sp['peak_period_m']:.2f} mm"
+        lines.append(f"| {axis} | {pm(z['level_n'], z['level_se_n'])} | {pm(z['step_n'], z['step_se_n'])} | "
+                     f"{period} | {_fmt(sp['peak_amplitude_n'])} | {_fmt(sp['peak_over_floor'])} |")
+    lines += ["", f"Near 0 V: the residual over commands within ±{ev['near_zero_command']['x']['window_v']} V fitted "
+              "as level + step sign(u); a DAC offset shows as a level, a dead zone as a negative step (± one "
+              "standard error). Position spectrum: the best sine in cart position; a cogging force is a peak far "
+              "above the floor (clean recordings: 2-3 times)."]
+    return lines
 
 
 def _fmt(v: float) -> str:
@@ -199,6 +232,7 @@ def report_markdown(d: dict) -> str:
                 "(score within 25 %); more varied excitation would separate them.", ""]
     lines += ["## Nominal model residual (held-out RMS)", "", "| channel | RMS |", "|---|---|"]
     lines += [f"| {ch} | {v['value']:.4g} {v['unit']} |" for ch, v in d["nominal_rms"].items()]
+    lines += evidence_markdown(d["evidence"])
     lines += ["", "## Candidates (best first)", "",
               "| cause | axis | score | held-out reduction | blocks improved | parameters |",
               "|---|---|---|---|---|---|"]

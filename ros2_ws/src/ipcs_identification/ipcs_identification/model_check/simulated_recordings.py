@@ -338,8 +338,105 @@ def _branches(params: RigParams, axis: str, **changes) -> RigParams:
     return params.with_changes(cart=cart)
 
 
+# The causes whose size has a sign (the others are planted with sizes >= 0).
+SIGNED_CAUSES = ("encoder_offset", "coulomb_asymmetry", "viscous", "dac_offset", "servo_gain", "cart_mass")
+
+
+def planted(params: RigParams, cause: str, axis: str, size: float,
+            stribeck_velocity_factor: float = 2.0, cogging_period_m: float = 0.005,
+            ) -> tuple[RigParams, str | None, dict[str, float]]:
+    """A rig with `cause` of a given size on `axis`.
+
+    Parameters
+    ----------
+    params : RigParams
+        The rig.
+    cause : str
+        One of causes.CAUSES, or "none".
+    axis : str
+        "x" or "y" (for an angle cause: the axis whose angle it is on; ignored by input_delay).
+    size : float
+        The deviation from nominal: delay_s (s); encoder offset (rad, signed); joint Coulomb jc and
+        Stribeck level as a relative increase; coulomb_asymmetry the relative increase of one branch's
+        Tc (sign > 0 the positive branch); viscous, servo gain and cart mass relative (signed);
+        DAC offset and dead zone (V); cable spring (N/m); cogging amplitude (N); backlash (m).
+    stribeck_velocity_factor : float
+        The planted Stribeck velocity over the nominal one.
+    cogging_period_m : float
+        The planted cogging period, in m.
+
+    Returns
+    -------
+    params : RigParams
+        The true rig.
+    axis : str or None
+        The axis the effect is on ("both" for rig-wide, the angle for angle causes, None for "none").
+    values : dict of str to float
+        True values of the report's parameters.
+
+    Raises
+    ------
+    ValueError
+        On an unknown cause.
+    """
+    fr = params.cart[axis].friction
+    pos, neg = fr.positive, fr.negative
+    angle = ANGLES[AXES.index(axis)]
+    if cause == "none":
+        return params, None, {}
+    if cause == "input_delay":
+        return params.with_changes(imperfections=replace(params.imperfections, input_delay_s=size)), "both", \
+            {"delay_s": size}
+    if cause == "encoder_offset":
+        offsets = {"theta": 0.0, "phi": 0.0, angle: size}
+        return params.with_changes(imperfections=replace(params.imperfections, encoder_offset_rad=offsets)), angle, \
+            {f"{angle}_offset_rad": size}
+    if cause == "joint_friction":
+        pend = params.pendulum
+        jc = pend.joint_coulomb_n[angle] * (1.0 + size)
+        changed = replace(pend, joint_coulomb_n={**pend.joint_coulomb_n, angle: jc})
+        return params.with_changes(pendulum=changed), angle, \
+            {"jc_n": jc, "jd_kg_per_s": pend.joint_viscous_kg_per_s[angle]}
+    if cause == "stribeck":
+        level = 0.5 * ((pos.stiction_n - pos.coulomb_n) + (neg.stiction_n - neg.coulomb_n)) * (1.0 + size)
+        vs = 0.5 * (pos.stribeck_velocity_m_s + neg.stribeck_velocity_m_s) * stribeck_velocity_factor
+        true = _branches(params, axis,
+                         positive=replace(pos, stiction_n=pos.coulomb_n + level, stribeck_velocity_m_s=vs),
+                         negative=replace(neg, stiction_n=neg.coulomb_n + level, stribeck_velocity_m_s=vs))
+        return true, axis, {"stribeck_level_n": level, "stribeck_velocity_m_s": vs}
+    if cause == "coulomb_asymmetry":
+        branch = "positive" if size > 0 else "negative"
+        b = pos if size > 0 else neg
+        tc = b.coulomb_n * (1.0 + abs(size))
+        changed = replace(b, coulomb_n=tc, stiction_n=b.stiction_n + tc - b.coulomb_n)
+        values = {"tc_pos_n": tc if size > 0 else pos.coulomb_n, "tc_neg_n": tc if size < 0 else neg.coulomb_n}
+        return _branches(params, axis, **{branch: changed}), axis, values
+    if cause == "viscous":
+        factor = 1.0 + size
+        true = _branches(params, axis, positive=replace(pos, viscous_n_s_per_m=factor * pos.viscous_n_s_per_m),
+                         negative=replace(neg, viscous_n_s_per_m=factor * neg.viscous_n_s_per_m))
+        return true, axis, {"td_n_s_per_m": factor * params.nominal_viscous(axis)}
+    if cause == "cart_mass":
+        m = params.cart[axis].mass_kg * (1.0 + size)
+        cart = dict(params.cart)
+        cart[axis] = replace(cart[axis], mass_kg=m)
+        return params.with_changes(cart=cart), axis, {"mass_kg": m}
+    if cause == "cogging":
+        return _imperfection(params, axis, cogging_amplitude_n=size, cogging_period_m=cogging_period_m), axis, \
+            {"amplitude_n": size, "period_m": cogging_period_m}
+    imperfection = {"dac_offset": ("dac_offset_v", "offset_v", size),
+                    "dac_deadzone": ("dac_deadzone_v", "width_v", size),
+                    "servo_gain": ("servo_gain_ratio", "gain_ratio", 1.0 + size),
+                    "cable_spring": ("cable_spring_n_per_m", "k_n_per_m", size),
+                    "backlash": ("backlash_m", "width_m", size)}
+    if cause not in imperfection:
+        raise ValueError(f"planted: unknown cause {cause!r}")
+    field_name, key, value = imperfection[cause]
+    return _imperfection(params, axis, **{field_name: value}), axis, {key: value}
+
+
 def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str | None, dict[str, float]]:
-    """A rig with `cause` hidden in it, of a random realistic size.
+    """A rig with `cause` hidden in it, of a random realistic size (`planted` with a drawn axis, sign and size).
 
     Parameters
     ----------
@@ -352,88 +449,29 @@ def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, s
 
     Returns
     -------
-    params : RigParams
-        The true rig.
-    axis : str or None
-        The axis the effect is on ("both" for rig-wide, None for "none").
-    values : dict of str to float
-        True values of the report's parameters.
-
-    Raises
-    ------
-    ValueError
-        On an unknown cause.
+    tuple
+        `planted`'s (true rig, axis, true values).
     """
     rng = np.random.default_rng(seed)
     axis = AXES[int(rng.integers(2))]
     sign = 1.0 if rng.random() < 0.5 else -1.0
-    fr = params.cart[axis].friction
-    pos, neg = fr.positive, fr.negative
-    if cause == "none":
-        return params, None, {}
-    if cause == "input_delay":
-        d = float(rng.uniform(0.002, 0.010))
-        return params.with_changes(imperfections=replace(params.imperfections, input_delay_s=d)), "both", \
-            {"delay_s": d}
-    if cause == "encoder_offset":
-        angle = ANGLES[AXES.index(axis)]
-        off = sign * math.radians(rng.uniform(0.3, 1.0))
-        offsets = {"theta": 0.0, "phi": 0.0, angle: off}
-        return params.with_changes(imperfections=replace(params.imperfections, encoder_offset_rad=offsets)), angle, \
-            {f"{angle}_offset_rad": off}
-    if cause == "joint_friction":
-        angle = ANGLES[AXES.index(axis)]
-        factor = float(rng.uniform(3.0, 6.0))
-        pend = params.pendulum
-        jc, jd = pend.joint_coulomb_n[angle] * factor, pend.joint_viscous_kg_per_s[angle]
-        changed = replace(pend, joint_coulomb_n={**pend.joint_coulomb_n, angle: jc},
-                          joint_viscous_kg_per_s={**pend.joint_viscous_kg_per_s, angle: jd})
-        return params.with_changes(pendulum=changed), angle, {"jc_n": jc, "jd_kg_per_s": jd}
+    y_over_x = params.cart[axis].servo_gain_n_per_v / params.cart["x"].servo_gain_n_per_v
+    draws = {"none": lambda: 0.0, "input_delay": lambda: rng.uniform(0.002, 0.010),
+             "encoder_offset": lambda: sign * math.radians(rng.uniform(0.3, 1.0)),
+             "joint_friction": lambda: rng.uniform(3.0, 6.0) - 1.0,
+             "coulomb_asymmetry": lambda: sign * (rng.uniform(1.6, 2.5) - 1.0),
+             "viscous": lambda: (rng.uniform(1.6, 2.5) if sign > 0 else rng.uniform(0.3, 0.6)) - 1.0,
+             "dac_offset": lambda: sign * rng.uniform(0.03, 0.1), "dac_deadzone": lambda: rng.uniform(0.03, 0.15),
+             "servo_gain": lambda: (rng.uniform(1.15, 1.35) if sign > 0 else rng.uniform(0.7, 0.87)) - 1.0,
+             "cart_mass": lambda: (rng.uniform(1.2, 1.5) if sign > 0 else rng.uniform(0.7, 0.85)) - 1.0,
+             "cable_spring": lambda: rng.uniform(5.0, 20.0) * params.k0(axis) / params.k0("x"),
+             "backlash": lambda: rng.uniform(10e-6, 50e-6)}
     if cause == "stribeck":
-        nominal = 0.5 * ((pos.stiction_n - pos.coulomb_n) + (neg.stiction_n - neg.coulomb_n))
-        level = nominal * float(rng.uniform(3.0, 6.0))
-        vs = 0.5 * (pos.stribeck_velocity_m_s + neg.stribeck_velocity_m_s) * float(rng.uniform(1.5, 3.0))
-        true = _branches(params, axis,
-                         positive=replace(pos, stiction_n=pos.coulomb_n + level, stribeck_velocity_m_s=vs),
-                         negative=replace(neg, stiction_n=neg.coulomb_n + level, stribeck_velocity_m_s=vs))
-        return true, axis, {"stribeck_level_n": level, "stribeck_velocity_m_s": vs}
-    if cause == "coulomb_asymmetry":
-        factor = float(rng.uniform(1.6, 2.5))
-        branch = "positive" if sign > 0 else "negative"
-        b = pos if sign > 0 else neg
-        tc = b.coulomb_n * factor
-        changed = replace(b, coulomb_n=tc, stiction_n=b.stiction_n + tc - b.coulomb_n)
-        true = _branches(params, axis, **{branch: changed})
-        values = {"tc_pos_n": tc if sign > 0 else pos.coulomb_n, "tc_neg_n": tc if sign < 0 else neg.coulomb_n}
-        return true, axis, values
-    if cause == "viscous":
-        factor = float(rng.uniform(1.6, 2.5)) if sign > 0 else float(rng.uniform(0.3, 0.6))
-        true = _branches(params, axis, positive=replace(pos, viscous_n_s_per_m=factor * pos.viscous_n_s_per_m),
-                         negative=replace(neg, viscous_n_s_per_m=factor * neg.viscous_n_s_per_m))
-        return true, axis, {"td_n_s_per_m": factor * params.nominal_viscous(axis)}
-    if cause == "dac_offset":
-        off = sign * float(rng.uniform(0.03, 0.1))
-        return _imperfection(params, axis, dac_offset_v=off), axis, {"offset_v": off}
-    if cause == "dac_deadzone":
-        w = float(rng.uniform(0.03, 0.15))
-        return _imperfection(params, axis, dac_deadzone_v=w), axis, {"width_v": w}
-    if cause == "servo_gain":
-        ratio = float(rng.uniform(1.15, 1.35)) if sign > 0 else float(rng.uniform(0.7, 0.87))
-        return _imperfection(params, axis, servo_gain_ratio=ratio), axis, {"gain_ratio": ratio}
-    if cause == "cart_mass":
-        m = params.cart[axis].mass_kg * (float(rng.uniform(1.2, 1.5)) if sign > 0 else float(rng.uniform(0.7, 0.85)))
-        cart = dict(params.cart)
-        cart[axis] = replace(cart[axis], mass_kg=m)
-        return params.with_changes(cart=cart), axis, {"mass_kg": m}
-    if cause == "cable_spring":
-        k = float(rng.uniform(5.0, 20.0)) * params.k0(axis) / params.k0("x")
-        return _imperfection(params, axis, cable_spring_n_per_m=k), axis, {"k_n_per_m": k}
+        level = float(rng.uniform(3.0, 6.0))
+        return planted(params, cause, axis, level - 1.0, stribeck_velocity_factor=float(rng.uniform(1.5, 3.0)))
     if cause == "cogging":
-        amp = float(rng.uniform(0.1, 0.3)) * params.cart[axis].servo_gain_n_per_v / params.cart["x"].servo_gain_n_per_v
-        period = float(rng.uniform(0.002, 0.01))
-        return _imperfection(params, axis, cogging_amplitude_n=amp, cogging_period_m=period), axis, \
-            {"amplitude_n": amp, "period_m": period}
-    if cause == "backlash":
-        w = float(rng.uniform(10e-6, 50e-6))
-        return _imperfection(params, axis, backlash_m=w), axis, {"width_m": w}
-    raise ValueError(f"plant_effect: unknown cause {cause!r}")
+        amp = float(rng.uniform(0.1, 0.3)) * y_over_x
+        return planted(params, cause, axis, amp, cogging_period_m=float(rng.uniform(0.002, 0.01)))
+    if cause not in draws:
+        raise ValueError(f"plant_effect: unknown cause {cause!r}")
+    return planted(params, cause, axis, float(draws[cause]()))
