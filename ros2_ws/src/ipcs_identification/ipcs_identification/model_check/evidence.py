@@ -5,11 +5,11 @@ position domain.
 
 Both look at the nominal model's residual on each cart channel, in N, at the output samples:
 
-* `near_zero_command`: least squares of the residual on [1, sign(u)] over the samples whose held
+* near zero command: least squares of the residual on [1, sign(u)] over the samples whose held
   command is within NEAR_ZERO_WINDOW_V of 0 V.  A DAC offset shows as a level (Ka x offset), a dead
   zone of half-width w as an odd step of -Ka w (the drive makes less force than commanded on both
   sides).  Standard errors count one independent sample per kernel width.
-* `position_spectrum`: the amplitude of the best sine in position, residual ~ a sin(2 pi x / P) +
+* position spectrum: the amplitude of the best sine in position, residual ~ a sin(2 pi x / P) +
   b cos(2 pi x / P), over the sliding samples, for periods P on a geometric grid; the peak, its period
   and its height over the median amplitude (the floor).  The smoothing kernel attenuates a fast
   ripple, so the amplitude is a lower bound of the force's; the cause's fit (causes.fit_cogging)
@@ -28,36 +28,13 @@ NEAR_ZERO_WINDOW_V = 0.3
 SPECTRUM_PERIODS_M = np.geomspace(1e-3, 2.5e-2, 160)
 
 
-def _cart_residual_n(ee: EquationError, axis: str) -> np.ndarray:
-    i = AXES.index(axis)
-    return ee.baseline[:, i] * ee.force_scale[i]
-
-
 def _independent_fraction(ee: EquationError) -> float:
     """Independent samples per output sample: one per cart kernel width."""
     return min(1.0, ee.rec.dt / (2.0 * ee.cart_half_width_s))
 
 
-def near_zero_command(ee: EquationError, axis: str, window_v: float = NEAR_ZERO_WINDOW_V) -> dict:
-    """The nominal cart residual against the command near 0 V: its level and its odd step at 0.
-
-    Parameters
-    ----------
-    ee : EquationError
-        The analysis of the recording.
-    axis : str
-        "x" or "y".
-    window_v : float
-        Commands within +-window_v are used, in V.
-
-    Returns
-    -------
-    dict
-        window_v, samples, level_n and step_n (residual = level + step sign(u)) with their standard
-        errors level_se_n and step_se_n, all in N.
-    """
-    u = ee.rec.volts(axis)[ee.out]
-    r = _cart_residual_n(ee, axis)
+def _near_zero(u: np.ndarray, r: np.ndarray, window_v: float, independent: float) -> dict:
+    """Residual r (N) ~ level + step sign(u) over |u| <= window_v, with standard errors."""
     near = (np.abs(u) <= window_v) & (u != 0.0)
     n = int(np.sum(near))
     out = {"window_v": window_v, "samples": n}
@@ -66,35 +43,15 @@ def near_zero_command(ee: EquationError, axis: str, window_v: float = NEAR_ZERO_
     a = np.column_stack([np.ones(n), np.sign(u[near])])
     coef, *_ = np.linalg.lstsq(a, r[near], rcond=None)
     resid = r[near] - a @ coef
-    n_eff = max(n * _independent_fraction(ee), 3.0)
+    n_eff = max(n * independent, 3.0)
     cov = np.linalg.inv(a.T @ a) * float(np.sum(resid ** 2)) / (n - 2) * n / n_eff
     se = np.sqrt(np.diag(cov))
     return out | {"level_n": float(coef[0]), "level_se_n": float(se[0]), "step_n": float(coef[1]),
                   "step_se_n": float(se[1])}
 
 
-def position_spectrum(ee: EquationError, axis: str, periods_m: np.ndarray = SPECTRUM_PERIODS_M) -> dict:
-    """The nominal cart residual's amplitude against the period of a sine in position.
-
-    Parameters
-    ----------
-    ee : EquationError
-        The analysis of the recording.
-    axis : str
-        "x" or "y".
-    periods_m : numpy.ndarray
-        Trial periods, in m.
-
-    Returns
-    -------
-    dict
-        peak_period_m, peak_amplitude_n, floor_amplitude_n (the median over the periods) and
-        peak_over_floor; None values when the cart hardly slides.
-    """
-    i = AXES.index(axis)
-    sliding = ee.moving(axis)[ee.out]
-    x = ee.q[ee.out, i][sliding]
-    r = _cart_residual_n(ee, axis)[sliding]
+def _spectrum(x: np.ndarray, r: np.ndarray, periods_m: np.ndarray) -> dict:
+    """The best sine in position per period: peak period and amplitude, the median amplitude, their ratio."""
     if len(x) < 100:
         return {"peak_period_m": None, "peak_amplitude_n": None, "floor_amplitude_n": None, "peak_over_floor": None}
     r = r - r.mean()
@@ -111,18 +68,30 @@ def position_spectrum(ee: EquationError, axis: str, periods_m: np.ndarray = SPEC
             "floor_amplitude_n": floor, "peak_over_floor": float(amplitudes[k] / floor) if floor > 0 else None}
 
 
-def evidence(ee: EquationError) -> dict:
-    """Both pieces of evidence for both carts.
+def evidence(ee: EquationError, window_v: float = NEAR_ZERO_WINDOW_V,
+             periods_m: np.ndarray = SPECTRUM_PERIODS_M) -> dict:
+    """The nominal cart residual against the command near 0 V and against position, for both carts.
 
     Parameters
     ----------
     ee : EquationError
         The analysis of the recording.
+    window_v : float
+        Commands within +-window_v are the near-zero samples, in V.
+    periods_m : numpy.ndarray
+        Trial periods of the position spectrum, in m.
 
     Returns
     -------
     dict
-        {"near_zero_command": {axis: ...}, "position_spectrum": {axis: ...}}.
+        {"near_zero_command": {axis: {window_v, samples, level_n, level_se_n, step_n, step_se_n}},
+         "position_spectrum": {axis: {peak_period_m, peak_amplitude_n, floor_amplitude_n, peak_over_floor}}},
+        forces in N (residual = level + step sign(u) near 0 V); None values where too few samples.
     """
-    return {"near_zero_command": {a: near_zero_command(ee, a) for a in AXES},
-            "position_spectrum": {a: position_spectrum(ee, a) for a in AXES}}
+    near, spectrum = {}, {}
+    for i, axis in enumerate(AXES):
+        r = ee.baseline[:, i] * ee.force_scale[i]
+        near[axis] = _near_zero(ee.rec.volts(axis)[ee.out], r, window_v, _independent_fraction(ee))
+        sliding = ee.moving(axis)[ee.out]
+        spectrum[axis] = _spectrum(ee.q[ee.out, i][sliding], r[sliding], periods_m)
+    return {"near_zero_command": near, "position_spectrum": spectrum}

@@ -436,21 +436,10 @@ def planted(params: RigParams, cause: str, axis: str, size: float,
 
 
 def plant_effect(params: RigParams, cause: str, seed: int) -> tuple[RigParams, str | None, dict[str, float]]:
-    """A rig with `cause` hidden in it, of a random realistic size (`planted` with a drawn axis, sign and size).
+    """`planted` with the axis, the sign and a random realistic size drawn from `seed`.
 
-    Parameters
-    ----------
-    params : RigParams
-        The rig.
-    cause : str
-        One of causes.CAUSES, or "none".
-    seed : int
-        Random seed of the axis, sign and size.
-
-    Returns
-    -------
-    tuple
-        `planted`'s (true rig, axis, true values).
+    The sizes are those of docs/model_check.md section 7's table; `params`, `cause` and the returned
+    (true rig, axis, true values) are as for `planted`; an unknown cause raises ValueError.
     """
     rng = np.random.default_rng(seed)
     axis = AXES[int(rng.integers(2))]
