@@ -43,12 +43,12 @@ BRACKETS = {"input_delay": (1e-4, 4e-3), "encoder_offset": (2e-5, 4e-3), "joint_
             "backlash": (1e-6, 6e-5)}
 CART_ONLY = ("stribeck",)
 # Detection limits in 30 s on X (|size| in simulated_recordings.planted's units): the smallest size named
-# right by `limits` (suite plant, X, seed 4100, 2026-12-17; docs/model_check.md section 7).  Backlash was
-# probed at the bracket's top only (named right at 60 um) before the deadline: an upper bound.
+# right by `limits` (suite plant, X, seed 4100, 2026-12-17; docs/model_check.md section 7).  Where the
+# bracket's bottom was not reached the true limit is lower (the docs' table says which).
 LIMITS = {"input_delay": 1.59e-4, "encoder_offset": 1.06e-3, "joint_friction": 0.894, "stribeck": 1.414,
           "coulomb_asymmetry": 0.0532, "viscous": 0.0278, "dac_offset": 2.78e-3, "dac_deadzone": 5.57e-3,
           "servo_gain": 0.0133, "cart_mass": 0.0243, "cable_spring": 1.02, "cogging": 0.0278,
-          "backlash": 6e-5}
+          "backlash": 2.16e-5}
 TOLERANCE = 0.25
 
 
