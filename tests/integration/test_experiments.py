@@ -37,7 +37,8 @@ NOT_REPRODUCED = {
                 "H-inf + Tustin without Stribeck reaches 0.47 mm on X and H-inf + DOB 0.71 mm on Y; a 6 s window "
                 "holds about two limit cycles, too few to rank rows 0.5 mm apart (docs/experiments.md)",
     "moa": "measured (issue-12 defaults): hybrid MOA 9.0 deg (X) / 8.5 deg (Y) against 10.0/10.5 deg for H-inf alone; "
-           "the FL catch at the DAC limit spends table, and no constraint-aware catch is built yet (issue 12 item 4)",
+           "the FL catch at the DAC limit spends table; the constraint-aware catch (catch.law: mpc) is opt-in, its LP "
+           "too slow for the 2 ms step",
 }
 
 
