@@ -221,7 +221,7 @@ def _pattern(relative: str, function: str) -> str:
     return f"{module}.xǁ{cls}ǁ{name}__mutmut_*" if cls else f"{module}.x_{name}__mutmut_*"
 
 
-def mutate_module(module: dict, work: Path, relative: str, log: Path, retest: bool) -> int:
+def mutate_module(module: dict, work: Path, relative: str, log: Path, retest: bool, workers: int = 1) -> int:
     """Run mutmut on the module's mutants that count, in one or two passes.
 
     A module scoped to some functions first runs the mutants of its whole-function entries (or of its
@@ -240,6 +240,8 @@ def mutate_module(module: dict, work: Path, relative: str, log: Path, retest: bo
         Where mutmut's output goes.
     retest : bool
         Rerun the survivors of an earlier run instead of a fresh run.
+    workers : int
+        mutmut's parallel children.
 
     Returns
     -------
@@ -249,17 +251,17 @@ def mutate_module(module: dict, work: Path, relative: str, log: Path, retest: bo
     if not retest:
         whole = [e.strip() for e in module["functions"] if ":" not in e] or \
             [module["functions"][0].partition(":")[0].strip()] if module["functions"] else []
-        code = run_mutmut(work, log, [_pattern(relative, f) for f in whole] or None)
+        code = run_mutmut(work, log, [_pattern(relative, f) for f in whole] or None, workers)
         if code != 0 or not module["functions"]:
             return code
     status = verdicts(work, relative)
     names = [n for n in in_scope_names(module, work, relative)
              if status[n] not in DETECTED and (retest or status[n] == "not checked")]
-    return run_mutmut(work, log.with_suffix(".rerun.log"), names) if names else 0
+    return run_mutmut(work, log.with_suffix(".rerun.log"), names, workers) if names else 0
 
 
-def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None) -> int:
-    """Run ``mutmut run`` with one worker at low priority.
+def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None, workers: int = 1) -> int:
+    """Run ``mutmut run`` at low priority.
 
     Parameters
     ----------
@@ -269,6 +271,8 @@ def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None) -> int:
         Where mutmut's output goes.
     mutants : list[str] or None
         Only these mutants (rerun even if they have a verdict); None for all without one.
+    workers : int
+        mutmut's parallel children (``--max-children``).
 
     Returns
     -------
@@ -278,7 +282,8 @@ def run_mutmut(work: Path, log: Path, mutants: list[str] | None = None) -> int:
     # Without entry-point plugin autoloading a pytest session starts in a quarter of the time (the ROS
     # environment puts hundreds of distributions on sys.path); the core's tests need no plugin.
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", PYTEST_DISABLE_PLUGIN_AUTOLOAD="1")
-    command = ["nice", "-n", "10", sys.executable, "-m", "mutmut", "run", "--max-children", "1", *(mutants or [])]
+    command = ["nice", "-n", "10", sys.executable, "-m", "mutmut", "run", "--max-children", str(workers),
+               *(mutants or [])]
     with log.open("w") as out:
         return subprocess.call(command, cwd=work, stdout=out, stderr=subprocess.STDOUT, env=env)
 
@@ -336,6 +341,18 @@ def check_by_applying(module: dict, work: Path, relative: str, log: Path) -> dic
         data["exit_code_by_key"][name] = 1 if code == 1 else 0
     meta.write_text(json.dumps(data))
     return codes
+
+
+def default_workers() -> int:
+    """One mutmut child per core on a quiet machine, one when the machine is already busy.
+
+    Returns
+    -------
+    int
+        The number of children: the core count when the 1-minute load average is below half of it, else 1.
+    """
+    cores = os.cpu_count() or 1
+    return cores if os.getloadavg()[0] < 0.5 * cores else 1
 
 
 def _stable_description(module: str, function: str, diff: str, seen: dict[str, int]) -> str:
@@ -444,7 +461,7 @@ def _readable_function(mutant_name: str) -> str:
     return local.removeprefix("x_")
 
 
-def write_report(results: list[dict], target: float, seconds: float) -> None:
+def write_report(results: list[dict], target: float, seconds: float, run: dict | None = None) -> None:
     """Write results/mutation/mutation.json and mutation.md.
 
     Parameters
@@ -455,7 +472,11 @@ def write_report(results: list[dict], target: float, seconds: float) -> None:
         The score each module must reach.
     seconds : float
         Wall time of the whole run.
+    run : dict or None
+        How it ran: ``workers`` and the 1-minute load average at the start and the end (``load_start``,
+        ``load_end``).
     """
+    run = run or {}
     OUT_DIR.mkdir(parents=True, exist_ok=True)
     previous = OUT_DIR / "mutation.json"
     if previous.exists():       # a run of some modules keeps the others' last results
@@ -463,9 +484,11 @@ def write_report(results: list[dict], target: float, seconds: float) -> None:
         kept = [r for r in json.loads(previous.read_text()).get("modules", []) if r["name"] not in names]
         results = sorted(kept + results, key=lambda r: r.get("order", 0))
     (OUT_DIR / "mutation.json").write_text(json.dumps(
-        {"target_score": target, "wall_time_s": round(seconds, 1), "modules": results}, indent=2) + "\n")
+        {"target_score": target, "wall_time_s": round(seconds, 1), **run, "modules": results}, indent=2) + "\n")
     lines = ["# Mutation score (mutmut, one run per module against its own test files)", "",
-             f"Wall time {seconds:.0f} s; target {target:.0%} of non-equivalent mutants killed per module.", "",
+             f"Wall time {seconds:.0f} s; target {target:.0%} of non-equivalent mutants killed per module.",
+             *([f"{run['workers']} mutmut worker(s); 1-minute load average {run['load_start']:.1f} at the start, "
+                f"{run['load_end']:.1f} at the end."] if run else []), "",
              "| module | mutants | equivalent | killed | survived | score | target met | wall time |",
              "| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
     for r in results:
@@ -490,7 +513,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", action="store_true",
                         help="reuse the staging tree and its verdicts: rerun only the surviving mutants, "
                              "against the current test files")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="mutmut children in parallel (default: one per core on a quiet machine, 1 when busy)")
     args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        print(f"mutation: --workers must be at least 1, got {args.workers}", file=sys.stderr)
+        return 2
+    workers = args.workers or default_workers()
     try:
         config = load_config()
         equivalents = load_equivalents()
@@ -507,6 +536,7 @@ def main(argv: list[str] | None = None) -> int:
         by_name = {m["name"]: m for m in modules}
         modules = [by_name[name] for name in dict.fromkeys(args.only)]     # in the order asked
     start = time.monotonic()
+    load_start = os.getloadavg()[0]
     results = []
     for module in modules:
         work = OUT_DIR / "work" / module["name"]
@@ -528,7 +558,7 @@ def main(argv: list[str] | None = None) -> int:
             refresh_tests(module, work, relative)
         else:
             relative = stage(module, work)
-        code = mutate_module(module, work, relative, OUT_DIR / f"{module['name']}.log", retest)
+        code = mutate_module(module, work, relative, OUT_DIR / f"{module['name']}.log", retest, workers)
         if code == 0:
             check_by_applying(module, work, relative, OUT_DIR / f"{module['name']}.applied.log")
         if code != 0:
@@ -543,7 +573,8 @@ def main(argv: list[str] | None = None) -> int:
               f"({result['score']:.1%}), {result['equivalent']} equivalent, {len(result['survivors'])} surviving, "
               f"{result['wall_time_s']:.0f} s", flush=True)
     seconds = time.monotonic() - start
-    write_report(results, config["target_score"], seconds)
+    write_report(results, config["target_score"], seconds,
+                 {"workers": workers, "load_start": round(load_start, 2), "load_end": round(os.getloadavg()[0], 2)})
     print(f"[mutation] report: {OUT_DIR / 'mutation.md'} ({seconds:.0f} s)")
     return 0 if all(r["score"] >= config["target_score"] for r in json.loads(
         (OUT_DIR / "mutation.json").read_text())["modules"]) else 1
