@@ -1,0 +1,183 @@
+"""The LSDP module's numerical helpers against independent values: peak_gain against closed-form resonance
+peaks and a dense scipy frequency response, the inverse of a sampled system, and the observer anti-windup
+(DiscreteController with a gain, observer_anti_windup_gain) against the update written out in numpy and a
+Riccati difference equation iterated to its steady state."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from ipcs_control import lsdp
+
+
+def second_order(wn_rad_s: float, zeta: float) -> lsdp.StateSpace:
+    """wn^2 / (s^2 + 2 zeta wn s + wn^2), whose peak is 1 / (2 zeta sqrt(1 - zeta^2))."""
+    return lsdp.from_transfer_function([wn_rad_s ** 2], [1.0, 2.0 * zeta * wn_rad_s, wn_rad_s ** 2])
+
+
+def resonance_peak(zeta: float) -> float:
+    return 1.0 / (2.0 * zeta * np.sqrt(1.0 - zeta ** 2))
+
+
+def resonator_poles(theta0: float, radius: float) -> np.ndarray:
+    return radius * np.exp(1j * theta0 * np.array([1.0, -1.0]))
+
+
+def resonator(theta0: float, radius: float, dt: float) -> lsdp.StateSpace:
+    """1 / ((z - p) (z - conj p)) with p = radius exp(j theta0), realised by scipy."""
+    A, B, C, D = signal.tf2ss([1.0], np.real(np.poly(resonator_poles(theta0, radius))))
+    return lsdp.StateSpace(A, B, C, D, dt)
+
+
+def resonator_dense_peak(theta0: float, radius: float, theta_lo: float, theta_hi: float) -> float:
+    """max |1 / ((z - p) (z - conj p))| on 100001 points z = exp(j theta), theta in [theta_lo, theta_hi]."""
+    z = np.exp(1j * np.linspace(theta_lo, theta_hi, 100001))
+    p, q = resonator_poles(theta0, radius)
+    return float(np.max(1.0 / np.abs((z - p) * (z - q))))
+
+
+# -- peak_gain --------------------------------------------------------------------------------------------------
+
+def test_peak_gain_finds_a_sharp_resonance_between_coarse_grid_points_to_the_closed_form():
+    # 100 log points over 8 decades: neighbours 20 % apart, the peak 1 % wide; the refinement must find it
+    sys = second_order(10.0, 0.01)
+    grid_only = float(np.max(np.abs(sys.freqresp(np.logspace(-4, 4, 100))[:, 0, 0])))
+    assert grid_only < 0.5 * resonance_peak(0.01)               # the coarse grid alone misses it
+    assert lsdp.peak_gain(sys, points=100) == pytest.approx(resonance_peak(0.01), rel=0.02)
+
+
+def test_peak_gain_finds_a_resonance_below_the_first_log_grid_frequency():
+    # wn = 0.9e-4 rad/s: the peak lies between DC and 1e-4 rad/s
+    assert lsdp.peak_gain(second_order(0.9e-4, 0.05)) == pytest.approx(resonance_peak(0.05), rel=2e-3)
+
+
+def test_peak_gain_of_a_first_order_lag_is_exactly_its_dc_gain():
+    lag = lsdp.StateSpace(A=[[-2.0]], B=[[2.0]], C=[[1.5]], D=[[0.0]])       # 3 / (s + 2), peak 1.5 at DC
+    assert lsdp.peak_gain(lag) == pytest.approx(1.5, rel=1e-12)
+
+
+def test_peak_gain_of_a_sampled_system_peaking_at_nyquist_is_its_value_there():
+    # 1 / (z + 0.9): |H(e^{j pi})| = 1 / 0.1 = 10, the largest gain on the unit circle
+    sampled = lsdp.StateSpace(A=[[-0.9]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01)
+    assert lsdp.peak_gain(sampled) == pytest.approx(10.0, rel=1e-9)
+
+
+def test_peak_gain_finds_a_sampled_resonance_between_the_last_two_grid_points():
+    # 50 log points up to Nyquist: the last two are 36 % apart (theta ~2.3 and pi); the resonance at
+    # theta 2.4 lies between them, nearer the lower one
+    sampled = resonator(2.4, 0.98, 0.01)
+    assert lsdp.peak_gain(sampled, points=50) == pytest.approx(resonator_dense_peak(2.4, 0.98, 2.2, np.pi),
+                                                               rel=0.03)
+
+
+# -- inverse of a sampled system ------------------------------------------------------------------------------
+
+def test_inverse_of_a_sampled_system_is_sampled_and_inverts_its_response():
+    g = lsdp.discretize(lsdp.StateSpace(A=[[-1.0, 0.5], [0.0, -3.0]], B=[[1.0], [1.0]], C=[[1.0, 2.0]],
+                                        D=[[0.8]]), 0.01)
+    inv = lsdp.inverse(g)
+    assert inv.dt == 0.01
+    w = np.array([0.0, 1.0, 30.0, 200.0])
+    assert np.allclose(g.freqresp(w)[:, 0, 0] * inv.freqresp(w)[:, 0, 0], 1.0, atol=1e-12)
+
+
+# -- observer anti-windup ----------------------------------------------------------------------------------
+
+SAMPLED = lsdp.StateSpace(A=[[0.9, 0.2], [-0.1, 0.7]], B=[[1.0], [0.5]], C=[[1.0, -1.0]], D=[[0.5]], dt=0.002)
+GAIN = np.array([0.3, -0.2])
+
+
+def observer_run(sys, gain, e_seq, applied_seq):
+    """x+ = A x + B e + L (applied - (C x + D e)), the documented update, in numpy."""
+    x = np.zeros(sys.order)
+    outputs = []
+    for e, applied in zip(e_seq, applied_seq, strict=True):
+        y = float(sys.C[0] @ x + sys.D[0] @ e)
+        outputs.append(y)
+        x = sys.A @ x + sys.B @ e + (0.0 if applied is None or gain is None else gain * (applied - y))
+    return outputs, x
+
+
+def controller_run(run, e_seq, applied_seq):
+    outputs = []
+    for e, applied in zip(e_seq, applied_seq, strict=True):
+        outputs.append(run.output(e))
+        run.advance(e, applied)
+    return outputs, np.array(run.x)
+
+
+def test_anti_windup_update_is_the_observer_driven_by_the_applied_force():
+    # first sample: x = 0, y = D e = 1.0 exactly, applied 2.0: a shortfall of exactly 1
+    e_seq = [np.array([2.0]), np.array([1.0]), np.array([-0.5]), np.array([0.25]), np.array([3.0])]
+    applied_seq = [2.0, -1.0, None, 0.0, 5.0]
+    theirs, their_x = observer_run(SAMPLED, GAIN, e_seq, applied_seq)
+    ours, our_x = controller_run(lsdp.DiscreteController(SAMPLED, GAIN), e_seq, applied_seq)
+    assert np.allclose(ours, theirs, rtol=1e-12, atol=1e-12) and np.allclose(our_x, their_x, rtol=1e-12)
+    assert not np.allclose(our_x, observer_run(SAMPLED, None, e_seq, applied_seq)[1])   # the gain acted
+
+
+def test_unclipped_anti_windup_is_the_plain_controller():
+    e_seq = [np.array([v]) for v in (1.0, -2.0, 0.5, 0.75)]
+    run = lsdp.DiscreteController(SAMPLED, GAIN)
+    plain = lsdp.DiscreteController(SAMPLED)
+    for e in e_seq:
+        applied = run.output(e)          # nothing clipped: applied equals the law's output
+        run.advance(e, applied)
+        plain.advance(e)
+    assert run.x == pytest.approx(plain.x, rel=1e-12)
+
+
+def test_without_a_gain_the_applied_force_is_ignored():
+    e_seq = [np.array([v]) for v in (1.0, -2.0, 0.5)]
+    applied_seq = [10.0, -10.0, 3.0]
+    theirs, their_x = observer_run(SAMPLED, None, e_seq, applied_seq)
+    ours, our_x = controller_run(lsdp.DiscreteController(SAMPLED), e_seq, applied_seq)
+    assert np.allclose(ours, theirs, rtol=1e-12) and np.allclose(our_x, their_x, rtol=1e-12)
+
+
+def test_an_anti_windup_gain_of_the_wrong_length_is_refused_exactly():
+    with pytest.raises(ValueError, match=r"^DiscreteController: anti-windup gain needs 2 values, got 3$"):
+        lsdp.DiscreteController(SAMPLED, np.array([0.1, 0.2, 0.3]))
+
+
+def riccati_predictor_gain(a, c, max_iterations=10000):
+    """Steady-state Kalman predictor gain, Q = I and R = C C^T, from the Riccati difference equation."""
+    q, r = np.eye(a.shape[0]), c @ c.T
+    p = q.copy()
+    for _ in range(max_iterations):
+        k = a @ p @ c.T @ np.linalg.inv(c @ p @ c.T + r)
+        p_next = a @ p @ a.T + q - k @ c @ p @ a.T
+        if np.max(np.abs(p_next - p)) < 1e-13 * np.max(np.abs(p)):
+            break
+        p = p_next
+    return (a @ p @ c.T @ np.linalg.inv(c @ p @ c.T + r)).ravel()
+
+
+@pytest.mark.parametrize("a", [[[0.9, 0.2], [-0.1, 0.7]], [[1.01, 0.5], [0.0, 0.95]]], ids=["stable", "unstable"])
+def test_observer_gain_is_the_steady_state_riccati_predictor_gain(a):
+    sys = lsdp.StateSpace(A=a, B=[[1.0], [0.5]], C=[[2.0, -1.0]], D=[[0.5]], dt=0.002)
+    gain = lsdp.observer_anti_windup_gain(sys)
+    assert gain.shape == (2,)
+    assert np.allclose(gain, riccati_predictor_gain(sys.A, sys.C), rtol=1e-8, atol=1e-12)
+    assert np.max(np.abs(np.linalg.eigvals(sys.A - np.outer(gain, sys.C[0])))) < 1.0
+
+
+# -- hinf_norm -------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("gain", [0.5, 1e-13], ids=["below-one", "tiny"])
+def test_hinf_norm_of_a_small_first_order_lag_is_its_dc_gain(gain):
+    lag = lsdp.StateSpace(A=[[-1.0]], B=[[1.0]], C=[[gain]], D=[[0.0]])     # gain / (s + 1)
+    assert lsdp.hinf_norm(lag) == pytest.approx(gain, rel=1e-6)
+
+
+def test_hinf_norm_of_a_fast_resonance_is_the_closed_form_peak():
+    # poles at 1e5 rad/s: the Hamiltonian's eigenvalues are large, its imaginary-axis test must scale with them
+    assert lsdp.hinf_norm(second_order(1e5, 0.1)) == pytest.approx(resonance_peak(0.1), rel=1e-6)
+
+
+def test_hinf_norm_of_a_two_output_one_input_system_with_feedthrough_is_its_dc_gain():
+    # [1/(s+1) + 0.5; 6/(s+4) - 0.2]: both magnitudes fall with frequency, so the norm is
+    # sqrt(1.5^2 + 1.3^2) at DC
+    tall = lsdp.StateSpace(A=[[-1.0, 0.0], [0.0, -4.0]], B=[[1.0], [2.0]], C=[[1.0, 0.0], [0.0, 3.0]],
+                           D=[[0.5], [-0.2]])
+    assert lsdp.hinf_norm(tall) == pytest.approx(np.hypot(1.5, 1.3), rel=1e-6)
