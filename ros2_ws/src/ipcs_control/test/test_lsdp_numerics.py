@@ -5,7 +5,7 @@ Riccati difference equation iterated to its steady state."""
 
 import numpy as np
 import pytest
-from scipy import signal
+from scipy import linalg, signal
 
 from ipcs_control import lsdp
 
@@ -181,3 +181,65 @@ def test_hinf_norm_of_a_two_output_one_input_system_with_feedthrough_is_its_dc_g
     tall = lsdp.StateSpace(A=[[-1.0, 0.0], [0.0, -4.0]], B=[[1.0], [2.0]], C=[[1.0, 0.0], [0.0, 3.0]],
                            D=[[0.5], [-0.2]])
     assert lsdp.hinf_norm(tall) == pytest.approx(np.hypot(1.5, 1.3), rel=1e-6)
+
+
+# -- sample times carried through -------------------------------------------------------------------------------
+
+def test_negate_and_four_block_keep_the_sample_time():
+    plant = lsdp.StateSpace(A=[[0.5]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01)
+    assert lsdp.negate(plant).dt == 0.01
+    assert lsdp.four_block(plant, lsdp.static_gain(-0.2)).dt == 0.01        # a static controller has no dt
+    assert lsdp.four_block(lsdp.static_gain(1.0), plant).dt == 0.01
+
+
+# -- reduce_order with unstable modes -------------------------------------------------------------------------
+
+def modal_plant():
+    """A coupled 5-state system with poles -1, -3, -8, -20 and +0.7 (one unstable)."""
+    rng = np.random.default_rng(11)
+    eigenvalues = np.array([-1.0, -3.0, -8.0, -20.0, 0.7])
+    V = rng.normal(size=(5, 5)) + 2 * np.eye(5)
+    A = V @ np.diag(eigenvalues) @ np.linalg.inv(V)
+    return lsdp.StateSpace(A, rng.normal(size=(5, 1)), rng.normal(size=(1, 5)), [[0.3]])
+
+
+def partial_fractions(sys):
+    """(poles, residues) of a SISO system with distinct poles, from numpy's eigen-decomposition."""
+    lam, V = np.linalg.eig(sys.A)
+    W = np.linalg.inv(V)
+    return lam, np.array([(sys.C @ V[:, i]).item() * (W[i] @ sys.B).item() for i in range(len(lam))])
+
+
+def response_of(poles, residues, d, w):
+    s = 1j * np.asarray(w)[:, None]
+    return d + np.sum(residues / (s - poles), axis=1)
+
+
+W_CHECK = np.logspace(-2, 2, 60)
+
+
+def test_reducing_to_the_unstable_count_keeps_exactly_the_unstable_partial_fractions():
+    g = modal_plant()
+    reduced, hsv = lsdp.reduce_order(g, 1)
+    poles, residues = partial_fractions(g)
+    unstable = poles.real > 0
+    assert reduced.order == 1 and len(hsv) == 0
+    assert np.allclose(reduced.freqresp(W_CHECK)[:, 0, 0],
+                       response_of(poles[unstable], residues[unstable], 0.3, W_CHECK), rtol=1e-9, atol=1e-12)
+
+
+def test_reduced_order_keeps_the_unstable_pole_and_meets_the_stable_parts_error_bound():
+    g = modal_plant()
+    reduced, hsv = lsdp.reduce_order(g, 3)
+    poles, residues = partial_fractions(g)
+    stable = poles.real < 0
+    # the stable part's Hankel singular values, from its own modal realisation and scipy's Lyapunov solver
+    modal = lsdp.StateSpace(np.diag(poles[stable].real), residues[stable].real[:, None], np.ones((1, 4)), [[0.0]])
+    P = linalg.solve_continuous_lyapunov(modal.A, -modal.B @ modal.B.T)
+    Q = linalg.solve_continuous_lyapunov(modal.A.T, -modal.C.T @ modal.C)
+    their_hsv = np.sort(np.sqrt(np.linalg.eigvals(P @ Q).real))[::-1]
+    assert np.allclose(hsv, their_hsv, rtol=1e-6)
+    assert reduced.order == 3 and np.sum(reduced.poles().real > 0) == 1
+    assert np.min(np.abs(reduced.poles() - 0.7)) < 1e-9
+    error = np.abs(g.freqresp(W_CHECK)[:, 0, 0] - reduced.freqresp(W_CHECK)[:, 0, 0])
+    assert np.max(error) <= 2 * np.sum(their_hsv[2:]) * (1 + 1e-9)
