@@ -1,6 +1,8 @@
 """H-infinity loop shaping (eqs. (14)-(18)): gamma_min, the achieved gamma, reduction, discretisation,
 and the paper's printed eq. (19)."""
 
+from functools import cache
+
 import numpy as np
 import pytest
 from scipy import linalg, signal
@@ -10,13 +12,20 @@ from ipcs_control.design import PAPER_DESIGN, axis_plant, controller_config, des
 from ipcs_model.params import load_rig_params
 
 P = load_rig_params()
-# The paper's design (W2 = diag(30, 90)): these tests check it against the printed figures.
-PAPER = controller_config(PAPER_DESIGN)
 
 
 def paper_with(**hinf):
     return controller_config({**PAPER_DESIGN, "hinf": {**PAPER_DESIGN["hinf"], **hinf}})
+
+
 DT = P.sample_time_s
+
+
+@cache
+def paper_design(axis, gamma_factor=1.0):
+    """The paper's design (W2 = diag(30, 90)) of one axis at gamma_factor * gamma_min, computed once per module
+    (the tests only read it): these tests check it against the printed figures."""
+    return design_hinf(P, axis, paper_with(gamma_factor=gamma_factor))
 
 
 def peer_design(gamma_factor=1.0):
@@ -46,7 +55,7 @@ def test_peer_example_gamma_min():
 
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_stated_plant_gamma_min(axis):
-    d = design_hinf(P, axis, PAPER)
+    d = paper_design(axis)
     assert d.gamma_min == pytest.approx(hankel_gamma_min(d.loop.shaped_plant), rel=1e-6)
     if axis == "x":
         assert d.gamma_min == pytest.approx(3.962, abs=0.001)   # not the paper's 4.01
@@ -55,7 +64,7 @@ def test_stated_plant_gamma_min(axis):
 @pytest.mark.parametrize("factor", [1.0, 1.1])
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_full_order_controller_achieves_the_design_gamma(axis, factor):
-    d = design_hinf(P, axis, paper_with(gamma_factor=factor))
+    d = paper_design(axis, factor)
     loop = lsdp.four_block(d.loop.shaped_plant, d.loop.shaped_controller)
     assert lsdp.is_stable(loop)
     achieved = lsdp.hinf_norm(loop)
@@ -77,8 +86,8 @@ def test_hinf_norm_agrees_with_python_control():
 
 def test_descriptor_controller_is_the_limit_of_the_suboptimal_ones():
     """At gamma_min L is singular; the descriptor reduction must equal gamma -> gamma_min."""
-    d0 = design_hinf(P, "x", PAPER)
-    near = design_hinf(P, "x", paper_with(gamma_factor=1.0 + 1e-7))
+    d0 = paper_design("x")
+    near = paper_design("x", 1.0 + 1e-7)
     assert d0.full.order == 5 and near.full.order == 6
     w = np.logspace(-2, 3, 40)
     a, b = d0.full.freqresp(w), near.full.freqresp(w)
@@ -88,7 +97,7 @@ def test_descriptor_controller_is_the_limit_of_the_suboptimal_ones():
 @pytest.mark.parametrize("factor", [1.0, 1.1])
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_reduced_discrete_controller_stabilises_and_keeps_gamma(axis, factor):
-    d = design_hinf(P, axis, paper_with(gamma_factor=factor))
+    d = paper_design(axis, factor)
     assert d.reduced.order == 4 and d.discrete.dt == DT
     w1, w2 = d.loop.w1, d.loop.w2
     # continuous, reduced
@@ -138,7 +147,7 @@ def test_optimal_controller_is_close_to_printed_eq19():
     """Every coefficient within 4 %, except the denominator's constant: the paper has a pole at
     -0.011 rad/s, the stated set-up one at +0.028 rad/s (both within 0.05 of the origin)."""
     num_x, num_theta, den = printed_eq19()
-    d = design_hinf(P, "x", PAPER)
+    d = paper_design("x")
     for channel, printed in ((1, num_theta), (0, num_x)):
         num, ours_den = lsdp.siso_transfer_function(d.full, channel)
         assert np.all(np.abs(num / np.array(printed) - 1) < 0.04)
