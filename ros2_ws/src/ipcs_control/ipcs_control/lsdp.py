@@ -434,8 +434,9 @@ def hinf_norm(sys: StateSpace, rel_tol: float = 1e-7) -> float:
     if not is_stable(sys):
         return float("inf")
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
-    poles = np.abs(sys.poles())
-    wmax = 10.0 * max(1.0, float(np.max(poles))) if len(poles) else 1.0
+    if sys.order == 0:          # a static gain: its Hamiltonian is empty, the norm is sigma_max(D)
+        return float(np.linalg.norm(D, 2))
+    wmax = 10.0 * max(1.0, float(np.max(np.abs(sys.poles()))))
     w = np.concatenate([[0.0], np.logspace(-4, np.log10(wmax), 400)])
     low = max(float(np.max(np.linalg.svd(sys.freqresp(w), compute_uv=False))), float(np.linalg.norm(D, 2)))
     high = 2.0 * low + 1e-12

@@ -170,6 +170,11 @@ def test_hinf_norm_of_a_small_first_order_lag_is_its_dc_gain(gain):
     assert lsdp.hinf_norm(lag) == pytest.approx(gain, rel=1e-6)
 
 
+def test_hinf_norm_of_a_static_gain_is_its_largest_singular_value():
+    # [[3, 0], [4, 0]] has singular values 5 and 0
+    assert lsdp.hinf_norm(lsdp.static_gain([[3.0, 0.0], [4.0, 0.0]])) == pytest.approx(5.0, rel=1e-6)
+
+
 def test_hinf_norm_of_a_fast_resonance_is_the_closed_form_peak():
     # poles at 1e5 rad/s: the Hamiltonian's eigenvalues are large, its imaginary-axis test must scale with them
     assert lsdp.hinf_norm(second_order(1e5, 0.1)) == pytest.approx(resonance_peak(0.1), rel=1e-6)
