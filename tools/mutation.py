@@ -36,6 +36,20 @@ class MutationConfigError(ValueError):
     """A bad [tool.ipcs_mutation] section or equivalents file."""
 
 
+# The staging tree's tests/conftest.py: a mutant's tests run fastest first (mutmut's own per-test durations
+# from its clean run), so with pytest -x a killed mutant stops at the cheapest test that notices it.
+FASTEST_FIRST_CONFTEST = '''"""Written by tools/mutation.py: run the selected tests fastest first."""
+import json
+from pathlib import Path
+
+
+def pytest_collection_modifyitems(items):
+    stats = Path("mutmut-stats.json")
+    durations = json.loads(stats.read_text()).get("duration_by_test", {}) if stats.exists() else {}
+    items.sort(key=lambda item: durations.get(item.nodeid, 0.0))
+'''
+
+
 def load_config(pyproject: Path = ROOT / "pyproject.toml") -> dict:
     """Read and check the [tool.ipcs_mutation] section.
 
@@ -143,6 +157,9 @@ def refresh_tests(module: dict, work: Path, relative: str) -> None:
         if mirror.exists():
             for test in module["tests"]:
                 shutil.copy2(ROOT / test, mirror / Path(test).name)
+    for folder in (tests, work / "mutants" / "tests"):
+        if folder.exists():
+            (folder / "conftest.py").write_text(FASTEST_FIRST_CONFTEST)
     deselect = []
     for node in module["deselect"]:
         deselect += ["--deselect", "tests/" + node]
