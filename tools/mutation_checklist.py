@@ -125,7 +125,7 @@ def main() -> int:
             source.write_bytes(pristine)
         verdict = "killed" if code == 1 else f"SURVIVED (pytest exit {code})"
         survived += code != 1
-        print(f"{name}: {verdict} by {test.split('::')[1]}", flush=True)
+        print(f"{name}: {verdict} by {test.rpartition('::')[2] or test}", flush=True)
     return 1 if survived else 0
 
 
