@@ -48,18 +48,18 @@ def test_peak_gain_finds_a_sharp_resonance_between_coarse_grid_points_to_the_clo
 
 def test_peak_gain_finds_a_resonance_below_the_first_log_grid_frequency():
     # wn = 0.9e-4 rad/s: the peak lies between DC and 1e-4 rad/s
-    assert lsdp.peak_gain(second_order(0.9e-4, 0.05)) == pytest.approx(resonance_peak(0.05), rel=2e-3)
+    assert lsdp.peak_gain(second_order(0.9e-4, 0.05), points=100) == pytest.approx(resonance_peak(0.05), rel=2e-3)
 
 
 def test_peak_gain_of_a_first_order_lag_is_exactly_its_dc_gain():
     lag = lsdp.StateSpace(A=[[-2.0]], B=[[2.0]], C=[[1.5]], D=[[0.0]])       # 3 / (s + 2), peak 1.5 at DC
-    assert lsdp.peak_gain(lag) == pytest.approx(1.5, rel=1e-12)
+    assert lsdp.peak_gain(lag, points=100) == pytest.approx(1.5, rel=1e-12)
 
 
 def test_peak_gain_of_a_sampled_system_peaking_at_nyquist_is_its_value_there():
     # 1 / (z + 0.9): |H(e^{j pi})| = 1 / 0.1 = 10, the largest gain on the unit circle
     sampled = lsdp.StateSpace(A=[[-0.9]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01)
-    assert lsdp.peak_gain(sampled) == pytest.approx(10.0, rel=1e-9)
+    assert lsdp.peak_gain(sampled, points=100) == pytest.approx(10.0, rel=1e-9)
 
 
 def test_peak_gain_finds_a_sampled_resonance_between_the_last_two_grid_points():
