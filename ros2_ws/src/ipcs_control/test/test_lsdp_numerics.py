@@ -248,3 +248,33 @@ def test_reduced_order_keeps_the_unstable_pole_and_meets_the_stable_parts_error_
     assert np.min(np.abs(reduced.poles() - 0.7)) < 1e-9
     error = np.abs(g.freqresp(W_CHECK)[:, 0, 0] - reduced.freqresp(W_CHECK)[:, 0, 0])
     assert np.max(error) <= 2 * np.sum(their_hsv[2:]) * (1 + 1e-9)
+
+
+# -- balanced truncation of a non-minimal system, the design's pieces ----------------------------------------------
+
+def test_balanced_truncation_of_a_non_minimal_system_to_its_minimal_order_is_exact():
+    # the third mode is uncontrollable: the controllability gramian is singular (no Cholesky factor)
+    g = lsdp.StateSpace(A=np.diag([-1.0, -2.0, -3.0]), B=[[1.0], [1.0], [0.0]], C=[[1.0, 1.0, 1.0]], D=[[0.0]])
+    reduced, hsv = lsdp.balanced_truncation(g, 2)
+    expected = 1.0 / (1j * W_CHECK + 1.0) + 1.0 / (1j * W_CHECK + 2.0)
+    assert abs(hsv[2]) < 1e-8 * hsv[0]
+    assert np.allclose(reduced.freqresp(W_CHECK)[:, 0, 0], expected, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 3])
+def test_balanced_truncation_accepts_orders_from_one_to_the_full_order(order):
+    g = lsdp.StateSpace(A=np.diag([-1.0, -2.0, -5.0]), B=[[1.0], [1.0], [1.0]], C=[[1.0, -1.0, 2.0]], D=[[0.0]])
+    reduced, _ = lsdp.balanced_truncation(g, order)
+    assert reduced.order == order
+
+
+def test_a_design_keeps_its_pieces_and_its_controller_is_w1_ks_w2():
+    plant = lsdp.StateSpace(A=[[0.0, 1.0], [3.0, -1.0]], B=[[0.0], [1.0]], C=[[2.0, 0.5]], D=[[0.4]])
+    w1, w2 = lsdp.from_transfer_function([1.0, 2.0], [1.0, 0.1]), lsdp.static_gain(3.0)
+    design = lsdp.loop_shaping_design(plant, w1, w2)
+    assert design.plant is plant and design.w1 is w1 and design.w2 is w2
+    assert design.gamma == design.gamma_min                                 # the default factor is 1
+    s = 1j * W_CHECK
+    w1_s = (s + 2.0) / (s + 0.1)
+    expected = w1_s * design.shaped_controller.freqresp(W_CHECK)[:, 0, 0] * 3.0
+    assert np.allclose(design.controller.freqresp(W_CHECK)[:, 0, 0], expected, rtol=1e-9, atol=1e-12)
