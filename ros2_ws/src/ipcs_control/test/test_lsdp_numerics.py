@@ -171,8 +171,13 @@ def test_hinf_norm_of_a_small_first_order_lag_is_its_dc_gain(gain):
 
 
 def test_hinf_norm_of_a_static_gain_is_its_largest_singular_value():
-    # [[3, 0], [4, 0]] has singular values 5 and 0
-    assert lsdp.hinf_norm(lsdp.static_gain([[3.0, 0.0], [4.0, 0.0]])) == pytest.approx(5.0, rel=1e-6)
+    # three outputs, two inputs, singular values 4 and 3 (the Frobenius norm would be 5)
+    assert lsdp.hinf_norm(lsdp.static_gain([[3.0, 0.0], [0.0, 4.0], [0.0, 0.0]])) == pytest.approx(4.0, rel=1e-6)
+
+
+def test_hinf_norm_of_a_resonance_the_sweep_misses_is_the_closed_form_peak():
+    # zeta 1e-4: the peak (5000) is 2 mrad/s wide, far below the sweep's spacing, so the bracket must grow
+    assert lsdp.hinf_norm(second_order(10.0, 1e-4)) == pytest.approx(resonance_peak(1e-4), rel=1e-6)
 
 
 def test_hinf_norm_of_a_fast_resonance_is_the_closed_form_peak():
@@ -189,6 +194,12 @@ def test_hinf_norm_of_a_two_output_one_input_system_with_feedthrough_is_its_dc_g
 
 
 # -- sample times carried through -------------------------------------------------------------------------------
+
+def test_series_of_a_sampled_system_and_a_static_gain_is_sampled():
+    plant = lsdp.StateSpace(A=[[0.5]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01)
+    assert lsdp.series(plant, lsdp.static_gain(2.0)).dt == 0.01
+    assert lsdp.series(lsdp.static_gain(2.0), plant).dt == 0.01
+
 
 def test_negate_and_four_block_keep_the_sample_time():
     plant = lsdp.StateSpace(A=[[0.5]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.01)
