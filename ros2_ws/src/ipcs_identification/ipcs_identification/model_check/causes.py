@@ -9,6 +9,10 @@ zones, Stribeck velocities, cogging periods and backlash).  Parameters are fitte
 samples only, on the channels of the cause's own axis.  The returned residual is that of the
 extended model: computed from the same responses where they are exact (tests check it against a
 fresh evaluation of the written parameters), re-evaluated otherwise.
+
+Every `fit_<cause>(f, axis)` takes the recording's `Fitter` (training samples and weights) and the axis
+("x" or "y", or the angle "theta"/"phi" for the angle causes), and returns a `Candidate`: the fitted
+extension, its parameters and its residual.
 """
 
 from __future__ import annotations
@@ -282,11 +286,6 @@ def fit_input_delay(f: Fitter, near: float | None = None) -> Candidate:
     near : float or None
         If given (s), search only [0, 2 near + 1 ms] on a coarser grid (the intervals' per-block
         refits).
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     ee, p = f.ee, f.ee.params
     drive = np.vstack([ee.drive_force_samples(p, a) for a in AXES])
@@ -350,11 +349,6 @@ def fit_joint_friction(f: Fitter, angle: str) -> Candidate:
         The recording's fitter (training samples and weights).
     angle : str
         "theta" or "phi".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     f = f.on(subsystem(f.ee, AXES[ANGLES.index(angle)]))
     ee, p = f.ee, f.ee.params
@@ -383,17 +377,8 @@ def fit_stribeck(f: Fitter, axis: str, velocity_m_s: float | None = None) -> Can
 
     Parameters
     ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
     velocity_m_s : float or None
         If given, keep the Stribeck velocity there and fit the level only.
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
@@ -423,20 +408,7 @@ def fit_stribeck(f: Fitter, axis: str, velocity_m_s: float | None = None) -> Can
 
 
 def fit_coulomb(f: Fitter, axis: str) -> Candidate:
-    """Fit the two directions' Coulomb levels of one cart (an asymmetry).
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit the two directions' Coulomb levels of one cart (an asymmetry)."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     alpha = ee.positive_fraction(axis)
@@ -458,18 +430,6 @@ def fit_viscous(f: Fitter, axis: str) -> Candidate:
 
     Their ratio is kept (a change of lubricant or temperature thickens both); reported as their mean,
     like the DOB's nominal Td.
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
@@ -485,20 +445,7 @@ def fit_viscous(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
-    """Fit a constant offset of one axis's DAC output, in V.
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit a constant offset of one axis's DAC output, in V."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     imp = getattr(p.imperfections, axis)
@@ -516,18 +463,9 @@ def fit_dac_deadzone(f: Fitter, axis: str, near: float | None = None) -> Candida
 
     Parameters
     ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
     near : float or None
         If given (V), search only [0, 2 near + 10 mV] on a coarser grid (the intervals' per-block
         refits).
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
@@ -550,20 +488,7 @@ def fit_dac_deadzone(f: Fitter, axis: str, near: float | None = None) -> Candida
 
 
 def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
-    """Fit the ratio of one axis's true servo gain to the nominal one.
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit the ratio of one axis's true servo gain to the nominal one."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     drive = ee.drive_force_samples(p, axis)
@@ -578,20 +503,7 @@ def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
-    """Fit extra mass on one cart, in kg.
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit extra mass on one cart, in kg."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
@@ -610,20 +522,7 @@ def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
 
 
 def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
-    """Fit a cable spring pulling one cart toward the centre, in N/m.
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit a cable spring pulling one cart toward the centre, in N/m."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     x = ee.q[:, AXES.index(axis)]
@@ -643,17 +542,8 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
 
     Parameters
     ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
     period_m : float or None
         If given, keep the period there and fit amplitude and phase only.
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
     """
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
@@ -694,20 +584,7 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
 
 
 def fit_backlash(f: Fitter, axis: str) -> Candidate:
-    """Fit the backlash between one axis's motor encoder and its cart, in m (1-D search).
-
-    Parameters
-    ----------
-    f : Fitter
-        The recording's fitter (training samples and weights).
-    axis : str
-        "x" or "y".
-
-    Returns
-    -------
-    Candidate
-        The fitted extension, its parameters and residual.
-    """
+    """Fit the backlash between one axis's motor encoder and its cart, in m (1-D search)."""
     f = f.on(subsystem(f.ee, axis))
     ee, p = f.ee, f.ee.params
     i = AXES.index(axis)
