@@ -21,13 +21,25 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Two pytest-xdist workers, one per core (IPCS_TEST_WORKERS=0 runs in this process); the conftest.py at the root
-# keeps tests that share a module fixture in one worker. The integration tests go first: they are the long ones.
+# Two passes. First everything but the `exclusive` tests, on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in
+# this process); the conftest.py at the root keeps tests that share a module fixture in one worker. Then the
+# `exclusive` tests (real-time timing: they need the machine to themselves) one at a time. pytest's exit 5
+# ("no tests collected", e.g. a -k that selects nothing in one pass) counts as success unless both passes say it.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
-python -m pytest tests ros2_ws/src -p no:cacheprovider --durations=25 "${xdist[@]}" "$@"
-rc=$?
+common=(tests ros2_ws/src -p no:cacheprovider --durations=25)
+python -m pytest "${common[@]}" "${xdist[@]}" -m "not exclusive" "$@"
+rc_parallel=$?
+echo "[tests] the exclusive (real-time) tests, one at a time" >&2
+python -m pytest tests -p no:cacheprovider --durations=25 -m exclusive "$@"   # only tests/ holds exclusive ones
+rc_exclusive=$?
+if [ $rc_parallel -eq 5 ] && [ $rc_exclusive -eq 5 ]; then rc=5
+elif [ $rc_parallel -eq 5 ]; then rc=$rc_exclusive
+elif [ $rc_exclusive -eq 5 ]; then rc=$rc_parallel
+elif [ $rc_parallel -ne 0 ]; then rc=$rc_parallel
+else rc=$rc_exclusive
+fi
 
 if [ ${#pids[@]} -gt 0 ]; then
   sleep 1

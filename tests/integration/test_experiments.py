@@ -229,9 +229,7 @@ def test_inclined_table_balances_and_steps(tmp_path):
 
 # ---------------------------------------------------------------- 8. real time
 
-@pytest.mark.xfail(strict=False, reason="real time on a shared 2-core VM: in the fresh clone of 2026-12-17 the driver "
-                   "did not arm within 90 s; earlier 64.5 % of samples recorded at load 17 (issue 15: real-time "
-                   "figures belong in make bench)")
+@pytest.mark.exclusive
 def test_real_time_loop_statistics(tmp_path):
     """The real-time run yields its loop statistics. Timing targets are benchmark figures (make bench,
     docs/performance.md), not assertions: this shared 2-core machine cannot promise them."""

@@ -42,7 +42,9 @@ from ipcs_model.params import default_params_path, load_rig_params
 from ipcs_msgs.msg import PendulumState
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
-pytestmark = pytest.mark.integration
+# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
+# these trip or drop samples in a fresh clone of 2026-12-17).
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 PAPER_YAML = default_params_path()
 PARAMS = load_rig_params()
@@ -311,8 +313,6 @@ def malformed_frames(count: int, batch: int = 50) -> list:
     return drawn[:count]
 
 
-@pytest.mark.xfail(strict=False, reason="real time: in the fresh clone of 2026-12-17 the rig's diagnostics did not "
-                   "arrive within 3 s once (passed in the helper's runs); issue 15 moves such checks to lockstep")
 def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, probe, can_clients):
     frames = malformed_frames(1000)
     assert len(frames) == 1000

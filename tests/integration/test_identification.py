@@ -17,11 +17,9 @@ from ipcs_experiments.identification import run_identification
 from ipcs_identification.rig_friction.simulated import perturbed_friction, relative_errors
 from ipcs_model.params import dump_rig_params, load_rig_params
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
-# In the fresh clone of 2026-12-17 06:40 the joint session's bag had a 0.748 s gap (the recorder fell behind
-# while other tests ran on the machine) and the fit refused it; it passed in 153 s right after.
-pytestmark = [*pytestmark, pytest.mark.xfail(strict=False, reason="the recorder can drop a stretch of samples "
-                                             "on a loaded machine (0.748 s once); the fit then refuses the bag")]
+# Run alone (the recorder must keep up with the lockstep run: once, with other jobs on the machine, the joint
+# session's bag had a 0.748 s gap and the fit refused it).
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.exclusive]
 
 SEED = 1
 

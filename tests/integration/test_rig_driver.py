@@ -30,7 +30,9 @@ from ipcs_msgs.srv import ApplyDisturbance
 from ipcs_sim.plant import RigPlant
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
-pytestmark = pytest.mark.integration
+# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
+# these trip or drop samples in a fresh clone of 2026-12-17).
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 STOP = math.radians(18.0)
 
