@@ -28,7 +28,6 @@ for package in ("ipcs_model", "ipcs_sim"):
 from ipcs_identification.model_check import data, simulated_recordings  # noqa: E402
 from ipcs_identification.model_check.cli import main  # noqa: E402
 from ipcs_model.params import load_rig_params  # noqa: E402
-from ipcs_sim.simulate import simulate  # noqa: E402
 
 BUDGET_S = {60.0: 20.0}
 
@@ -37,9 +36,7 @@ def make_csv(seconds: float, path: Path) -> None:
     nominal = load_rig_params()
     truth = nominal.with_changes(imperfections=replace(
         nominal.imperfections, y=replace(nominal.imperfections.y, dac_offset_v=0.04)))
-    scenario = simulated_recordings.balancing_scenario(truth, seconds, 3)
-    result = simulate(simulated_recordings.LqrBalancer(nominal), scenario, seconds, 3)
-    data.write_csv(simulated_recordings.recording_from_sim(result, nominal), path)
+    data.write_csv(simulated_recordings.balancing_recording(truth, nominal, seconds, 3), path)
 
 
 def main_bench() -> int:

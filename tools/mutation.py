@@ -140,14 +140,7 @@ def stage(module: dict, work: Path) -> str:
 def refresh_tests(module: dict, work: Path, relative: str) -> None:
     """Copy the module's test files to ``work/tests`` and write the staging tree's mutmut config.
 
-    Parameters
-    ----------
-    module : dict
-        One entry of the config's modules.
-    work : Path
-        The staging directory.
-    relative : str
-        The mutated file relative to ``work``.
+    The arguments are those of `mutate_module`, which documents them.
     """
     tests = work / "tests"
     tests.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,6 @@ from harness import wait_for_line
 from ipcs_identification.model_check import data, simulated_recordings
 from ipcs_identification.model_check.cli import main as model_check
 from ipcs_model.params import load_rig_params
-from ipcs_sim.simulate import simulate
 
 # Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
 # these trip or drop samples in a fresh clone of 2026-12-17).
@@ -66,9 +65,7 @@ def simulated_csv(path):
     nominal = load_rig_params()
     truth = nominal.with_changes(imperfections=replace(
         nominal.imperfections, y=replace(nominal.imperfections.y, dac_offset_v=0.05)))
-    scenario = simulated_recordings.balancing_scenario(truth, SECONDS, 7)
-    result = simulate(simulated_recordings.LqrBalancer(nominal), scenario, SECONDS, 7)
-    data.write_csv(simulated_recordings.recording_from_sim(result, nominal), path)
+    data.write_csv(simulated_recordings.balancing_recording(truth, nominal, SECONDS, 7), path)
 
 
 def test_a_recorder_bag_checks_the_same_as_the_csv_of_the_run(processes, tmp_path):

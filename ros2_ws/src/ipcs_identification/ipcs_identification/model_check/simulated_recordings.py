@@ -22,6 +22,7 @@ from scipy.signal import cont2discrete
 from ipcs_model import friction, linear, sensors
 from ipcs_model.params import ANGLES, AXES, RigParams
 from ipcs_sim.scenario import Scenario
+from ipcs_sim.simulate import simulate
 
 from .data import Recording
 
@@ -321,6 +322,27 @@ def recording_from_sim(result, params: RigParams, cart_only: bool = False, sourc
     return Recording(t=np.asarray(result.t, float), x=si[:, 0], y=si[:, 1],
                      theta=None if cart_only else si[:, 2], phi=None if cart_only else si[:, 3],
                      u_x=result.volts[:, 0].astype(float), u_y=result.volts[:, 1].astype(float), source=source)
+
+
+def balancing_recording(truth: RigParams, nominal: RigParams, seconds: float, seed: int) -> Recording:
+    """A multisine-excited run of the rig `truth` balanced by an LQR designed on `nominal`, as `nominal` reads it.
+
+    Parameters
+    ----------
+    truth, nominal : RigParams
+        The simulated rig, and the model the balancer and the encoder conversion assume.
+    seconds : float
+        Length of the run, in s.
+    seed : int
+        Seed of the setpoints and of the simulation's noise.
+
+    Returns
+    -------
+    Recording
+        What a CSV or bag of the run would carry.
+    """
+    result = simulate(LqrBalancer(nominal), balancing_scenario(truth, seconds, seed), seconds, seed)
+    return recording_from_sim(result, nominal)
 
 
 # ---------------------------------------------------------------------------- hidden effects
