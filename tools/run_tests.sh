@@ -21,24 +21,25 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Two passes. First everything but the `exclusive` tests, on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in
-# this process); the conftest.py at the root keeps tests that share a module fixture in one worker. Then the
-# `exclusive` tests (real-time timing: they need the machine to themselves) one at a time. pytest's exit 5
+# Two passes. The unit tests (ros2_ws/src: ROS-free, lockstep or time-as-input) on two pytest-xdist workers
+# (IPCS_TEST_WORKERS=0: in this process); the conftest.py at the root keeps tests that share a module fixture in
+# one worker. Then the integration tests (tests/) one at a time: each runs real processes whose recorder, probe
+# or real-time loop must keep up, and in a fresh clone of 2026-12-17 two of them running at once dropped
+# samples (recorder 78.5 %, probe), tripped the driver, or collided (the two-namespace cases). pytest's exit 5
 # ("no tests collected", e.g. a -k that selects nothing in one pass) counts as success unless both passes say it.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
-common=(tests ros2_ws/src -p no:cacheprovider --durations=25)
-python -m pytest "${common[@]}" "${xdist[@]}" -m "not exclusive" "$@"
-rc_parallel=$?
-echo "[tests] the exclusive (real-time) tests, one at a time" >&2
-python -m pytest tests -p no:cacheprovider --durations=25 -m exclusive "$@"   # only tests/ holds exclusive ones
-rc_exclusive=$?
-if [ $rc_parallel -eq 5 ] && [ $rc_exclusive -eq 5 ]; then rc=5
-elif [ $rc_parallel -eq 5 ]; then rc=$rc_exclusive
-elif [ $rc_exclusive -eq 5 ]; then rc=$rc_parallel
-elif [ $rc_parallel -ne 0 ]; then rc=$rc_parallel
-else rc=$rc_exclusive
+python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
+rc_unit=$?
+echo "[tests] integration tests, one at a time" >&2
+python -m pytest tests -p no:cacheprovider --durations=25 "$@"
+rc_integration=$?
+if [ $rc_unit -eq 5 ] && [ $rc_integration -eq 5 ]; then rc=5
+elif [ $rc_unit -eq 5 ]; then rc=$rc_integration
+elif [ $rc_integration -eq 5 ]; then rc=$rc_unit
+elif [ $rc_unit -ne 0 ]; then rc=$rc_unit
+else rc=$rc_integration
 fi
 
 if [ ${#pids[@]} -gt 0 ]; then

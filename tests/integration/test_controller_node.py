@@ -30,9 +30,7 @@ from ipcs_model.params import load_rig_params
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
 from ipcs_msgs.srv import SetStrategy
 
-# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
-# these trip or drop samples in a fresh clone of 2026-12-17).
-pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
+pytestmark = pytest.mark.integration
 
 CONTROLLER_YAML = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "ipcs_control" / "config" / \
     "controller.yaml"

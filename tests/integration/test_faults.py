@@ -42,9 +42,7 @@ from ipcs_model.params import default_params_path, load_rig_params
 from ipcs_msgs.msg import PendulumState
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
-# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
-# these trip or drop samples in a fresh clone of 2026-12-17).
-pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
+pytestmark = pytest.mark.integration
 
 PAPER_YAML = default_params_path()
 PARAMS = load_rig_params()

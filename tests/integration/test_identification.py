@@ -17,9 +17,9 @@ from ipcs_experiments.identification import run_identification
 from ipcs_identification.rig_friction.simulated import perturbed_friction, relative_errors
 from ipcs_model.params import dump_rig_params, load_rig_params
 
-# Run alone (the recorder must keep up with the lockstep run: once, with other jobs on the machine, the joint
-# session's bag had a 0.748 s gap and the fit refused it).
-pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.exclusive]
+# The recorder must keep up with the lockstep run: once, with other jobs on the machine, the joint session's
+# bag had a 0.748 s gap and the fit refused it (make test runs the integration tests one at a time).
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SEED = 1
 

@@ -20,9 +20,7 @@ from ipcs_identification.model_check import data, simulated_recordings
 from ipcs_identification.model_check.cli import main as model_check
 from ipcs_model.params import load_rig_params
 
-# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
-# these trip or drop samples in a fresh clone of 2026-12-17).
-pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
+pytestmark = pytest.mark.integration
 
 SECONDS = 16.0
 # Publishes every row of a CSV recording as the suite's state and DAC messages, once both topics have a

@@ -15,9 +15,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
-# these trip or drop samples in a fresh clone of 2026-12-17).
-pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
+pytestmark = pytest.mark.integration
 
 PERIOD_NS = 2_000_000
 COUNT = 400

@@ -30,9 +30,7 @@ from ipcs_msgs.srv import ApplyDisturbance
 from ipcs_sim.plant import RigPlant
 from ipcs_sim.rig_node import DIAGNOSTIC_NAME as RIG_STATUS
 
-# Real-time: run alone, after the parallel part of make test (two workers running stacks at once made
-# these trip or drop samples in a fresh clone of 2026-12-17).
-pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
+pytestmark = pytest.mark.integration
 
 STOP = math.radians(18.0)
 
