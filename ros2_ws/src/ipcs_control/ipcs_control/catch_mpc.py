@@ -11,6 +11,8 @@ H-inf law takes over (bumpless, as from FL).
 
 Solving is the costly part (HiGHS, a few ms for 75 blocks): it runs once per block, not per sample,
 and bench/control_step.py measures it apart from the 500 Hz step.
+
+As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
 
 from __future__ import annotations
@@ -57,10 +59,6 @@ class CatchPlanner:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     settings : CatchSettings
         The configuration.
     delay_samples : int
