@@ -4,6 +4,8 @@
 DEFAULT_CONFIG and validates it: an unknown key, a wrong type or a non-physical value raises
 ControllerConfigError (a ValueError) naming the key. `design_hinf(params, axis, config)` runs
 the loop-shaping design of Section 4.2 for one axis from the rig parameters.
+
+As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
 
 from __future__ import annotations
@@ -266,10 +268,6 @@ def nominal_damping(params: RigParams, axis: str, config: Mapping[str, Any] | No
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     config : mapping, optional
         A validated controller configuration (default: the defaults).
 
@@ -288,10 +286,6 @@ def axis_plant(params: RigParams, axis: str, viscous_n_s_per_m: float = 0.0) -> 
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     viscous_n_s_per_m : float
         Td of the nominal cart (0: eq. (13) as printed).
 
@@ -310,10 +304,6 @@ def weights(params: RigParams, axis: str, hinf: Mapping[str, Any]) -> tuple[lsdp
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     hinf : Mapping
         The configuration's "hinf" section.
 
@@ -335,10 +325,6 @@ def design_hinf(params: RigParams, axis: str, config: Mapping[str, Any] | None =
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     config : Mapping or None
         A configuration from `controller_config`; None for the defaults.
 

@@ -11,6 +11,8 @@ exactly, because the encoder does not count). v_band is a number of encoder coun
 (default 1 count per sample = 0.625 mm/s): a single count of jitter makes the alpha-beta rate
 peak at 0.17 count/sample (docs/model.md, section 4), so it moves the compensation by at most ~17 % of the
 stiction.
+
+As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
 
 from __future__ import annotations
@@ -71,10 +73,6 @@ class FrictionCompensator:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     terms : TustinTerms
         Terms to compensate.
     zero_band_counts_per_sample : float

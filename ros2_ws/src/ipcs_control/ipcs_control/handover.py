@@ -12,6 +12,8 @@ plant state [x - r, v, Theta, Theta_dot], the commands sent but not yet applied 
 state form the closed loop z_k+1 = Acl z_k, J = z^T P z with Acl^T P Acl - P + Q = 0; minimising
 over the controller's part of z under the one linear force constraint is a small least-squares
 problem, solved once at design time.
+
+As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
 
 from __future__ import annotations
@@ -85,10 +87,6 @@ def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     controller : StateSpace
         The sampled error-form H-inf law (u = K [x_e, Theta_e]).
     delay_samples : int

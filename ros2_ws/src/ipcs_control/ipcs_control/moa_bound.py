@@ -12,6 +12,8 @@ With `cart_friction=True` the forces are the net forces on the cart and the DAC 
 carts' friction of eq. (2) takes: |F_k + Td v_k| <= F_max - Tc (viscous and Coulomb, the Stribeck bump
 left out; checked every `check_every_samples`, so still a lower bound on travel). Accelerating, the friction
 eats part of the DAC's force; this is the bound the rig's drive allows with the paper's friction.
+
+As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
 
 from __future__ import annotations
@@ -126,10 +128,6 @@ def moa_bound_deg(params: RigParams, axis: str, rate_deg_s: float = 0.0, travel_
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     rate_deg_s : float
         The release rate, signed against the angle: negative = inward.
     travel_limit_m : float, optional
