@@ -82,33 +82,11 @@ class Recording:
         return float(self.t[-1] - self.t[0])
 
     def position(self, axis: str) -> np.ndarray:
-        """One cart's positions.
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            In m.
-        """
+        """One cart's positions (`axis` "x" or "y"), in m."""
         return {"x": self.x, "y": self.y}[axis]
 
     def volts(self, axis: str) -> np.ndarray:
-        """One axis's DAC commands.
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            In V.
-        """
+        """One axis's DAC commands (`axis` "x" or "y"), in V."""
         return {"x": self.u_x, "y": self.u_y}[axis]
 
     def angle(self, name: str) -> np.ndarray:

@@ -550,18 +550,7 @@ class EquationError:
         return gain * driver_volts(imp, self.rec.volts(axis))
 
     def velocity(self, axis: str) -> np.ndarray:
-        """One cart's rate estimate.
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,), in m/s.
-        """
+        """One cart's rate estimate (`axis` "x" or "y"), (n,) in m/s."""
         return self.qd[:, AXES.index(axis)]
 
     def moving(self, axis: str) -> np.ndarray:
