@@ -28,7 +28,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from std_srvs.srv import Trigger
 
-from ipcs_bringup.can_tap import CanTap, command_frames, sample_frames
+from ipcs_bringup.can_tap import CanTap
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.stack import Stack
 from ipcs_bringup.suite import NODES
@@ -54,10 +54,6 @@ HINF_EXIT_RAD = math.radians(DEFAULT_CONFIG["switching"]["hinf_exit_deg"])   # b
 # H-inf + Tustin, no disturbance observer: with the card's one-sample hold the DOB of the default "hybrid"
 # strategy keeps both axes in a saturated limit cycle (docs/performance.md); these tests are about faults.
 STRATEGY = "hinf_tustin"
-# A stall of the shared machine trips the default 20 ms sample timeout several times a minute; the tests
-# that balance keep the watchdog at its default (50 ms) and give the sample timeout room.
-SAMPLE_TIMEOUT_S = 0.2
-DISCOVERY_SETTLE_S = 2.5
 TRIP_COUNTERS = ("watchdog_trips", "sample_timeouts", "heartbeat_losses", "card_faults", "can_errors",
                  "limit_trips", "over_stop_trips", "fall_trips", "bad_samples")
 
@@ -75,43 +71,6 @@ def can_clients():
         c.close()
 
 
-def start_balancing(processes, p: Probe, driver: dict | None = None) -> Stack:
-    """Hub, controller, rig (pendulum held near upright) and driver; the driver is activated once the
-    controller follows it, so the controller answers from the first sample and the H-inf law catches the
-    pendulum within a degree of upright (real time, the defaults otherwise). The controller runs with
-    the SCHED_FIFO priority the driver's and the rig's threads take (when the OS grants it): on a
-    loaded machine a controller with normal scheduling is preempted for tens of ms at a time."""
-    stack = Stack(group=processes, hub_channel="faults")
-    stack.start_hub()
-    stack.start("controller", {"strategy": STRATEGY})     # SCHED_FIFO 25: its realtime_priority default
-    p.wait_for(lambda: p.node.count_publishers(names.COMMAND) > 0, 60, "the controller", stack)
-    stack.start("rig", {"initial_state": NEAR_UPRIGHT})
-    stack.start("driver", {"auto_arm": True, "autostart": False, "safety.sample_timeout_s": SAMPLE_TIMEOUT_S,
-                           **(driver or {})})
-
-    def following() -> bool:
-        readers = {i.node_name for i in p.node.get_subscriptions_info_by_topic(names.STATE)}
-        drivers = {i.node_name for i in p.node.get_subscriptions_info_by_topic(names.COMMAND)}
-        return (names.CONTROLLER_NODE in readers and names.DRIVER_NODE in drivers
-                and p.node.count_publishers(names.STATE) > 0)
-
-    p.wait_for(following, 60, "the controller and the driver to match", stack)
-    # The graph shows both endpoints before the two processes have matched each other; a controller that
-    # answers late lets the pendulum fall before the driver can arm.
-    time.sleep(DISCOVERY_SETTLE_S)
-    assert p.change_driver_state(1), "configure"
-    assert p.change_driver_state(3), "activate: the card is enabled, the rig lets the pendulum go"
-    try:
-        # Armed within half a second, or the pendulum has left the H-inf region.
-        p.wait_for(p.armed, 0.5, "the driver to arm", stack)
-    except AssertionError:
-        diag = p.fresh_diag(DRIVER_STATUS)
-        raise AssertionError(f"the driver did not arm within 0.5 s of activation: state {diag.get('state')}, "
-                             f"samples {diag.get('samples')}, rejected "
-                             f"{ {k: v for k, v in diag.items() if k.startswith('rejected.')} }") from None
-    return stack
-
-
 def assert_no_trip(diag: dict[str, str], what: str) -> None:
     assert diag["state"] == "armed", f"{what}: the driver left ARMED: {diag.get('reason')}"
     tripped = {k: diag.get(k) for k in TRIP_COUNTERS if diag.get(k, "0") != "0"}
@@ -121,80 +80,77 @@ def assert_no_trip(diag: dict[str, str], what: str) -> None:
 # ---------------------------------------------------------------------------------------------------- tests
 
 
-BOUND_S = 2e-3                    # issue 7: 0 V at the card within the watchdog + 2 ms
+WATCHDOG_SAMPLES = round(WATCHDOG_S / DT)
+BALANCE_SAMPLES = 2000            # 4 s of simulated balancing before the fault
 
 
-# Its precondition is 4 s of real-time balancing without a false trip; in the fresh clone of 2026-12-17 09:25 the
-# driver faulted before the kill (card fault 0x8250) once, and the test passed in the run before. A rerun starts a
-# new stack; the property itself (0 V within the watchdog + 2 ms) is checked in full on every attempt.
-@pytest.mark.flaky(reruns=2)
-def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processes, probe, can_clients):
-    """SIGKILL the controller while it balances: the card's DAC reads 0 V within the watchdog + 2 ms of the
-    tick at which the controller's last command took effect.
+def start_balancing_lockstep(processes, p: Probe, driver: dict | None = None) -> Stack:
+    """Hub, controller, rig (pendulum held near upright) and driver in lockstep: the rig steps once per driver
+    cycle and the driver's supervisor counts simulated time (index x T), so a busy machine slows the run down
+    but changes no sample of it. The driver enables the card once the controller follows it (its lockstep gate)
+    and arms itself (auto_arm) once the controller talks; returns when the driver is ARMED."""
+    stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
+    stack.start_hub()
+    stack.start("controller", {"strategy": STRATEGY})
+    p.wait_for(lambda: p.node.count_publishers(names.COMMAND) > 0, 60, "the controller", stack)
+    stack.start("rig", {"initial_state": NEAR_UPRIGHT})
+    stack.start("driver", {"auto_arm": True, **(driver or {})})
+    # A hang guard, not a timing: the gate waits for the controller, then arming takes 50 samples.
+    p.wait_for(p.armed, 60, "the driver to arm", stack)
+    return stack
 
-    Measured at the card, from the CAN traffic: the probe records the controller's commands (DDS), the tap
-    every frame with the hub's timestamp and the rig its ticks (/ipcs/rig/true_state) and its output
-    (/ipcs/rig/dac, stamped with the tick a change takes effect). The last answer frame is the first
-    command frame after the sample a command answers that carries the codes the driver makes of it (the
-    latest command that has one: one the driver never got cannot count). It takes effect at the first tick
-    after the hub relayed it; 0 V takes effect at the tick of the rig's zero change. The driver's
-    keep-alives repeat the held codes and the controller's consecutive answers often coincide, so neither
-    the last change at the card nor the first frame of a run of equal codes identifies the last answer."""
+
+def wait_samples(p: Probe, count: int, stack: Stack | None, what: str) -> None:
+    """Until `count` more driver states have arrived (a hang guard: lockstep runs at about real time)."""
+    with p.lock:
+        first = len(p.states)
+    p.wait_for(lambda: len(p.states) >= first + count, 30 + count * DT * 10, what, stack)
+
+
+def test_a_killed_controller_leaves_0_v_at_the_card_from_the_first_tick_past_the_watchdog(processes, probe):
+    """Lockstep: SIGKILL the controller node while it balances the pendulum; the card's DAC reads 0 V from the
+    first tick past the 50 ms watchdog after the controller's last command, counted in samples. The answer to
+    sample c acts from tick c + 1 = L; the watchdog's deadline is c T + 50 ms; the zero acts from tick
+    L + 25. Until the kill the pendulum stays in the H-inf region with no trip; after it the output stays at
+    0 V and the card's own watchdog never trips (the driver keeps answering every sample). How long the zero
+    takes in real time is `make bench`'s (bench/loop_latency.py --soak), not a pass/fail here."""
     p = probe(truth=True, commands=True)
-    stack = start_balancing(processes, p)
-    tap = can_clients(stack.channel)
-    first = len(p.states)
-    time.sleep(4.0)                    # 2000 samples of balancing, watched for false trips
+    stack = start_balancing_lockstep(processes, p)
+    wait_samples(p, BALANCE_SAMPLES, stack, f"{BALANCE_SAMPLES} samples of balancing")
     assert_no_trip(p.fresh_diag(DRIVER_STATUS), "balancing before the kill")
     controller_diag = p.fresh_diag(CONTROLLER_STATUS)
     assert (controller_diag["law_x"], controller_diag["law_y"]) == ("hinf", "hinf"), controller_diag
     with p.lock:
-        window = p.states[first:]
-    assert len(window) > 1500 and all(s.driver_state == PendulumState.DRIVER_ARMED for s in window)
+        armed_from = next(i for i, s in enumerate(p.states) if s.driver_state == PendulumState.DRIVER_ARMED)
+        window, truth = p.states[armed_from:], list(p.truth)
+    assert all(s.driver_state == PendulumState.DRIVER_ARMED for s in window)
+    assert max(max(abs(m.theta), abs(m.phi)) for m in truth) < HINF_EXIT_RAD, "balanced before the kill"
 
-    killed_at = time.time()
     os.kill(stack.children["controller"].process.pid, signal.SIGKILL)
-    p.wait_for(lambda: any(codes_of(m) == (0, 0) and stamp_s(m) > killed_at - 0.1 for m in p.rig_dac), 3,
-               "0 V at the card")
-    time.sleep(0.5)
     with p.lock:
-        changes, commands, ticks = list(p.rig_dac), list(p.commands), [stamp_s(m) for m in p.truth]
-    zero_at = next(i for i, m in enumerate(changes) if codes_of(m) == (0, 0) and stamp_s(m) > killed_at - 0.1)
+        killed_after = p.states[-1].sample_counter
+
+    def zeroed() -> bool:
+        with p.lock:
+            return any(codes_of(m) == (0, 0) and m.state_sample_counter > killed_after for m in p.rig_dac)
+
+    # A hang guard: the driver waits 0.2 s of wall time for each of the first five unanswered samples.
+    p.wait_for(zeroed, 60, "0 V at the card after the kill")      # (the stack's check would see the kill)
+    wait_samples(p, 50, None, "samples after the zero")
+    with p.lock:
+        changes = sorted(p.rig_dac, key=lambda m: m.state_sample_counter)
+        last_command = max(c for c, _fx, _fy in p.commands)
+    zero_at = next(i for i, m in enumerate(changes)
+                   if codes_of(m) == (0, 0) and m.state_sample_counter > killed_after)
     zero, last_live = changes[zero_at], changes[zero_at - 1]
-    assert codes_of(last_live) != (0, 0) and stamp_s(last_live) < killed_at + 0.02, "driven until the kill"
-    wire = tap.snapshot()
-    frames = [(c.hub_time_s, c.codes, c.output_enabled) for c in command_frames(wire)]
-    z = next(i for i, (t, c, live) in enumerate(frames) if t > killed_at - 0.1 and (c == (0, 0) or not live))
-    zero_frame_t = frames[z][0]
-    samples = [(s.hub_time_s, s.sample.counter) for s in sample_frames(wire) if s.hub_time_s < zero_frame_t]
-    answer_t = None
-    for counter, fx, fy in reversed(commands[-50:]):       # the latest command the driver wrote a frame for
-        codes = (force_to_code(PARAMS, "x", fx), force_to_code(PARAMS, "y", fy))
-        sample_t = next((t for t, c in reversed(samples) if c == counter & 0xFF), None)
-        if sample_t is None:
-            continue
-        answer_t = next((t for t, c, live in frames[:z] if t > sample_t and c == codes and live), None)
-        if answer_t is not None:
-            break
-    assert answer_t is not None, "no command frame answers any of the controller's last 50 commands"
-    took_effect = next(t for t in ticks if t > answer_t)
-    at_card = stamp_s(zero) - took_effect
-    on_bus = zero_frame_t - answer_t
-    print(f"killed controller: the last answer's tick -> 0 V at the card {at_card * 1e3:.2f} ms; last answer frame "
-          f"-> zero frame on the bus {on_bus * 1e3:.2f} ms (watchdog {WATCHDOG_S * 1e3:.0f} ms)")
-    print("frames around the last answer and the zero (hub time after the zero frame, id, data):")
-    for t, _arrival, can_id, data in wire:
-        if -6e-3 < t - zero_frame_t < 4e-3 or -3e-3 < t - answer_t < 3e-3:
-            print(f"  {1e3 * (t - zero_frame_t):+8.3f} ms  {can_id:#05x} {data.hex()}")
-    print(f"  the last answer took effect at {1e3 * (took_effect - zero_frame_t):+8.3f} ms; the card's output: "
-          + ", ".join(f"{codes_of(m)} at {1e3 * (stamp_s(m) - zero_frame_t):+.3f} ms"
-                      for m in changes[max(0, zero_at - 3):zero_at + 1]))
-    # The issue's bound: the watchdog + 2 ms. The driver decides the zero at the last sample at or before the
-    # deadline (safety.py: the next sample would be past it), so the zero frame leaves 0-2 ms before the
-    # deadline and the card, which latches a frame at its next tick, holds 0 V from the first tick past it:
-    # nominally exactly the watchdog at the card, with one tick (2 ms) to spare for the machine's stalls.
-    assert WATCHDOG_S - 2 * DT <= at_card <= WATCHDOG_S + BOUND_S, "card: 0 V within the watchdog + 2 ms"
-    assert WATCHDOG_S - DT - 1e-3 <= on_bus <= WATCHDOG_S + BOUND_S, "bus: the zero frame within the watchdog + 2 ms"
+    silent_from = last_command + 1
+    print(f"killed after sample {killed_after}; the controller's last command answers sample {last_command}, "
+          f"the card's last live change at tick {last_live.state_sample_counter}; 0 V from tick "
+          f"{zero.state_sample_counter} (watchdog {WATCHDOG_SAMPLES} samples)")
+    assert codes_of(last_live) != (0, 0) and last_live.state_sample_counter == silent_from, \
+        "the controller's last command is the last output at the card, from the tick after its sample"
+    assert zero.state_sample_counter == silent_from + WATCHDOG_SAMPLES, \
+        "0 V from the first tick past the watchdog, not a tick later or earlier"
     assert all(codes_of(m) == (0, 0) for m in changes[zero_at:]), "and the output stays at 0 V"
     diag = p.fresh_diag(DRIVER_STATUS)
     assert diag["state"] == "fault" and "no command" in diag["reason"] and diag["watchdog_trips"] == "1", diag
@@ -202,15 +158,24 @@ def test_a_killed_controller_leaves_0_v_at_the_card_within_the_watchdog(processe
     assert (rig["dac_code_x"], rig["dac_code_y"], rig["card_watchdog_trips"]) == ("0", "0", "0"), rig
 
 
+DROP_SAMPLES = 5000               # 10 s of simulated balancing
+# In lockstep a dropped command leaves the driver waiting for the controller's answer until this wall-time
+# timeout, then it answers the sample with the held command (what the card does with a lost frame in real
+# time); 20 ms keeps the 250 drops at 5 s of waiting.
+DROP_TIMEOUT_S = 0.02
+
+
 def test_five_percent_of_commands_dropped_the_pendulum_stays_balanced(processes, probe):
-    """The driver drops 5 % of the commands at random (fault injection); the H-inf law keeps the pendulum up."""
+    """Lockstep: the driver drops 5 % of the controller's commands at random (fault injection, seeded); each
+    dropped sample gets the held command. The H-inf law keeps the pendulum in its region, with no trip."""
     p = probe(truth=True)
-    start_balancing(processes, p, driver={"fault_injection.drop_command_fraction": 0.05,
-                                          "fault_injection.seed": 7})
+    stack = start_balancing_lockstep(processes, p, driver={"fault_injection.drop_command_fraction": 0.05,
+                                                           "fault_injection.seed": 7,
+                                                           "lockstep_controller_timeout_s": DROP_TIMEOUT_S})
     before = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
         first_state, first_truth = len(p.states), len(p.truth)
-    time.sleep(10.0)
+    wait_samples(p, DROP_SAMPLES, stack, f"{DROP_SAMPLES} samples with dropped commands")
     after = p.fresh_diag(DRIVER_STATUS)
     controller = p.fresh_diag(CONTROLLER_STATUS)
     with p.lock:
@@ -221,12 +186,12 @@ def test_five_percent_of_commands_dropped_the_pendulum_stays_balanced(processes,
     share = dropped / total
     sigma = math.sqrt(total * 0.05 * 0.95)
     worst = max(max(abs(m.theta), abs(m.phi)) for m in truth)
-    print(f"dropped {dropped} of {dropped + taken} commands ({100 * share:.1f} %); largest angle "
+    print(f"dropped {dropped} of {total} commands ({100 * share:.1f} %); largest angle "
           f"{math.degrees(worst):.2f} deg over {len(truth)} samples")
     assert total > 4000 and abs(dropped - 0.05 * total) <= 4 * sigma, "the injection drops 5 % (binomial, 4 sigma)"
     assert_no_trip(after, "with dropped commands")
-    assert len(states) > 4000 and all(s.driver_state == PendulumState.DRIVER_ARMED for s in states)
-    assert len(truth) > 4000 and worst < HINF_EXIT_RAD, "the pendulum stays in the H-inf region"
+    assert len(states) >= DROP_SAMPLES and all(s.driver_state == PendulumState.DRIVER_ARMED for s in states)
+    assert len(truth) >= DROP_SAMPLES and worst < HINF_EXIT_RAD, "the pendulum stays in the H-inf region"
     assert (controller["law_x"], controller["law_y"]) == ("hinf", "hinf"), controller
 
 
