@@ -260,6 +260,19 @@ def _plt():
     return plt
 
 
+def _label(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+
+
 MAX_PLOT_POINTS = 6000
 
 
@@ -302,9 +315,7 @@ def plot_residuals(result: CheckResult, path: Path) -> None:
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time (s)")
     fig.suptitle("Equation error (smoothed measured minus model acceleration, as force)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def estimated_friction(result: CheckResult, axis: str, candidate: Candidate | None = None):
@@ -364,13 +375,8 @@ def plot_friction_map(result: CheckResult, path: Path) -> None:
         ax.plot(grid * 1000, _tustin_curve(ee.params, axis, grid), color="tab:red", label="nominal eq. (7)")
         if chosen and chosen.axis == axis and chosen.cause in ("stribeck", "coulomb_asymmetry", "viscous"):
             ax.plot(grid * 1000, _tustin_curve(chosen.params, axis, grid), color="tab:blue", label="fitted")
-        ax.set_xlabel(f"{axis} velocity (mm/s)")
-        ax.set_ylabel("friction (N)")
-        ax.set_title(f"{axis} axis friction-velocity map")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        _label(ax, f"{axis} velocity (mm/s)", "friction (N)", f"{axis} axis friction-velocity map")
+    _save(fig, path)
 
 
 def plot_evidence(result: CheckResult, path: Path) -> None:
@@ -409,9 +415,7 @@ def plot_evidence(result: CheckResult, path: Path) -> None:
         scatter.set_ylabel(f"nominal residual on {shown.channels[0]} ({UNITS[shown.channels[0]]})")
         verdict = "chosen" if chosen else "best, not significant"
         scatter.set_title(f"Held-out samples: residual vs {shown.label} ({verdict})")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def write_report(result: CheckResult, out_dir: Path, source: str) -> dict:
@@ -534,13 +538,8 @@ def plot_friction_data(result: FrictionMapResult, path: Path) -> None:
         grid = np.linspace(d.speed_range[0], d.speed_range[1], 400)
         ax.plot(grid, d.coulomb_viscous.predict(grid), "k--", label="Coulomb + viscous")
         ax.plot(grid, d.stribeck.predict(grid), "tab:blue", label="+ Stribeck")
-        ax.set_xlabel("speed (m/s)")
-        ax.set_ylabel("friction (N)")
-        ax.set_title(f"{d.direction} motion")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        _label(ax, "speed (m/s)", "friction (N)", f"{d.direction} motion")
+    _save(fig, path)
 
 
 def write_friction_report(result: FrictionMapResult, out_dir: Path) -> dict:

@@ -452,35 +452,13 @@ def _head(path: Path, lines: int = 6) -> str:
 
 
 def is_force_card(path: Path) -> bool:
-    """Whether a file is the data-acquisition card's CSV of the rack-and-pinion friction data set (load-cell force).
-
-    Parameters
-    ----------
-    path : Path
-        The file.
-
-    Returns
-    -------
-    bool
-        True for such a file.
-    """
+    """True if `path` is the data-acquisition card's CSV of the rack-and-pinion friction set (load-cell force)."""
     head = _head(path)
     return "Channel name" in head and "Force" in head
 
 
 def is_servo_recorder(path: Path) -> bool:
-    """Whether a file is the servo amplifier's recorder CSV of the same data set (motor speed).
-
-    Parameters
-    ----------
-    path : Path
-        The file.
-
-    Returns
-    -------
-    bool
-        True for such a file.
-    """
+    """True if `path` is the servo amplifier's recorder CSV of the same data set (motor speed)."""
     return "Servo motor speed" in _head(path)
 
 

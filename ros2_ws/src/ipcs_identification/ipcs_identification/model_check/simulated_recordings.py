@@ -118,22 +118,7 @@ class LqrBalancer:
         return f * min(1.0, abs(v) / self.band)
 
     def step(self, t, state, setpoint):
-        """One control step.
-
-        Parameters
-        ----------
-        t : float
-            Time, in s.
-        state : Sequence[float]
-            The state estimate [x, y, theta, phi, rates], in m, rad, m/s, rad/s.
-        setpoint : Sequence[float]
-            Cart setpoint (x, y), in m.
-
-        Returns
-        -------
-        list of float
-            Forces (Fx, Fy), in N.
-        """
+        """Forces (Fx, Fy) in N for the estimate `state` (ipcs_sim.simulate.Controller's step)."""
         out = []
         for i, axis in enumerate(AXES):
             err = np.array([state[i] - setpoint[i], state[4 + i], state[2 + i], state[6 + i]])
@@ -186,22 +171,7 @@ class VelocityLoop:
         return self.schedule[i][1]
 
     def step(self, t, state, setpoint):
-        """One control step.
-
-        Parameters
-        ----------
-        t : float
-            Time, in s.
-        state : Sequence[float]
-            The state estimate [x, y, theta, phi, rates], in m, rad, m/s, rad/s.
-        setpoint : Sequence[float]
-            Cart setpoint (x, y), in m (not used: the schedule sets the speeds).
-
-        Returns
-        -------
-        list of float
-            Forces (Fx, Fy), in N.
-        """
+        """Forces (Fx, Fy) in N for the estimate `state`; the schedule sets the speeds, not `setpoint`."""
         v_cmd = self.command(t)
         out = []
         for i, a in enumerate(AXES):
