@@ -6,8 +6,15 @@ sets it up: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (multicast on the link), or LOC
 ROS_STATIC_PEERS naming the other machine (OFF would disable the peers too). The private addresses exist
 only inside the two namespaces, which the test makes and removes. Skipped where namespaces cannot be
 made (not root, no `ip`).
+
+Why the fixture waits for both veth ends to be RUNNING (issue 14): a Fast DDS participant takes the
+interfaces it finds at its creation and keeps them. Created while its link had no carrier yet (operstate
+not UP), the rig PC's participant announced only loopback and never reached the laptop, even after the link
+came up: `ros2 topic echo` then waited out its whole timeout and the publisher was stopped by the test
+("publisher's context is invalid" is rclpy's answer to the SIGTERM, in passing runs too).
 """
 
+import json
 import os
 import select
 import shutil
@@ -25,6 +32,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SHIM = ROOT / "ros2_ws" / "src" / "ipcs_tools" / "scripts" / "ros2"
 RIG_ADDRESS, LAPTOP_ADDRESS = "10.231.14.1", "10.231.14.2"
 STARTUP_TIMEOUT_S = 60.0
+LINK_UP_TIMEOUT_S = 10.0
+# Discovery plus the first sample took 2.0 s (median) and 9.5 s at most in 75 passing runs at load 10-15
+# (tcpdump in the laptop namespace: its first SPDP announcement to the first /ipcs/state sample).
+DISCOVERY_TIMEOUT_S = 20.0
 
 PUBLISHER = """
 import faulthandler
@@ -52,6 +63,24 @@ def run(*command, check=True):
     return subprocess.run(list(command), capture_output=True, text=True, check=check, timeout=30)
 
 
+def link_state(namespace, device):
+    """(operstate, flags, rx packets, tx packets) of `device` in `namespace`."""
+    link = json.loads(run("ip", "-n", namespace, "-j", "-s", "link", "show", "dev", device).stdout)[0]
+    return link["operstate"], link["flags"], link["stats64"]["rx"]["packets"], link["stats64"]["tx"]["packets"]
+
+
+def wait_until_running(links, timeout_s):
+    """Wait until every (namespace, device) has carrier and operstate UP; the states seen at the end."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        states = {device: link_state(namespace, device) for namespace, device in links}
+        if all(state[0] == "UP" and "LOWER_UP" in state[1] for state in states.values()):
+            return states
+        if time.monotonic() > deadline:
+            pytest.fail(f"the veth pair is not up after {timeout_s:g} s: {states}")
+        time.sleep(0.02)
+
+
 @pytest.fixture
 def two_namespaces():
     if os.geteuid() != 0 or shutil.which("ip") is None:
@@ -68,11 +97,14 @@ def two_namespaces():
     try:
         run("ip", "link", "add", f"veth_r{tag}", "netns", rig, "type", "veth", "peer", "name", f"veth_l{tag}",
             "netns", laptop)
-        for name, device, address in ((rig, f"veth_r{tag}", RIG_ADDRESS), (laptop, f"veth_l{tag}", LAPTOP_ADDRESS)):
+        links = ((rig, f"veth_r{tag}"), (laptop, f"veth_l{tag}"))
+        for (name, device), address in zip(links, (RIG_ADDRESS, LAPTOP_ADDRESS)):
             run("ip", "-n", name, "addr", "add", f"{address}/24", "dev", device)
             run("ip", "-n", name, "link", "set", device, "up")
             run("ip", "-n", name, "link", "set", "lo", "up")
-        yield rig, laptop
+        # As on real machines, DDS starts once the network is up (see the module docstring).
+        wait_until_running(links, LINK_UP_TIMEOUT_S)
+        yield links
     finally:
         for name in (rig, laptop):
             run("ip", "netns", "del", name, check=False)
@@ -111,12 +143,8 @@ def on_machine(namespace, *command):
 
 
 @pytest.mark.parametrize("discovery", ["subnet", "static_peers"])
-@pytest.mark.xfail(strict=False, reason="the laptop's echo did not see /ipcs/state within 60 s in the full "
-                   "fresh-clone runs of 2026-12-17 06:40 and 09:47 and alone at 09:50 (both cases; the publisher "
-                   "then exited with 'publisher's context is invalid'); it passed alone (18.7 s) and in the run of "
-                   "09:05: cause not found (issue 14)")
 def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_env, discovery):
-    rig, laptop = two_namespaces
+    (rig, _), (laptop, _) = two_namespaces
     domain = int(ros_env["ROS_DOMAIN_ID"])
     if discovery == "subnet":
         rig_env = laptop_env = environment(domain, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
@@ -130,14 +158,19 @@ def test_state_published_on_the_rig_pc_reaches_the_laptop(two_namespaces, ros_en
         started = read_until(publisher, "publishing", STARTUP_TIMEOUT_S)
         assert started.endswith("publishing\n"), (started, publisher.poll())
         echo = subprocess.run(on_machine(laptop, str(SHIM), "topic", "echo", "/ipcs/state", "--once",
-                                         "--timeout", "60"), env=laptop_env, capture_output=True, text=True,
-                              timeout=120)
-        if echo.returncode != 0 and publisher.poll() is None:
-            publisher.send_signal(signal.SIGUSR1)
-            time.sleep(1.0)
+                                         "--timeout", f"{DISCOVERY_TIMEOUT_S:g}"), env=laptop_env,
+                              capture_output=True, text=True, timeout=DISCOVERY_TIMEOUT_S + STARTUP_TIMEOUT_S)
+        links = {}
+        if echo.returncode != 0:
+            # What the next failure needs to name its cause: did packets cross the link, is it up?
+            links = {device: link_state(namespace, device) for namespace, device in two_namespaces}
+            if publisher.poll() is None:
+                publisher.send_signal(signal.SIGUSR1)
+                time.sleep(1.0)
         publisher.terminate()
         publisher_log = publisher.communicate(timeout=20)[1]
-        assert echo.returncode == 0, (echo.stdout, echo.stderr, publisher.returncode, started + publisher_log)
+        assert echo.returncode == 0, (echo.stdout, echo.stderr, links, publisher.returncode,
+                                      started + publisher_log)
         assert "sample_counter:" in echo.stdout and "theta:" in echo.stdout
     finally:
         if publisher.poll() is None:
