@@ -15,6 +15,7 @@ from harness import Probe
 from lifecycle_msgs.srv import GetState
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
@@ -68,6 +69,23 @@ def ros2(env, *arguments, timeout=60):
     return subprocess.run([str(SHIM), *arguments], env=env, capture_output=True, text=True, timeout=timeout)
 
 
+def ros2_at_once(env, *calls, timeout=90):
+    """Independent `ros2` calls (argument tuples) run side by side: each its own process and DDS participant
+    that discovers the graph by itself, as from as many terminals; their CompletedProcesses in order."""
+    started = [subprocess.Popen([str(SHIM), *arguments], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True) for arguments in calls]
+    results = []
+    for arguments, process in zip(calls, started):
+        try:
+            stdout, stderr = process.communicate(timeout=timeout)
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+        results.append(subprocess.CompletedProcess([str(SHIM), *arguments], process.returncode, stdout, stderr))
+    return results
+
+
 def describe_all(probe, node):
     listed = probe.call(ListParameters, f"{node}/list_parameters").result.names
     described = probe.call(DescribeParameters, f"{node}/describe_parameters",
@@ -84,10 +102,12 @@ def parameter(probe, node, name):
 
 def test_node_and_topic_lists_are_the_whole_graph_every_time(suite):
     env, _, _ = suite
-    nodes = ros2(env, "node", "list")
+    nodes, *listings = ros2_at_once(env, ("node", "list"), ("topic", "list"), ("topic", "list"),
+                                    ("topic", "list", "-t"))
     assert nodes.returncode == 0, nodes.stderr
     assert set(NODES) <= set(nodes.stdout.split()), nodes.stdout
-    listings = [ros2(env, "topic", "list"), ros2(env, "topic", "list"), ros2(env, "topic", "list", "-t")]
+    assert not any(name.split("/")[-1].startswith("_") for name in nodes.stdout.split()), \
+        "the other ros2 calls' nodes are hidden, as in ros2cli"
     assert all(r.returncode == 0 for r in listings), [r.stderr for r in listings]
     typed = listings[2].stdout.splitlines()
     assert f"{names.STATE} [ipcs_msgs/msg/PendulumState]" in typed
@@ -134,11 +154,12 @@ def test_param_describe_prints_description_and_range_like_ros2cli(suite):
 
 def test_a_refused_param_set_says_why(suite):
     env, _, _ = suite
-    read_only = ros2(env, "param", "set", "/ipcs/controller", "rig_params_file", "/tmp/other.yaml")
+    read_only, out_of_range, unknown = ros2_at_once(
+        env, ("param", "set", "/ipcs/controller", "rig_params_file", "/tmp/other.yaml"),
+        ("param", "set", "/ipcs/controller", "status_decimation", "0"),
+        ("param", "set", "/ipcs/controller", "strategy", "fastest"))
     assert read_only.returncode == 1 and "read-only parameter: rig_params_file" in read_only.stderr
-    out_of_range = ros2(env, "param", "set", "/ipcs/controller", "status_decimation", "0")
     assert out_of_range.returncode == 1 and "status_decimation out of range. Min: 1" in out_of_range.stderr
-    unknown = ros2(env, "param", "set", "/ipcs/controller", "strategy", "fastest")
     assert unknown.returncode == 1 and "must be one of" in unknown.stderr
 
 
@@ -169,7 +190,7 @@ def test_safety_limits_change_only_while_the_driver_is_disarmed(suite):
         refused = ros2(env, "param", "set", "/ipcs/driver", "safety.watchdog_s", "0.05")
         assert refused.returncode == 1 and "only while disarmed" in refused.stderr, refused.stderr
     finally:
-        ros2(env, "service", "call", "/ipcs/driver/disarm", "std_srvs/srv/Trigger")
+        probe.call(Trigger, names.DISARM)     # clean-up: `service call` is checked with the arm above
     assert parameter(probe, NODES[1], "safety.watchdog_s").double_value == 0.06, "the refused value is not applied"
 
 

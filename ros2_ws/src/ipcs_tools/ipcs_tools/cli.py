@@ -1,9 +1,9 @@
 """`cli`: the ros2cli verbs the suite's users need, where no real ros2cli is installed.
 
 Same syntax and the same output as ros2cli (Jazzy) for:
-  ros2 node list
-  ros2 topic list [-t]
-  ros2 service list [-t]
+  ros2 node list [-a]
+  ros2 topic list [-t] [--include-hidden-topics]
+  ros2 service list [-t] [--include-hidden-services]
   ros2 service call SERVICE TYPE [VALUES]
   ros2 param list [NODE]
   ros2 param get NODE NAME
@@ -13,9 +13,9 @@ Same syntax and the same output as ros2cli (Jazzy) for:
   ros2 lifecycle set NODE TRANSITION
   ros2 bag info PATH
 The graph listings wait for discovery: ros2cli asks its daemon, which has watched the graph for
-long; here the graph is read for `--spin-time` (ros2cli's flag), longer while a discovered ROS
-reader or writer has no node name yet. The verbs that address one node wait only until that node
-is in the graph.
+long; here the graph is read until it is whole (see Graph.settled), at most `--spin-time` (ros2cli's
+flag), longer while a discovered ROS reader or writer has no node name yet. The verbs that address
+one node wait only until that node is in the graph.
 Errors: one line on stderr and exit code 1 (a node or service not found) or 2 (bad input).
 """
 
@@ -34,6 +34,32 @@ UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 # DDS names of ROS topics, service requests and replies; rmw's own ros_discovery_info belongs to no node
 ROS_TOPIC_PREFIXES = ("rt/", "rq/", "rr/")
 SERVICE_TIMEOUT_S = 10.0
+HIDDEN_PREFIX = "_"   # rclpy's: a node, or a topic or service name token, starting with it is hidden
+# Fast DDS re-announces every participant (SPDP) every 3 s: after one period plus a margin every running
+# participant has been heard, also one whose answer to our first announcements was late or lost.
+ANNOUNCEMENT_PERIOD_S = 3.0
+QUIET_S = 0.5      # the graph unchanged this long: the endpoints of the participants heard have arrived
+
+
+def listing_done(since_start_s: float, since_change_s: float, named: bool, spin_time_s: float) -> bool:
+    """Whether a graph listing may print (see Graph.settled).
+
+    Parameters
+    ----------
+    since_start_s : time since this process's participant was created
+    since_change_s : time since the listed graph last changed
+    named : whether every discovered ROS endpoint has its node name
+    spin_time_s : `--spin-time`, the longest wait (twice that while an endpoint has no node name)
+
+    Returns
+    -------
+    True once one announcement period and QUIET_S of no change have passed with every endpoint named,
+    or at the longest wait.
+    """
+    if since_start_s >= 2 * spin_time_s or (named and since_start_s >= spin_time_s):
+        return True
+    shortest_s = min(ANNOUNCEMENT_PERIOD_S + QUIET_S, spin_time_s)
+    return named and since_start_s >= shortest_s and since_change_s >= QUIET_S
 
 
 class CliError(Exception):
@@ -92,6 +118,7 @@ class Graph:
         self.node = rclpy.create_node(f"_ros2cli_{int(time.time() * 1000) % 100000}", start_parameter_services=False,
                                       enable_rosout=False)
         self.spin_time_s = spin_time_s
+        self.created_s = time.monotonic()     # discovery starts with the node's participant
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -114,30 +141,49 @@ class Graph:
                     return False
         return True
 
-    def settled(self, read):
-        """read() after spin_time_s of discovery, and later while an endpoint's node is still unknown.
+    def signature(self):
+        """Everything a listing shows (hidden names aside: other ros2 calls come and go): nodes, topics and
+        services with their types."""
+        return self._read_node_names(False), self._read_topics(False), self._read_services(False)
 
-        A quiet graph is no proof of a whole one: with a 1 s quiet period a listing on a loaded machine
-        (load 20, two cores) missed a participant's endpoints that came later. Until the reader of the
-        participants' announced endpoints works (rclpy names it /ros_discovery_info, rmw publishes
-        ros_discovery_info), the listings read for the whole --spin-time, as before."""
-        start = time.monotonic()
-        last = read()
-        while time.monotonic() - start < self.spin_time_s or (
-                not self.endpoints_named() and time.monotonic() - start < 2 * self.spin_time_s):
-            self.spin(0.1)
-            last = read()
-        return last
+    def settled(self, read):
+        """read() once the graph is whole, at the latest after spin_time_s (2 * spin_time_s while an
+        endpoint's node is still unknown).
+
+        Whole: one SPDP announcement period has passed (every running participant has announced
+        itself to us), the graph has not changed for QUIET_S, and every ROS endpoint has its node.
+        A quiet graph alone is no proof: on a loaded machine (load 15, two cores) a participant's
+        answer came 1.7 s after the first part of the graph, with nothing changing in between.
+        """
+        start, changed = self.created_s, time.monotonic()
+        last = self.signature()
+        while True:
+            now = time.monotonic()
+            if listing_done(now - start, now - changed, self.endpoints_named(), self.spin_time_s):
+                break
+            self.spin(0.05)
+            current = self.signature()
+            if current != last:
+                last, changed = current, time.monotonic()
+        return read()
 
     def own(self, name: str) -> bool:
         return name.endswith(self.node.get_name()) or f"/{self.node.get_name()}/" in name
 
-    def _read_node_names(self) -> list[str]:
+    def _read_node_names(self, include_hidden: bool = True) -> list[str]:
         return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
-                      if name != self.node.get_name())
+                      if name != self.node.get_name() and (include_hidden or not name.startswith(HIDDEN_PREFIX)))
 
-    def node_names(self) -> list[str]:
-        return self.settled(self._read_node_names)
+    def _read_topics(self, include_hidden: bool) -> list[tuple[str, list[str]]]:
+        return sorted((n, sorted(t)) for n, t in self.node.get_topic_names_and_types()
+                      if include_hidden or not hidden(n))
+
+    def _read_services(self, include_hidden: bool) -> list[tuple[str, list[str]]]:
+        return sorted((n, sorted(t)) for n, t in self.node.get_service_names_and_types()
+                      if not self.own(n) and (include_hidden or not hidden(n)))
+
+    def node_names(self, include_hidden: bool = False) -> list[str]:
+        return self.settled(lambda: self._read_node_names(include_hidden))
 
     def has_node(self, name: str) -> bool:
         """Whether node `name` (absolute) is in the graph: True as soon as it is seen, False after spin_time_s."""
@@ -148,12 +194,11 @@ class Graph:
             self.spin(0.05)
         return True
 
-    def topics(self) -> list[tuple[str, list[str]]]:
-        return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_topic_names_and_types()))
+    def topics(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
+        return self.settled(lambda: self._read_topics(include_hidden))
 
-    def services(self) -> list[tuple[str, list[str]]]:
-        return self.settled(lambda: sorted((n, sorted(t)) for n, t in self.node.get_service_names_and_types()
-                                           if not self.own(n)))
+    def services(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
+        return self.settled(lambda: self._read_services(include_hidden))
 
     def call(self, service_type, name: str, request, timeout_s: float = SERVICE_TIMEOUT_S,
              wait_for_service: bool = False):
@@ -177,24 +222,29 @@ class Graph:
             self.node.destroy_client(client)
 
 
+def hidden(name: str) -> bool:
+    """Whether a topic or service name is hidden (ros2cli lists it only when asked to)."""
+    return any(token.startswith(HIDDEN_PREFIX) for token in name.split("/"))
+
+
 def absolute_node(name: str) -> str:
     return name if name.startswith("/") else "/" + name
 
 
 # ---------------------------------------------------------------------- verbs
 
-def cmd_node_list(graph: Graph, _args) -> None:
-    for name in graph.node_names():
+def cmd_node_list(graph: Graph, args) -> None:
+    for name in graph.node_names(args.all):
         print(name)
 
 
 def cmd_topic_list(graph: Graph, args) -> None:
-    for name, types in graph.topics():
+    for name, types in graph.topics(args.include_hidden_topics):
         print(f"{name} [{', '.join(types)}]" if args.show_types else name)
 
 
 def cmd_service_list(graph: Graph, args) -> None:
-    for name, types in graph.services():
+    for name, types in graph.services(args.include_hidden_services):
         print(f"{name} [{', '.join(types)}]" if args.show_types else name)
 
 
@@ -386,11 +436,16 @@ def build_parser() -> argparse.ArgumentParser:
         return sub
 
     node = verbs.add_parser("node").add_subparsers(dest="sub", required=True)
-    add(node, "list", cmd_node_list)
+    add(node, "list", cmd_node_list).add_argument("-a", "--all", action="store_true",
+                                                  help="also hidden nodes (names starting with _)")
     topic = verbs.add_parser("topic").add_subparsers(dest="sub", required=True)
-    add(topic, "list", cmd_topic_list).add_argument("-t", "--show-types", action="store_true")
+    topic_list = add(topic, "list", cmd_topic_list)
+    topic_list.add_argument("-t", "--show-types", action="store_true")
+    topic_list.add_argument("--include-hidden-topics", action="store_true")
     service = verbs.add_parser("service").add_subparsers(dest="sub", required=True)
-    add(service, "list", cmd_service_list).add_argument("-t", "--show-types", action="store_true")
+    service_list = add(service, "list", cmd_service_list)
+    service_list.add_argument("-t", "--show-types", action="store_true")
+    service_list.add_argument("--include-hidden-services", action="store_true")
     call = add(service, "call", cmd_service_call)
     call.add_argument("service_name")
     call.add_argument("service_type")
