@@ -216,7 +216,7 @@ class ControllerNode(LifecycleNode):
         self._status = ControllerStatus()
         self._status.header.frame_id = names.FRAME_TABLE
         self.command_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.COMMAND),
-                                                           qos.CONTROL)
+                                                           qos.STREAM)
         self.status_pub = self.create_publisher(ControllerStatus, names.relative(names.CONTROLLER_STATUS),
                                                 qos.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)

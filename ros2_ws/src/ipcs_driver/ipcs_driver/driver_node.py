@@ -169,11 +169,11 @@ class DriverNode(LifecycleNode):
         self._logged_state = SafetyState.UNCONFIGURED
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        self.state_pub = self.create_lifecycle_publisher(PendulumState, names.relative(names.STATE), qos.SENSOR_DATA)
+        self.state_pub = self.create_lifecycle_publisher(PendulumState, names.relative(names.STATE), qos.STREAM)
         self.joint_pub = (self.create_lifecycle_publisher(JointState, names.relative(names.JOINT_STATES),
-                                                          qos.SENSOR_DATA)
+                                                          qos.STREAM)
                           if values["publish_joint_states"] else None)
-        self.dac_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.DAC), qos.SENSOR_DATA)
+        self.dac_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.DAC), qos.STREAM)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
         self.create_subscription(ActuatorCommand, names.relative(names.COMMAND), self._on_command, qos.CONTROL)
         self.create_service(Trigger, names.relative(names.ARM), self._srv_arm)

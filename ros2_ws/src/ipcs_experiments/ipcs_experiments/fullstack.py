@@ -324,14 +324,36 @@ def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
 
 # ---------------------------------------------------------------- the run
 
+def composed_by_default(experiment: Experiment) -> bool:
+    """Whether `experiment` runs composed unless told: in lockstep, with nothing scheduled after t = 0.
+
+    A lockstep run is a function of the sample counter, so composing it changes only how fast it
+    runs, except where the conductor (this process, not in the loop) applies a setpoint or a
+    disturbance: it lands one reaction of the conductor after its time, and a composed run goes
+    through several times as many samples in that reaction (docs/performance.md, "Experiments:
+    separate or composed"). Real time stays on the separate processes the rig runs.
+
+    Parameters
+    ----------
+    experiment : Experiment
+        The run.
+
+    Returns
+    -------
+    bool
+        True: composed.
+    """
+    return experiment.mode == "lockstep" and all(item.time_s <= 0.0 for item in schedule_of(experiment))
+
+
 def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | None = None,
-                  label: str | None = None, composed: bool = False) -> FullStackRun:
+                  label: str | None = None, composed: bool | None = None) -> FullStackRun:
     """Run `experiment` on the suite's processes; the bag and logs go to out_dir (created; must not hold a bag).
 
     `composed`: the rig, the driver and the controller in one process (ipcs_bringup composed: one
-    executor, python-can's virtual bus, no hub). Off by default: in lockstep it ran faster than the
-    recorder records (44.8 % and 68.7 % of the samples in the bag for swing_up and rapid_shift,
-    2026-12-17 at load ~15), so it changes what an experiment measures until the recorder keeps up."""
+    executor, python-can's virtual bus, no hub); None (the default): composed_by_default(experiment)."""
+    if composed is None:
+        composed = composed_by_default(experiment)
     out_dir = Path(out_dir)
     bag = out_dir / "rosbag2"
     if bag.exists():

@@ -10,10 +10,14 @@ Messages are taken serialized (CDR) and written as they are, stamped with the ti
 receive time rmw reports in the message info (system clock), or with --use-sim-time the node's ROS
 clock at that moment (the rig's /clock in lockstep, so log times start at 0 as the header stamps do).
 Per topic of PendulumState (sample_counter) or ActuatorCommand (sequence) the recorder counts the
-samples missing from the bag (gaps in that counter) and reports them at the end.
+samples missing from the bag (gaps in that counter, read from the CDR bytes without deserializing)
+and reports them at the end.
 Each topic is subscribed once a publisher for it exists, with a QoS its publishers can serve
-(best effort if any of them offers only that); SIGINT or SIGTERM stops the recording, takes what
-has already arrived, and closes the bag.
+(best effort if any of them offers only that) and a deep history (SUBSCRIPTION_DEPTH): a lockstep run
+faster than the recorder only makes it lag, the samples wait in the subscription. The subscriptions
+are taken in turn, a bounded batch each, so a busy topic does not starve the others. SIGINT or
+SIGTERM stops the recording, takes what had arrived before the signal (the backlog of a lagging
+recorder too), and closes the bag.
 """
 
 from __future__ import annotations
@@ -41,13 +45,15 @@ NODE_NAME = "ipcs_recorder"
 SUBSCRIBER_NODE_NAME = "ipcs_recorder_take"
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 BAG_VERSION = 9
-# After the stop signal, take what is queued: until nothing arrived for DRAIN_QUIET_S, at most DRAIN_MAX_S
-# (a stream that goes on adds at most that much after the signal; at ~5 us per message the backlog
-# of a lagging recorder is taken in a fraction of it).
-DRAIN_QUIET_S = 0.02
-DRAIN_MAX_S = 0.25
+# After the stop signal, take what is queued: until a round of takes finds nothing received before the
+# signal (what arrives later is not written), at most DRAIN_MAX_S (a lagging recorder's backlog of a
+# composed lockstep run: SUBSCRIPTION_DEPTH samples per topic at ~25 us each).
+DRAIN_MAX_S = 60.0
 GRAPH_POLL_S = 0.2       # how often topics without a publisher are looked for again
-SUBSCRIPTION_DEPTH = 1000  # 2 s at 500 Hz: a slow disk or a busy CPU does not drop samples
+# Per topic: 60 s at 500 Hz, 15 s of a composed lockstep run (~3400 samples/s). Fast DDS allocates the
+# history as it fills, so the depth costs memory only while the recorder lags.
+SUBSCRIPTION_DEPTH = 30000
+TAKE_BATCH = 200         # messages taken from one subscription before the next one's turn
 
 SUITE_TOPICS = {
     names.STATE: "ipcs_msgs/msg/PendulumState",
@@ -62,9 +68,41 @@ SUITE_TOPICS = {
 }
 
 SUITE_NAMESPACE = names.NAMESPACE + "/"
-# Counters whose gaps are samples that never reached the bag: message type -> field.
-COUNTER_FIELDS = {"ipcs_msgs/msg/PendulumState": "sample_counter", "ipcs_msgs/msg/ActuatorCommand": "sequence"}
+# Counters whose gaps are samples that never reached the bag: message type -> (field, its index among the
+# uint32 fields right after the header).
+COUNTER_FIELDS = {"ipcs_msgs/msg/PendulumState": ("sample_counter", 0),
+                  "ipcs_msgs/msg/ActuatorCommand": ("sequence", 0)}
+# Topics whose counter is another field, or none: the DAC frames' `sequence` is the card's frame number
+# (it wraps at 256), so the driver's DAC is counted by the sample each frame answers; the rig's DAC is
+# published on changes only.
+TOPIC_COUNTER_FIELDS = {names.DAC: ("state_sample_counter", 1), names.RIG_DAC: None}
 _U32 = 1 << 32
+
+
+def counter_from_cdr(data: bytes, index: int = 0) -> int:
+    """The `index`-th uint32 after the std_msgs/Header of a CDR message (PendulumState's sample_counter: 0,
+    ActuatorCommand's sequence: 0, its state_sample_counter: 1), without deserializing the message.
+
+    Parameters
+    ----------
+    data : bytes
+        The serialized message: the 4-byte encapsulation header (its second byte 1: little endian),
+        then the Header (int32 sec, uint32 nanosec, the frame_id string: uint32 length with the NUL, the
+        characters), then the uint32 fields, the first aligned to 4 bytes of the body.
+    index : int
+        Which uint32 after the header.
+
+    Returns
+    -------
+    int
+        The counter.
+    """
+    order = "little" if data[1] & 1 else "big"
+    length = int.from_bytes(data[12:16], order)
+    offset = 4 + ((12 + length + 3) & ~3) + 4 * index
+    if offset + 4 > len(data):
+        raise RecordError(f"a message of {len(data)} bytes ends before its counter (frame_id of {length} bytes)")
+    return int.from_bytes(data[offset:offset + 4], order)
 
 
 class GapCounter:
@@ -201,7 +239,7 @@ class Recorder:
     def __init__(self, node, bag: BagWriter, topics: Sequence[str], namespace: str | None = None,
                  use_sim_time: bool = False, taker=None) -> None:
         self.node = node
-        # The recorded subscriptions live on `taker`, a node no executor spins: take_all() takes their
+        # The recorded subscriptions live on `taker`, a node no executor spins: take_round() takes their
         # messages with the message info (the receive time), which the Jazzy EventsExecutor cannot pass
         # to a callback, and in batches, faster than a SingleThreadedExecutor's callbacks.
         self.taker = taker if taker is not None else node
@@ -237,7 +275,6 @@ class Recorder:
 
     def subscribe(self, topic: str, msgtype: str, offered) -> None:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.serialization import deserialize_message
 
         from .echo import message_class
         try:
@@ -249,8 +286,9 @@ class Recorder:
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
         self.bag.add_topic(topic, msgtype, [bag_qos(p) for p in offered])
 
-        counter_field = COUNTER_FIELDS.get(msgtype)
-        gaps = self.gaps.setdefault(topic, GapCounter(counter_field)) if counter_field else None
+        counter = TOPIC_COUNTER_FIELDS[topic] if topic in TOPIC_COUNTER_FIELDS else COUNTER_FIELDS.get(msgtype)
+        gaps = self.gaps.setdefault(topic, GapCounter(counter[0])) if counter else None
+        counter_index = counter[1] if counter else 0
         clock = self.node.get_clock()
 
         def on_message(data: bytes, info, topic=topic) -> None:
@@ -261,7 +299,7 @@ class Recorder:
                 stamp_ns = int(info.get("received_timestamp") or 0) or time.time_ns()
             self.bag.write(topic, stamp_ns, data)
             if gaps is not None:
-                gaps.add(getattr(deserialize_message(data, cls), counter_field))
+                gaps.add(counter_from_cdr(data, counter_index))
 
         subscription = self.taker.create_subscription(cls, topic, on_message, qos, raw=True)
         self.subscriptions.append(subscription)
@@ -270,15 +308,37 @@ class Recorder:
               file=sys.stderr, flush=True)
 
 
-    def take_all(self) -> int:
-        """Take every message waiting on the recorded subscriptions; how many."""
-        taken = 0
+    def take_round(self, received_before_ns: int | None = None) -> tuple[int, bool]:
+        """Take up to TAKE_BATCH messages from each recorded subscription in turn, and write them.
+
+        Parameters
+        ----------
+        received_before_ns : int, optional
+            Write only messages received (system clock) before this time; a subscription whose next
+            message came later counts as empty.
+
+        Returns
+        -------
+        tuple[int, bool]
+            How many messages were written, and whether a subscription may hold more (a full batch).
+        """
+        written, more = 0, False
         for subscription, on_message in self.takes:
+            batch = 0
             with subscription.handle:
-                while (message := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                    on_message(message[0], message[1])
-                    taken += 1
-        return taken
+                while batch < TAKE_BATCH:
+                    message = subscription.handle.take_message(subscription.msg_type, True)
+                    if message is None:
+                        break
+                    data, info = message
+                    if received_before_ns is not None and int(info.get("received_timestamp") or 0) > received_before_ns:
+                        batch = -1     # after the stop: not written, and this subscription is done
+                        break
+                    on_message(data, info)
+                    batch += 1
+            written += max(batch, 0)
+            more = more or batch == TAKE_BATCH
+        return written, more
 
 
 def default_bag_name() -> str:
@@ -386,15 +446,17 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                 next_discovery = now + GRAPH_POLL_S
             if duration and now - start >= duration:
                 break
-            executor.spin_once(timeout_sec=0.001)
-            recorder.take_all()
+            # While messages wait, the executor (the graph, /clock) gets a turn between rounds without waiting.
+            _, busy = recorder.take_round()
+            executor.spin_once(timeout_sec=0 if busy else 0.001)
         # Take what had arrived before the stop, then close: the bag is complete up to the signal.
+        stopped_ns = time.time_ns()
         drain_end = time.monotonic() + DRAIN_MAX_S
-        quiet_since = time.monotonic()
-        while time.monotonic() < drain_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
-            executor.spin_once(timeout_sec=0.001)
-            if recorder.take_all():
-                quiet_since = time.monotonic()
+        while time.monotonic() < drain_end:
+            _, more = recorder.take_round(received_before_ns=stopped_ns)
+            if not more:
+                break
+            executor.spin_once(timeout_sec=0)
     except (RecordError, WriterError, OSError) as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
         code = 1
