@@ -1,12 +1,13 @@
 """The paper's experiments, end to end (ipcs_experiments.registry: one module per experiment in ipcs_experiments.paper).
 
-Full stack (rig, driver and controller as separate processes over DDS and CAN, recorded to a
-rosbag2 and read back): swing-up, battery impacts, the 75 mm shift, the 50 g head, the inclined
-table, and a real-time run. In process (ipcs_sim.simulate, the same plant and controller library):
-the Table VI sweep and the maximum-operation-angle search. The assertions are physical properties
-of the runs (balanced, recovered, the sign of the undershoot, the ordering of Table VI), with bounds
-taken from the controller's own configuration, the encoders' resolution and the paper's settings
-(ipcs_experiments/data/paper_results.yaml).
+Full stack (rig, driver and controller over DDS, recorded to a rosbag2 and read back; in lockstep
+composed in one process where nothing is scheduled after t = 0 (the swing-up), else separate processes
+on the CAN hub, fullstack.composed_by_default): swing-up, battery impacts, the 75 mm shift, the 50 g
+head, the inclined table, and a real-time run. In process (ipcs_sim.simulate, the same plant and
+controller library): the Table VI sweep and the maximum-operation-angle search. The assertions are
+physical properties of the runs (balanced, recovered, the sign of the undershoot, the ordering of Table
+VI), with bounds taken from the controller's own configuration, the encoders' resolution and the paper's
+settings (ipcs_experiments/data/paper_results.yaml).
 
 Three properties the paper reports are not reproduced by the
 current controller on the simulated rig; they are strict xfails with the measured reason
@@ -52,11 +53,12 @@ def run(name: str, out_dir, **options) -> ExperimentResult:
 
 
 def recorded(result: ExperimentResult) -> m.Trace:
-    """The run was recorded and read back: a bag, nearly every sample (the driver's state stream is best
-    effort, as the suite's 500 Hz streams are: a loaded machine may lose a few), time zero at arming."""
+    """The run was recorded and read back: a bag, every sample (the 500 Hz streams are published reliable
+    with a 1 s history, the recorder subscribes reliable: a stalled recorder gets them re-sent), time zero
+    at arming."""
     trace = result.traces["run"]
     assert result.bag is not None and (result.bag / "metadata.yaml").is_file()
-    assert trace.completeness() > 0.95, f"only {100 * trace.completeness():.1f} % of the samples were recorded"
+    assert trace.completeness() == 1.0, f"only {100 * trace.completeness():.2f} % of the samples were recorded"
     assert trace.backend.startswith("full stack")
     return trace
 

@@ -1,27 +1,33 @@
 """Section 3's identification through the driver (ipcs_experiments.identification), full stack.
 
-The hub, the simulated rig (with a perturbed friction file the sequence does not know), the
-driver with its safety on and the recorder run as processes in lockstep; the sequencer in this
-process answers the driver's samples. Both sessions are recorded to rosbag2, read back and fitted.
-One seed here; three seeds of the same sequence code run in process in
-ros2_ws/src/ipcs_identification/test/test_rig_friction_recovery.py.
+The simulated rig (with a perturbed friction file the sequence does not know) and the driver with
+its safety on, composed in one process in lockstep, and the recorder in another; the sequencer in
+this process answers the driver's samples. Both sessions are recorded to rosbag2, read back and fitted.
+One seed here, on a shorter plan than the CLI's (SHORT_CARTS, SHORT_JOINTS: 86 s simulated instead of
+109 s); three seeds of the same sequence code run in process on the default plan in
+ros2_ws/src/ipcs_identification/test/test_rig_friction_recovery.py. On the short plan, in process,
+seeds 1, 2, 3 recover every parameter with the largest error 3.6 %, 7.2 %, 3.3 % (v_s aside;
+measured 2026-12-17, docs/experiments.md).
 """
 
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
 from ipcs_experiments.identification import run_identification
+from ipcs_identification.rig_friction.sequence import CartPlan, JointPlan
 from ipcs_identification.rig_friction.simulated import perturbed_friction, relative_errors
 from ipcs_model.params import dump_rig_params, load_rig_params
 
-# The recorder must keep up with the lockstep run: once, with other jobs on the machine, the joint session's
-# bag had a 0.748 s gap and the fit refused it (make test runs the integration tests one at a time).
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SEED = 1
+# Shorter speed steps and 6 s free oscillations (defaults 0.3 / 1.0 / 1.5 s and 10 s).
+SHORT_CARTS = CartPlan(step_s=0.2, max_step_s=0.6, first_step_extra_s=1.0)
+SHORT_JOINTS = JointPlan(decay_s=6.0)
 
 
 def _misses(errors):
@@ -34,7 +40,8 @@ def run(tmp_path_factory):
     true = perturbed_friction(load_rig_params(), SEED)
     rig_file = out / "true_rig.yaml"
     dump_rig_params(true, rig_file)
-    summary = run_identification(out / "run", rig_params_file=str(rig_file), seed=SEED, say=lambda _m: None)
+    summary = run_identification(out / "run", rig_params_file=str(rig_file), seed=SEED, cart_plan=SHORT_CARTS,
+                                 joint_plan=SHORT_JOINTS, say=lambda _m: None)
     return true, out / "run", summary
 
 
@@ -49,10 +56,13 @@ def test_the_papers_values_in_place_of_the_fit_fail_the_same_check(run):
     assert len(_misses(relative_errors(load_rig_params(), true))) >= 10
 
 
-def test_both_sessions_were_recorded_through_the_driver(run):
+def test_both_sessions_were_recorded_through_the_driver_without_a_gap(run):
     _, directory, summary = run
     for session in ("carts", "joints"):
         assert (directory / session / "rosbag2" / "metadata.yaml").is_file()
+        log = (directory / session / "logs" / "recorder.log").read_text()
+        for topic in ("/ipcs/state", "/ipcs/command", "/ipcs/dac"):
+            assert re.search(rf"{topic}: 0 samples dropped \(\w+ gaps\), 0 out of order", log), (session, log)
     report = json.loads((directory / "report.json").read_text())
     assert report == json.loads(json.dumps(summary))
     assert all(b["breakaways_n"] for b in report["branches"].values())

@@ -2,14 +2,13 @@
 
 A lockstep simulation of the rig (LQR balancer, a 50 mV DAC offset hidden on Y) is written as CSV; another
 process publishes it over DDS as the suite's topics (`/ipcs/state` PendulumState and `/ipcs/dac`
-ActuatorCommand, sample counters and header stamps of the run, reliable QoS, faster than real time);
+ActuatorCommand, sample counters and header stamps of the run, reliable QoS, 10 times real time);
 `ros2 run ipcs_tools record` records both into an mcap bag; `model_check` checks the bag and the CSV.
 """
 
 import json
 import signal
 import sys
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -24,7 +23,7 @@ pytestmark = pytest.mark.integration
 
 SECONDS = 16.0
 # Publishes every row of a CSV recording as the suite's state and DAC messages, once both topics have a
-# subscriber; prints "done N" at the end.
+# subscriber; prints "done N acked" once the recorder has acknowledged every message.
 PUBLISHER = """
 import sys, time
 import rclpy
@@ -54,8 +53,12 @@ for k in range(rec.n):
     delay = start + (k + 1) / rate - time.monotonic()
     if delay > 0:
         time.sleep(delay)
-print(f"done {rec.n}", flush=True)
-time.sleep(2.0)
+# Reliable: once the recorder has acknowledged every sample it holds them all (it takes what had arrived
+# before it closes at SIGINT).
+from rclpy.duration import Duration
+acked = all(p.wait_for_all_acked(Duration(seconds=30)) for p in (states, dac))
+print(f"done {rec.n} {'acked' if acked else 'not acked'}", flush=True)
+time.sleep(10.0)   # stay matched until the test stops the recorder
 """
 
 
@@ -72,9 +75,8 @@ def test_a_recorder_bag_checks_the_same_as_the_csv_of_the_run(processes, tmp_pat
     bag = tmp_path / "bag"
     recorder = processes.start("recorder", ["ros2", "run", "ipcs_tools", "record", "-o", str(bag),
                                             "/ipcs/state", "/ipcs/dac"])
-    player = processes.start("player", [sys.executable, "-u", "-c", PUBLISHER, str(csv), "2000"], pipe=True)
-    wait_for_line(player.process, "done", 120)
-    time.sleep(1.0)
+    player = processes.start("player", [sys.executable, "-u", "-c", PUBLISHER, str(csv), "5000"], pipe=True)
+    assert wait_for_line(player.process, "done", 120).split()[-1] == "acked"
     recorder.process.send_signal(signal.SIGINT)
     assert recorder.process.wait(20) == 0, processes.log_tail(recorder, 5)
 

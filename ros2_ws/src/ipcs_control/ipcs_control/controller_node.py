@@ -218,7 +218,7 @@ class ControllerNode(LifecycleNode):
         self.command_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.COMMAND),
                                                            qos.STREAM)
         self.status_pub = self.create_publisher(ControllerStatus, names.relative(names.CONTROLLER_STATUS),
-                                                qos.RELIABLE)
+                                                qos.STREAM)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
         self.create_subscription(PendulumState, names.relative(names.STATE), self._on_state, qos.SENSOR_DATA)
         self.create_subscription(Setpoint, names.relative(names.SETPOINT), self._on_setpoint, qos.RELIABLE)

@@ -1,8 +1,9 @@
 """`ros2 run ipcs_experiments identify`: Section 3's identification on the suite, through the driver.
 
-Two sessions, each a run of the suite without the controller: the CAN hub, the rig (simulated
-here; the card on the real rig), the driver (safety and limits on: soft limits, watchdog,
-over-stop and fall trips) and the recorder. The sequencer node in this process takes the
+Two sessions, each a run of the suite without the controller: the rig (simulated here; the card on
+the real rig), the driver (safety and limits on: soft limits, watchdog, over-stop and fall trips) and
+the recorder; in lockstep the rig and the driver are composed in one process (python-can's virtual
+bus), in real time they are separate processes on the CAN hub. The sequencer node in this process takes the
 controller's place: it answers every /ipcs/state with an /ipcs/command, from
 `ipcs_identification.rig_friction.sequence`.
 
@@ -27,9 +28,10 @@ from pathlib import Path
 
 import yaml
 
-from ipcs_bringup.launcher import child_specs, find_executable
-from ipcs_bringup.processes import DomainLease, ProcessGroup, local_ros_domain, ros_environment, wait_for_port
-from ipcs_bringup.suite import SuiteOptions, build_suite, package_config
+from ipcs_bringup.launcher import find_executable
+from ipcs_bringup.processes import ProcessGroup, local_ros_domain
+from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import SuiteOptions
 from ipcs_common import names
 from ipcs_identification.model_check.data import load_recording, validate
 from ipcs_identification.rig_friction.fit import IdentificationInputError, identify
@@ -77,7 +79,7 @@ class Sequencer:
         self.node = self.ros.node
         self.names = names
         self._command_type = ActuatorCommand
-        self.pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
+        self.pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.STREAM)
         self.sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
@@ -143,28 +145,33 @@ def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: s
                   "hold_until_enabled": True, "pendulum_hanging": spec.hanging}
     if rig_params_file:
         rig_values["rig_params_file"] = str(rig_params_file)
-    files = {"rig": tuple(f for f in (package_config("ipcs_sim", "rig"),
-                                      _overlay(out_dir / "rig_overlay.yaml", rig_values)) if f),
-             "driver": tuple(f for f in (package_config("ipcs_driver", "driver"),
-                                         _overlay(out_dir / "driver_overlay.yaml",
-                                                  {"autostart": False, "auto_arm": True,
-                                                   "lockstep_controller_wait_s": 10.0})) if f)}
-    suite = build_suite(SuiteOptions(mode=mode, nodes=("rig", "driver"), params_files=files))
-    specs = {s.name: s for s in child_specs(suite)}
-    lease = DomainLease()
-    group = ProcessGroup(env=ros_environment(lease.domain_id), log_dir=out_dir / "logs")
+    files = {"rig": (_overlay(out_dir / "rig_overlay.yaml", rig_values),),
+             "driver": (_overlay(out_dir / "driver_overlay.yaml", {"autostart": False, "auto_arm": True,
+                                                                   "lockstep_controller_wait_s": 10.0}),)}
+    # Lockstep: the rig and the driver composed in one process (python-can's virtual bus, no hub); the
+    # driver waits for the sequencer's answer to every sample, so this changes only how fast it runs.
+    # Real time: the separate processes and the hub, as on the rig.
+    composed = mode == "lockstep"
+    stack = Stack(mode=mode, log_dir=out_dir / "logs", params_files=files,
+                  hub_priority=0 if composed else SuiteOptions().hub_priority)
+    group = stack.group
     sequencer = None
-    with local_ros_domain(lease.domain_id):
+    with local_ros_domain(stack.domain_id):
         try:
             say(f"{spec.name}: operator: {spec.operator}")
-            say(f"{spec.name}: starting hub, rig, recorder and driver ({mode}, ROS domain {lease.domain_id})")
-            group.start("can_hub", specs["can_hub"].command)
-            wait_for_port(suite.hub.port, timeout=30.0)
-            sequencer = Sequencer(session, known, lease.domain_id)
-            group.start("rig", specs["rig"].command)
+            say(f"{spec.name}: starting rig, recorder and driver ({mode}, "
+                + ("composed" if composed else "separate, CAN hub") + f", ROS domain {stack.domain_id})")
+            if not composed:
+                stack.start_hub()
+            sequencer = Sequencer(session, known, stack.domain_id)
+            if not composed:
+                stack.start("rig")
             recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *BAG_TOPICS])
             sequencer.wait_node(RECORDER_NODE, group)
-            group.start("driver", specs["driver"].command)
+            if composed:
+                stack.start_composed(nodes=("rig", "driver"))
+            else:
+                stack.start("driver")
             sequencer.wait_graph(sequencer.names.COMMAND, DRIVER_NODE, False, group, "the driver")
             # the recorder subscribes once the driver publishes: nothing of the session is missed
             sequencer.wait_graph(sequencer.names.STATE, RECORDER_NODE, False, group,
@@ -198,10 +205,9 @@ def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: s
             if failures:
                 say(f"{spec.name}: the sequence reports: {'; '.join(failures)}")
         finally:
-            group.stop_all()
+            stack.stop()
             if sequencer is not None:
                 sequencer.close()
-            lease.release()
     return bag
 
 
