@@ -54,7 +54,7 @@ def run(name: str, out_dir, **options) -> ExperimentResult:
 
 def recorded(result: ExperimentResult) -> m.Trace:
     """The run was recorded and read back: a bag, every sample (the 500 Hz streams are published reliable
-    with a 1 s history, the recorder subscribes reliable: a stalled recorder gets them re-sent), time zero
+    with a 4 s history, the recorder subscribes reliable: a stalled recorder gets them re-sent), time zero
     at arming."""
     trace = result.traces["run"]
     assert result.bag is not None and (result.bag / "metadata.yaml").is_file()

@@ -13,12 +13,14 @@ from rclpy.qos import (
 SENSOR_DATA = qos_profile_sensor_data
 CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-# The 500 Hz streams as published (state, joint states, DAC, command, controller status): reliable with a
-# 1 s history. A best-effort subscriber (the controller, the driver, a watcher over Wi-Fi) still gets best
-# effort from it; a reliable one (the recorder) gets every sample re-sent after a stall of up to
-# STREAM_DEPTH samples (best effort, a recorder starved on a loaded machine lost 343 of 4214 states of a
-# composed lockstep run, 2026-12-17, load 8.6).
-STREAM_DEPTH = 500
+# The 500 Hz streams as published (state, joint states, DAC, command, controller status, the rig's truth):
+# reliable with a 4 s history at 500 Hz. A best-effort subscriber (the controller, the driver, a watcher
+# over Wi-Fi) still gets best effort from it; a reliable one (the recorder) gets every sample re-sent
+# after it stalled, as long as the writer still holds it when the reader asks (Fast DDS's heartbeat,
+# every 3 s by default). bench/recorder_keeps_up.py, 3 topics at 500 Hz, the recorder stopped (SIGSTOP):
+# best effort lost 3.8 % (0.5 s stopped), depth 500 3.8 % (1.5 s), depth 2000 none (1.5 s); 2026-12-17,
+# load 18-20 (docs/performance.md, "The recorder keeps up").
+STREAM_DEPTH = 2000
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Status, setpoints and diagnostics: reliable, a short history.

@@ -57,8 +57,6 @@ _RESYNC_PERIODS = 10               # further behind than this: restart the deadl
 _STOP_18_DEG = math.radians(18.0)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-TRUTH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
 # Output changes are rare and each one matters: reliable, and the last 100 kept for late subscribers.
 CHANGES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -152,7 +150,7 @@ class RigNode(Node):
 
         # Ground truth is for recordings and tests, not for control: reliable, so a loaded
         # subscriber does not lose samples (KEEP_LAST never blocks the rig's loop).
-        self.truth_pub = self.create_publisher(PendulumState, names.relative(names.RIG_TRUTH), TRUTH_QOS) \
+        self.truth_pub = self.create_publisher(PendulumState, names.relative(names.RIG_TRUTH), qos.STREAM) \
             if v["publish_truth"] else None
         self.dac_pub = self.create_publisher(ActuatorCommand, names.relative(RIG_DAC), CHANGES_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, names.CLOCK, CLOCK_QOS) if self.lockstep else None
