@@ -231,9 +231,11 @@ def test_inclined_table_balances_and_steps(tmp_path):
 
 # ---------------------------------------------------------------- 8. real time
 
-@pytest.mark.xfail(strict=False, reason="real time on this 2-core VM: the recorder keeps up with a 500 Hz real-time run"
-                   " only in part (74.4 % of the samples alone on a quiet machine, fresh clone of 2026-12-17 09:20; "
-                   "64.5 % at load 17 before); the loop's timing figures are make bench's (issue 15)")
+@pytest.mark.xfail(strict=False, reason="real time on this 2-core VM: with the 500 Hz streams reliable (depth 2000, "
+                   "4 s) the recorder kept 94.42 % of a run at load 11-14 (2026-12-17 11:25, nice 5): it received "
+                   "nothing for 2.3 s (state) and 4.1 s (truth), and the writers no longer held the samples when it "
+                   "asked; one run before at load 16 never armed. Not run on a quiet machine since the fix (before "
+                   "it: 74.4 % alone on a quiet machine); the loop's timing figures are make bench's (issue 15)")
 def test_real_time_loop_statistics(tmp_path):
     """The real-time run yields its loop statistics. Timing targets are benchmark figures (make bench,
     docs/performance.md), not assertions: this shared 2-core machine cannot promise them."""
