@@ -185,3 +185,50 @@ def test_an_existing_bag_is_never_overwritten(tmp_path, ros_env):
                             env=ros_env, capture_output=True, text=True, timeout=20)
     assert (result.returncode, result.stderr.strip()) == (
         2, f"record: error: '{tmp_path / 'bag'}' exists already; a bag is never overwritten")
+
+
+# The suite's state publisher (qos.STREAM), 500 Hz, numbered; prints "sent 250" and, at the end, whether every
+# reliable reader acknowledged every sample.
+STREAM_PUBLISHER = """
+import sys, time
+import rclpy
+from rclpy.duration import Duration
+from ipcs_common import qos
+from ipcs_msgs.msg import PendulumState
+count, rate = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("stream_publisher")
+publisher = node.create_publisher(PendulumState, "/ipcs/state", qos.STREAM)
+while publisher.get_subscription_count() == 0:
+    time.sleep(0.01)
+time.sleep(0.3)
+start = time.monotonic()
+for i in range(count):
+    publisher.publish(PendulumState(sample_counter=i))
+    if i + 1 == 250:
+        print("sent 250", flush=True)
+    delay = start + (i + 1) / rate - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+acked = publisher.wait_for_all_acked(Duration(seconds=20))
+print(f"done {'acked' if acked else 'not acked'}", flush=True)
+time.sleep(20.0)
+"""
+
+
+def test_a_recorder_stopped_for_1_5_s_mid_stream_still_records_every_sample(processes, tmp_path):
+    """The suite's 500 Hz streams are published reliable with a 4 s history (qos.STREAM): a recorder that
+    gets no CPU for a while (SIGSTOP here, a loaded machine in practice) has what it missed re-sent."""
+    bag = tmp_path / "bag"
+    recorder = start_recorder(processes, bag, "/ipcs/state")
+    publisher = processes.start("publisher", [sys.executable, "-u", "-c", STREAM_PUBLISHER, "1500", "500"],
+                                pipe=True)
+    wait_for_line(publisher.process, "sent 250", 20)
+    recorder.process.send_signal(signal.SIGSTOP)
+    time.sleep(1.5)
+    recorder.process.send_signal(signal.SIGCONT)
+    assert wait_for_line(publisher.process, "done", 40) == "done acked"
+    assert stop(recorder.process) == 0, processes.log_tail(recorder)
+    messages, _, _ = read_bag(bag)
+    assert [m.sample_counter for m in messages["/ipcs/state"]] == list(range(1500))
+    assert "/ipcs/state: 0 samples dropped" in processes.log_tail(recorder, 5)
