@@ -46,12 +46,18 @@ SUBSCRIBER_NODE_NAME = "ipcs_recorder_take"
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 BAG_VERSION = 9
 # After the stop signal, take what is queued: until a round of takes finds nothing received before the
-# signal (what arrives later is not written), at most DRAIN_MAX_S (a lagging recorder's backlog of a
-# composed lockstep run: SUBSCRIPTION_DEPTH samples per topic at ~25 us each).
+# signal + STOP_GRACE_S (what was in flight at the signal; later messages are not written), at most
+# DRAIN_MAX_S (a lagging recorder's backlog of a composed lockstep run: SUBSCRIPTION_DEPTH samples per
+# topic at ~25 us each).
+STOP_GRACE_S = 0.5
+DRAIN_QUIET_S = 0.02     # ... or until nothing arrived for this long
 DRAIN_MAX_S = 60.0
+# Executor events (graph, /clock) handled before each round of takes: spin_once handles one, and with
+# --use-sim-time the clock must be current when a message is stamped.
+EVENTS_PER_ROUND = 10
 GRAPH_POLL_S = 0.2       # how often topics without a publisher are looked for again
-# Per topic: 60 s at 500 Hz, 15 s of a composed lockstep run (~3400 samples/s). Fast DDS allocates the
-# history as it fills, so the depth costs memory only while the recorder lags.
+# Per topic: 60 s at 500 Hz, 9 s of a composed lockstep run (~3400 samples/s). Fast DDS allocates the
+# history as it fills: the recorder's RSS was 80 MB in an identification run, as with depth 1000.
 SUBSCRIPTION_DEPTH = 30000
 TAKE_BATCH = 200         # messages taken from one subscription before the next one's turn
 
@@ -324,7 +330,7 @@ class Recorder:
         """
         written, more = 0, False
         for subscription, on_message in self.takes:
-            batch = 0
+            batch, after_stop = 0, False
             with subscription.handle:
                 while batch < TAKE_BATCH:
                     message = subscription.handle.take_message(subscription.msg_type, True)
@@ -332,12 +338,12 @@ class Recorder:
                         break
                     data, info = message
                     if received_before_ns is not None and int(info.get("received_timestamp") or 0) > received_before_ns:
-                        batch = -1     # after the stop: not written, and this subscription is done
+                        after_stop = True     # not written, and this subscription is done
                         break
                     on_message(data, info)
                     batch += 1
-            written += max(batch, 0)
-            more = more or batch == TAKE_BATCH
+            written += batch
+            more = more or (batch == TAKE_BATCH and not after_stop)
         return written, more
 
 
@@ -439,6 +445,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
     code = 0
     try:
         start = next_discovery = time.monotonic()
+        busy = False
         while stop["signal"] is None:
             now = time.monotonic()
             if now >= next_discovery:
@@ -446,17 +453,25 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                 next_discovery = now + GRAPH_POLL_S
             if duration and now - start >= duration:
                 break
-            # While messages wait, the executor (the graph, /clock) gets a turn between rounds without waiting.
-            _, busy = recorder.take_round()
+            # The executor (the graph, /clock) first; it waits up to 1 ms for an event only when nothing is queued.
             executor.spin_once(timeout_sec=0 if busy else 0.001)
-        # Take what had arrived before the stop, then close: the bag is complete up to the signal.
-        stopped_ns = time.time_ns()
-        drain_end = time.monotonic() + DRAIN_MAX_S
+            for _ in range(EVENTS_PER_ROUND - 1):
+                executor.spin_once(timeout_sec=0)
+            _, busy = recorder.take_round()
+        # Take what had arrived by the stop (and what was in flight, STOP_GRACE_S), then close the bag.
+        stopped_ns = time.time_ns() + int(STOP_GRACE_S * 1e9)
+        drain_end = quiet_since = time.monotonic()
+        drain_end += DRAIN_MAX_S
         while time.monotonic() < drain_end:
-            _, more = recorder.take_round(received_before_ns=stopped_ns)
-            if not more:
+            for _ in range(EVENTS_PER_ROUND):
+                executor.spin_once(timeout_sec=0)
+            written, more = recorder.take_round(received_before_ns=stopped_ns)
+            if written:
+                quiet_since = time.monotonic()
+            if not more and (time.time_ns() > stopped_ns or time.monotonic() - quiet_since > DRAIN_QUIET_S):
                 break
-            executor.spin_once(timeout_sec=0)
+            if not more:
+                time.sleep(0.001)
     except (RecordError, WriterError, OSError) as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
         code = 1
