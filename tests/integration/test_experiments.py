@@ -231,14 +231,12 @@ def test_inclined_table_balances_and_steps(tmp_path):
 
 # ---------------------------------------------------------------- 8. real time
 
-@pytest.mark.xfail(strict=False, reason="real time on this 2-core VM: with the 500 Hz streams reliable (depth 2000, "
-                   "4 s) the recorder kept 94.42 % of a run at load 11-14 (2026-12-17 11:25, nice 5): it received "
-                   "nothing for 2.3 s (state) and 4.1 s (truth), and the writers no longer held the samples when it "
-                   "asked; one run before at load 16 never armed. Not run on a quiet machine since the fix (before "
-                   "it: 74.4 % alone on a quiet machine); the loop's timing figures are make bench's (issue 15)")
 def test_real_time_loop_statistics(tmp_path):
-    """The real-time run yields its loop statistics. Timing targets are benchmark figures (make bench,
-    docs/performance.md), not assertions: this shared 2-core machine cannot promise them."""
+    """The real-time run yields its loop statistics, every sample recorded. Timing targets are benchmark
+    figures (make bench, docs/performance.md), not assertions: this shared 2-core machine cannot promise
+    them. Measured 2026-12-17 after the recorder's fix: 3 of 3 passed in a row at load 8-12 (47-50 s, no
+    sample dropped); under nice 5 at load 11-14 a 2.3-4.1 s stall of the recorder outlasted the streams'
+    4 s history (94.42 % kept)."""
     duration = 15.0
     result = run("realtime", tmp_path, duration_s=duration)
     recorded(result)
