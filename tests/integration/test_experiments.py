@@ -232,7 +232,7 @@ def test_inclined_table_balances_and_steps(tmp_path):
 # ---------------------------------------------------------------- 8. real time
 
 @pytest.mark.xfail(strict=False, reason="real time on this shared 2-core VM, measured 2026-12-17 11:22-11:48 after the "
-                   "recorder's fix (load 8-16): 4 of 6 runs passed with every sample recorded (3 in a row); in 2 the "
+                   "recorder's fix (load 8-16): 3 of 6 runs passed (in a row) with every sample recorded; in 2 the "
                    "driver never armed within 90 s (auto_arm waits for 50 steady samples and a command within the "
                    "watchdog), and once, under nice 5, a 2.3-4.1 s stall of the recorder outlasted the streams' 4 s "
                    "history (94.42 % kept); the loop's timing figures are make bench's (issue 15)")
