@@ -331,17 +331,7 @@ def composed_by_default(experiment: Experiment) -> bool:
     runs, except where the conductor (this process, not in the loop) applies a setpoint or a
     disturbance: it lands one reaction of the conductor after its time, and a composed run goes
     through several times as many samples in that reaction (docs/performance.md, "Experiments:
-    separate or composed"). Real time stays on the separate processes the rig runs.
-
-    Parameters
-    ----------
-    experiment : Experiment
-        The run.
-
-    Returns
-    -------
-    bool
-        True: composed.
+    separate or composed"). Real time stays on the separate processes the rig runs. True: composed.
     """
     return experiment.mode == "lockstep" and all(item.time_s <= 0.0 for item in schedule_of(experiment))
 

@@ -288,15 +288,7 @@ def _held_spans(result: CheckResult):
 
 
 def plot_residuals(result: CheckResult, path: Path) -> None:
-    """Plot the held-out residuals before and after the chosen extension.
-
-    Parameters
-    ----------
-    result : CheckResult
-        The check's outcome.
-    path : Path
-        The PNG file to write.
-    """
+    """The PNG `path`: the check's held-out residuals before and after the chosen extension."""
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     channels = chosen.channels if chosen else ee.channels
@@ -352,15 +344,7 @@ def _tustin_curve(params, axis, v):
 
 
 def plot_friction_map(result: CheckResult, path: Path) -> None:
-    """Plot the friction the data imply against velocity, with the nominal and chosen maps.
-
-    Parameters
-    ----------
-    result : CheckResult
-        The check's outcome.
-    path : Path
-        The PNG file to write.
-    """
+    """The PNG `path`: the friction the check's data imply against velocity, with the nominal and chosen maps."""
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -380,15 +364,7 @@ def plot_friction_map(result: CheckResult, path: Path) -> None:
 
 
 def plot_evidence(result: CheckResult, path: Path) -> None:
-    """Plot the candidates' scores and the chosen cause's evidence.
-
-    Parameters
-    ----------
-    result : CheckResult
-        The check's outcome.
-    path : Path
-        The PNG file to write.
-    """
+    """The PNG `path`: the check's candidate scores and the chosen cause's evidence."""
     plt = _plt()
     ee, chosen = result.ee, result.chosen
     fig, (bars, scatter) = plt.subplots(1, 2, figsize=(12, 4.5))
