@@ -41,19 +41,61 @@ REFERENCE_M = 0.035
 
 
 def _cholesky_solve(a: list[list[float]], b: list[float]) -> list[float]:
+    """Solve a x = b for a symmetric positive definite `a` by its Cholesky factor (plain loops: the hot path).
+
+    The sums run left to right from zero, so the result is the same to the last bit for every size.
+    """
     n = len(b)
+    if n == 4:
+        return _cholesky_solve_4(a, b)
     low = [[0.0] * n for _ in range(n)]
     for i in range(n):
+        row_i = low[i]
         for j in range(i + 1):
-            s = a[i][j] - sum(low[i][k] * low[j][k] for k in range(j))
-            low[i][j] = math.sqrt(s) if i == j else s / low[j][j]
+            row_j = low[j]
+            acc = 0.0
+            for k in range(j):
+                acc += row_i[k] * row_j[k]
+            s = a[i][j] - acc
+            row_i[j] = math.sqrt(s) if i == j else s / row_j[j]
     z = [0.0] * n
     for i in range(n):
-        z[i] = (b[i] - sum(low[i][k] * z[k] for k in range(i))) / low[i][i]
+        row_i = low[i]
+        acc = 0.0
+        for k in range(i):
+            acc += row_i[k] * z[k]
+        z[i] = (b[i] - acc) / row_i[i]
     x = [0.0] * n
     for i in reversed(range(n)):
-        x[i] = (z[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+        acc = 0.0
+        for k in range(i + 1, n):
+            acc += low[k][i] * x[k]
+        x[i] = (z[i] - acc) / low[i][i]
     return x
+
+
+def _cholesky_solve_4(a: list[list[float]], b: list[float]) -> list[float]:
+    """`_cholesky_solve` written out for 4 x 4 (both carts sliding), the same operations in the same order."""
+    a0, a1, a2, a3 = a
+    l00 = math.sqrt(a0[0])
+    l10 = a1[0] / l00
+    l11 = math.sqrt(a1[1] - l10 * l10)
+    l20 = a2[0] / l00
+    l21 = (a2[1] - l20 * l10) / l11
+    l22 = math.sqrt(a2[2] - (l20 * l20 + l21 * l21))
+    l30 = a3[0] / l00
+    l31 = (a3[1] - l30 * l10) / l11
+    l32 = (a3[2] - (l30 * l20 + l31 * l21)) / l22
+    l33 = math.sqrt(a3[3] - (l30 * l30 + l31 * l31 + l32 * l32))
+    z0 = b[0] / l00
+    z1 = (b[1] - l10 * z0) / l11
+    z2 = (b[2] - (l20 * z0 + l21 * z1)) / l22
+    z3 = (b[3] - (l30 * z0 + l31 * z1 + l32 * z2)) / l33
+    x3 = z3 / l33
+    x2 = (z2 - l32 * x3) / l22
+    x1 = (z1 - (l21 * x2 + l31 * x3)) / l11
+    x0 = (z0 - (l10 * x1 + l20 * x2 + l30 * x3)) / l00
+    return [x0, x1, x2, x3]
 
 
 class SecondRig:

@@ -146,12 +146,42 @@ def mass_matrix_of(m: LumpedMasses, theta: float, phi: float) -> np.ndarray:
     numpy.ndarray
         4x4, in kg, kg m and kg m^2.
     """
-    st, ct, sp, cp = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
-    k1, k2 = m.k1, m.k2
-    return np.array([[m.k0x, 0.0, k1 * ct * cp, -k1 * st * sp],
-                     [0.0, m.k0y, 0.0, k1 * cp],
-                     [k1 * ct * cp, 0.0, k2 * cp * cp, 0.0],
-                     [-k1 * st * sp, k1 * cp, 0.0, k2]])
+    m02, m03, m13, m22 = _coupling(m, math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi))
+    return np.array([[m.k0x, 0.0, m02, m03],
+                     [0.0, m.k0y, 0.0, m13],
+                     [m02, 0.0, m22, 0.0],
+                     [m03, m13, 0.0, m.k2]])
+
+
+def _coupling(m: LumpedMasses, st, ct, sp, cp):
+    """The angle-dependent entries M[0,2], M[0,3], M[1,3], M[2,2] from the sines and cosines (floats or arrays)."""
+    return m.k1 * ct * cp, -m.k1 * st * sp, m.k1 * cp, m.k2 * cp * cp
+
+
+def mass_matrices_of(m: LumpedMasses, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """`mass_matrix_of` at many angle pairs at once.
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    theta, phi : numpy.ndarray
+        Pendulum angles (n,), in rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, 4, 4), in kg, kg m and kg m^2.
+    """
+    theta, phi = np.asarray(theta, dtype=float), np.asarray(phi, dtype=float)
+    m02, m03, m13, m22 = _coupling(m, np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi))
+    out = np.zeros((len(theta), 4, 4))
+    out[:, 0, 0], out[:, 1, 1], out[:, 3, 3] = m.k0x, m.k0y, m.k2
+    out[:, 0, 2] = out[:, 2, 0] = m02
+    out[:, 0, 3] = out[:, 3, 0] = m03
+    out[:, 1, 3] = out[:, 3, 1] = m13
+    out[:, 2, 2] = m22
+    return out
 
 
 def bias_terms(params: RigParams, state8: Sequence[float], gravity_xyz: Sequence[float] | None = None) -> np.ndarray:
@@ -202,15 +232,41 @@ def rhs_terms(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta:
     tuple of float
         (px, py, ptheta, pphi), in N and N m.
     """
+    return _rhs(m, math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3]), s[6], s[7],
+                qx, qy, qtheta, qphi, gravity_xyz)
+
+
+def _rhs(m: LumpedMasses, st, ct, sp, cp, td, pd, qx, qy, qtheta, qphi, gravity_xyz):
+    """`rhs_terms` from the angles' sines and cosines and the angle rates (floats or arrays)."""
     gx, gy, gz = gravity_xyz
-    st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
-    td, pd = s[6], s[7]
     k1, k2 = m.k1, m.k2
     px = qx + m.k0x * gx + k1 * (st * cp * (td * td + pd * pd) + 2.0 * ct * sp * td * pd)
     py = qy + m.k0y * gy + k1 * sp * pd * pd
     pt = qtheta + 2.0 * k2 * cp * sp * td * pd + k1 * cp * (gx * ct - gz * st)
     pp = qphi - k2 * sp * cp * td * td + k1 * (-gx * st * sp + gy * cp - gz * ct * sp)
     return px, py, pt, pp
+
+
+def unforced_rhs_of_states(m: LumpedMasses, states: np.ndarray, gravity_xyz: Sequence[float]) -> np.ndarray:
+    """`rhs_terms` with no generalised forces (P = -h) at many states at once.
+
+    Parameters
+    ----------
+    m : LumpedMasses
+        The inertia constants.
+    states : numpy.ndarray
+        (n, 8) states [x, y, theta, phi, rates], in m, rad, m/s, rad/s.
+    gravity_xyz : Sequence[float]
+        Gravity in table coordinates, in m/s^2.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, 4): (px, py, ptheta, pphi), in N and N m.
+    """
+    theta, phi = states[:, 2], states[:, 3]
+    return np.column_stack(_rhs(m, np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi), states[:, 6],
+                                states[:, 7], 0.0, 0.0, 0.0, 0.0, tuple(gravity_xyz)))
 
 
 def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float, qtheta: float, qphi: float,

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import lsq_linear, minimize_scalar
+from scipy.sparse import csr_matrix
 
 from ipcs_model.params import ANGLES, AXES, RigParams, TustinBranch
 
@@ -557,13 +558,18 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
     gain = ee.inverse_mass_out[train, i, i] * w
     target = f.r0[train, i] * w
     kernel = ee.kernels["cart"]
-    start = ee.out[train] - kernel.n
+    # Row j of `smoothing` holds the kernel window of training sample j times its gain and the moving
+    # mask, over the samples some window touches: one sparse product per trial period.
+    window = (ee.out[train] - kernel.n)[:, None] + np.arange(len(kernel.k))
+    touched, column = np.unique(window, return_inverse=True)
+    entries = (moving[window] * kernel.k) * gain[:, None]
+    smoothing = csr_matrix((entries.ravel(), column.ravel(), np.arange(0, window.size + 1, window.shape[1])),
+                           shape=(len(train), len(touched)))
+    x_touched = x[touched]
 
     def search_cost(period):
-        arg = 2.0 * np.pi * x / period
-        forces = np.stack([-np.sin(arg) * moving, -np.cos(arg) * moving])
-        windows = np.lib.stride_tricks.sliding_window_view(forces, len(kernel.k), axis=1)[:, start]
-        g = (windows @ kernel.k).T * gain[:, None]
+        arg = 2.0 * np.pi * x_touched / period
+        g = -(smoothing @ np.column_stack([np.sin(arg), np.cos(arg)]))
         coef = np.linalg.lstsq(g, target, rcond=None)[0]
         return float(np.sum((target - g @ coef) ** 2))
 

@@ -355,14 +355,12 @@ class EquationError:
             # Cart-only data: the pendulum is carried rigidly (resting on its stops), the carts move k0.
             m = dynamics.mass_matrix_of(masses, 0.0, 0.0)[:2, :2]
             return np.broadcast_to(np.linalg.inv(m), (n, 2, 2)), np.zeros((n, 2))
-        gravity = dynamics.level_gravity(self.params)
-        mats = np.empty((n, 4, 4))
-        free = np.empty((n, 4))
         states = np.concatenate([q, self.qd], axis=1)
-        for k, s in enumerate((states if rows is None else states[rows]).tolist()):
-            mats[k] = dynamics.mass_matrix_of(masses, s[2], s[3])
-            free[k] = dynamics.free_accelerations(masses, s, 0.0, 0.0, 0.0, 0.0, gravity)
-        return np.linalg.inv(mats), free
+        if rows is not None:
+            states = states[rows]
+        inverse = np.linalg.inv(dynamics.mass_matrices_of(masses, states[:, 2], states[:, 3]))
+        rhs = dynamics.unforced_rhs_of_states(masses, states, dynamics.level_gravity(self.params))
+        return inverse, np.einsum("nij,nj->ni", inverse, rhs)
 
     def offset_derivative_terms(self, angle: str, step: float, stride: int = 4):
         """Mass terms with the encoder of `angle` reading `step` high, to first order.
