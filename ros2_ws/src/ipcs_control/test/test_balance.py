@@ -123,11 +123,6 @@ def late_extremes(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.fixture(scope="module")
-def suite_runs():
-    return {seed: late_extremes(run_suite_simulator(seed)) for seed in SEEDS}
-
-
-@pytest.fixture(scope="module")
 def smooth_runs():
     # One seed: the pure-Python RK4 plant costs several times the suite's simulator per run.
     return {seed: late_extremes(run_smooth_plant(seed)) for seed in SEEDS[:1]}
@@ -139,8 +134,10 @@ def assert_within_table_vi(runs) -> None:
         assert np.all(angle_deg <= MARGIN * ANGLE_LIMIT_DEG), f"seed {seed}: max |theta|, |phi| {angle_deg} deg"
 
 
-def test_the_default_balances_within_table_vi_on_the_suite_simulator(suite_runs):
-    assert_within_table_vi(suite_runs)
+# One test per seed (no shared fixture), so that pytest-xdist spreads the three 30 s runs over its workers.
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_default_balances_within_table_vi_on_the_suite_simulator(seed):
+    assert_within_table_vi({seed: late_extremes(run_suite_simulator(seed))})
 
 
 @pytest.mark.xfail(strict=True, reason="measured (seed 0): 2.11 / 3.20 mm on the smooth-friction RK4 plant against "

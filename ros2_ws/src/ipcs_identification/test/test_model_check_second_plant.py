@@ -47,17 +47,11 @@ def planted_case(cause: str) -> tuple[str, float]:
     return axis, sign * 2.0 * LIMITS[cause]
 
 
-@pytest.fixture(scope="module")
-def checked():
-    """Recordings made and checked once for the module, by key."""
-    cache: dict = {}
-
-    def get(key, make):
-        if key not in cache:
-            rec = make()
-            cache[key] = (rec, check(rec, NOMINAL))
-        return cache[key]
-    return get
+def checked(make):
+    """A recording and its check.  Every test makes its own (no two use the same one): a shared module
+    fixture would put all fifteen in one pytest-xdist group, one worker's queue."""
+    rec = make()
+    return rec, check(rec, NOMINAL)
 
 
 def frictionless(rig):
@@ -111,8 +105,8 @@ def test_a_frictionless_released_rod_keeps_its_energy():
 
 
 @pytest.mark.parametrize("kind", ["lqr", "hybrid"])
-def test_a_clean_second_plant_recording_gives_none(checked, kind):
-    rec, result = checked(("none", kind), lambda: second.record(NOMINAL, NOMINAL, 11 if kind == "lqr" else 12, kind))
+def test_a_clean_second_plant_recording_gives_none(kind):
+    rec, result = checked(lambda: second.record(NOMINAL, NOMINAL, 11 if kind == "lqr" else 12, kind))
     assert [c.label for c in result.named] == [], [(c.label, c.values, round(c.score, 3)) for c in result.named]
 
 
@@ -127,11 +121,11 @@ OVERSHOOT = pytest.mark.xfail(strict=True, reason=JOINT_FRICTION_OVERSHOOT)
 
 
 @pytest.mark.parametrize("cause", [pytest.param(c, marks=OVERSHOOT) if c == "joint_friction" else c for c in CAUSES])
-def test_each_cause_at_twice_its_limit_is_named_on_the_second_plant(checked, cause):
+def test_each_cause_at_twice_its_limit_is_named_on_the_second_plant(cause):
     axis, size = planted_case(cause)
     truth, where, true = simulated_recordings.planted(NOMINAL, cause, axis, size)
     kind = "cart_only" if cause == "stribeck" else "lqr"
-    _, result = checked((cause, axis), lambda: second.record(truth, NOMINAL, 100 + CAUSES.index(cause), kind))
+    _, result = checked(lambda: second.record(truth, NOMINAL, 100 + CAUSES.index(cause), kind))
     first = result.chosen
     note = f"planted {cause}/{where} {true}; named {[(c.label, c.values) for c in result.named]}"
     assert first is not None and (first.cause, first.axis) == (cause, where), note

@@ -45,6 +45,7 @@ DEADZONE_MAX_V = 1.0
 STRIBECK_VELOCITY_RANGE_M_S = (5e-5, 0.05)
 COGGING_PERIOD_RANGE_M = (0.001, 0.025)
 COGGING_SEARCH_STRIDE = 3
+COGGING_GRID_CHUNK = 64          # trial periods per sparse product of the grid search
 BACKLASH_MAX_M = 5e-4
 ENCODER_STEP_RAD = 1e-3
 # Searches over a nonlinear parameter of a cart cause look at the cart channels only.
@@ -194,7 +195,7 @@ class Fitter:
         return lsq_linear(a / scale, b, bounds=(lo * scale, hi * scale)).x / scale
 
     def scalar(self, objective: Callable[[float], float], lo: float, hi: float, grid: int = 24,
-               log: bool = False) -> float:
+               log: bool = False, grid_objective: Callable[[np.ndarray], np.ndarray] | None = None) -> float:
         """Minimise a 1-D training cost: coarse grid, then a bounded refinement around the best point.
 
         Parameters
@@ -207,6 +208,8 @@ class Fitter:
             Points of the coarse grid.
         log : bool
             Geometric instead of linear grid.
+        grid_objective : Callable[[numpy.ndarray], numpy.ndarray] or None
+            The same cost at many values at once (for the coarse grid), if the objective has one.
 
         Returns
         -------
@@ -214,7 +217,7 @@ class Fitter:
             The best parameter value.
         """
         points = np.geomspace(lo, hi, grid) if log else np.linspace(lo, hi, grid)
-        costs = [objective(p) for p in points]
+        costs = list(grid_objective(points)) if grid_objective else [objective(p) for p in points]
         i = int(np.argmin(costs))
         a, b = points[max(i - 1, 0)], points[min(i + 1, grid - 1)]
         if a == b:
@@ -573,11 +576,26 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
         coef = np.linalg.lstsq(g, target, rcond=None)[0]
         return float(np.sum((target - g @ coef) ** 2))
 
+    def search_costs(periods):
+        """search_cost at many periods: one sparse product per chunk, the 2 x 2 normal equations per period."""
+        out = []
+        for chunk in np.array_split(periods, max(1, len(periods) // COGGING_GRID_CHUNK)):
+            arg = 2.0 * np.pi * x_touched[:, None] / chunk[None, :]
+            g = -(smoothing @ np.hstack([np.sin(arg), np.cos(arg)]))
+            gs, gc = g[:, :len(chunk)], g[:, len(chunk):]
+            ss, cc, sc = np.sum(gs * gs, 0), np.sum(gc * gc, 0), np.sum(gs * gc, 0)
+            ts, tc = target @ gs, target @ gc
+            det = ss * cc - sc * sc
+            a_sin, a_cos = (cc * ts - sc * tc) / det, (ss * tc - sc * ts) / det
+            residual = target[:, None] - gs * a_sin - gc * a_cos
+            out.append(np.sum(residual * residual, 0))
+        return np.concatenate(out)
+
     lo, hi = COGGING_PERIOD_RANGE_M
     travel = float(np.ptp(x))
     # The cost oscillates in the period with a spacing of about P^2 / travel: grid finer than that.
     grid = int(np.clip(4.0 * travel * (1.0 / lo - 1.0 / hi), 24, 400))
-    period = period_m or f.scalar(search_cost, lo, hi, grid=grid, log=True)
+    period = period_m or f.scalar(search_cost, lo, hi, grid=grid, log=True, grid_objective=search_costs)
     arg = 2.0 * np.pi * x / period
     g_sin = ee.response(sampled=_cart_force(ee, axis, -np.sin(arg)))
     g_cos = ee.response(sampled=_cart_force(ee, axis, -np.cos(arg)))
