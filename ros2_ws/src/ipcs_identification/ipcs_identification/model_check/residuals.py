@@ -321,7 +321,10 @@ class EquationError:
         other = replace(self)
         q = self.q.copy()
         q[:, :2] = positions
-        other.__dict__.update(q=q, mass_terms=self.mass_terms)
+        qd = self.qd.copy()       # each column's rate is its own fit: only the carts' change
+        for i in range(2):
+            qd[:, i] = savgol_filter(positions[:, i], CART_RATE_WINDOW, 2, deriv=1, delta=self.rec.dt, mode="interp")
+        other.__dict__.update(q=q, qd=qd, mass_terms=self.mass_terms)
         return other
 
     def with_params(self, params: RigParams) -> EquationError:
@@ -490,13 +493,15 @@ class EquationError:
         res = np.stack([np.convolve(r, w)[self.out - m0] if r.any() else np.zeros(len(self.out)) for r in rows])
         return res.reshape(u.shape[:-1] + (len(self.out),))
 
-    def measured_from(self, q: np.ndarray) -> dict[str, np.ndarray]:
+    def measured_from(self, q: np.ndarray, groups=None) -> dict[str, np.ndarray]:
         """K'' * q per kernel group.
 
         Parameters
         ----------
         q : numpy.ndarray
             Positions (n, channels).
+        groups : Iterable of str or None
+            Kernel groups ("cart", "angle") to compute; None for all.
 
         Returns
         -------
@@ -506,6 +511,8 @@ class EquationError:
         """
         out = {}
         for group, cols in self.groups.items():
+            if groups is not None and group not in groups:
+                continue
             k = self.kernels[group]
             take = cols if group == "cart" else list(range(q.shape[1]))
             acc = np.zeros((len(self.out), q.shape[1]))
@@ -821,7 +828,7 @@ class EquationError:
             (n_out, channels), in m/s^2 and rad/s^2 (columns of groups not computed are zero).
         """
         models, mass_terms = self.model(params, groups=groups, **kw)
-        measured = self._measured_groups
+        measured = self._measured_groups(models)
         r = np.zeros((len(self.out), len(self.channels)))
         if "cart" in models:
             r[:, :2] = (measured["cart"] - models["cart"])[:, :2]
@@ -831,9 +838,13 @@ class EquationError:
             r[:, 2:] = np.einsum("nij,nj->ni", m_out[:, 2:, :], e) / self.force_scale[2:]
         return r
 
-    @cached_property
-    def _measured_groups(self) -> dict[str, np.ndarray]:
-        return self.measured_from(self.q)
+    def _measured_groups(self, groups) -> dict[str, np.ndarray]:
+        """K'' * q of the given kernel groups, each computed once."""
+        cache = self.__dict__.setdefault("_measured_cache", {})
+        missing = [g for g in groups if g not in cache]
+        if missing:
+            cache.update(self.measured_from(self.q, missing))
+        return cache
 
     def mass_matrices_out(self, mass_terms) -> np.ndarray:
         """M at the output samples (the inverse of A), cached per set of mass terms.
