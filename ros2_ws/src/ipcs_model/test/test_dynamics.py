@@ -215,3 +215,17 @@ def test_bad_inputs_are_rejected_with_a_reason(params):
         dynamics.accelerations(params, [0, 0, 0, math.pi / 2, 0, 0, 0, 0], (0, 0))
     with pytest.raises(ValueError, match="incline"):
         dynamics.inclined_gravity(9.81, math.inf)
+
+
+def test_the_many_state_forms_give_the_one_state_mass_matrices_and_free_accelerations(params):
+    """mass_matrices_of and unforced_rhs_of_states (the model check's vectorised path) against the scalar path."""
+    rng = np.random.default_rng(7)
+    states = np.column_stack([rng.uniform(-0.1, 0.1, (50, 2)), rng.uniform(-0.5, 0.5, (50, 2)),
+                              rng.uniform(-0.3, 0.3, (50, 2)), rng.uniform(-3.0, 3.0, (50, 2))])
+    m = dynamics.LumpedMasses.of(params)
+    g = dynamics.level_gravity(params)
+    mats = dynamics.mass_matrices_of(m, states[:, 2], states[:, 3])
+    free = np.einsum("nij,nj->ni", np.linalg.inv(mats), dynamics.unforced_rhs_of_states(m, states, g))
+    for k, s in enumerate(states.tolist()):
+        assert np.array_equal(mats[k], dynamics.mass_matrix_of(m, s[2], s[3]))
+        assert np.allclose(free[k], dynamics.free_accelerations(m, s, 0.0, 0.0, 0.0, 0.0, g), rtol=1e-11, atol=1e-13)
