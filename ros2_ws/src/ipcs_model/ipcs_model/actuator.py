@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .params import AXES, AxisImperfections, RigParams
 
 
@@ -94,6 +96,26 @@ def driver_input_volts(imperfections: AxisImperfections, dac_volts: float) -> fl
     if v < -dz:
         return v + dz
     return 0.0
+
+
+def driver_input_volts_array(imperfections: AxisImperfections, dac_volts: np.ndarray) -> np.ndarray:
+    """`driver_input_volts` over an array, the same operations per element.
+
+    Parameters
+    ----------
+    imperfections : AxisImperfections
+        The axis's offset and dead zone.
+    dac_volts : numpy.ndarray
+        DAC outputs, in V.
+
+    Returns
+    -------
+    numpy.ndarray
+        In V, shaped like `dac_volts`.
+    """
+    v = np.asarray(dac_volts, dtype=float) + imperfections.dac_offset_v
+    dz = imperfections.dac_deadzone_v
+    return np.where(v > dz, v - dz, np.where(v < -dz, v + dz, 0.0))
 
 
 def plant_drive_force(params: RigParams, axis: str, dac_volts: float) -> float:

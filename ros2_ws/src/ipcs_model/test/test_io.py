@@ -58,6 +58,9 @@ def test_plant_side_imperfections(params):
     assert actuator.driver_input_volts(imp, 0.03) == 0.0
     assert actuator.driver_input_volts(imp, 1.0) == pytest.approx(1.0 + 0.01 - 0.05)
     assert actuator.driver_input_volts(imp, -1.0) == pytest.approx(-1.0 + 0.01 + 0.05)
+    volts = [-1.0, -0.06, -0.04, 0.0, 0.03, 0.04, 0.05, 1.0]
+    assert actuator.driver_input_volts_array(imp, volts).tolist() == [actuator.driver_input_volts(imp, v)
+                                                                       for v in volts]
     p = params.with_changes(imperfections=replace(params.imperfections, x=imp))
     assert actuator.plant_drive_force(p, "x", 1.0) == pytest.approx(2.3 * 1.2 * 0.96)
     assert actuator.plant_drive_force(p, "y", 1.0) == pytest.approx(10.57)  # Y untouched

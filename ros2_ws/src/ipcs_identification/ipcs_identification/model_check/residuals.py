@@ -198,7 +198,7 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
     """
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
-    return np.vectorize(lambda v: actuator.driver_input_volts(imp, v), otypes=[float])(u)
+    return actuator.driver_input_volts_array(imp, u)
 
 
 @dataclass
