@@ -54,18 +54,23 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not FOLDER.is_dir(), reason=f"the development recordings are not here: {FOLDER}")]
 
 
-def _checked_fixture(name: str):
-    @pytest.fixture(scope="module", name=f"checked_{name}")
+# The recordings checked together in one module fixture: those one test looks at side by side (the
+# evidence test compares P03 and P04 with the clean P01) share one.  The others get one each, so that
+# pytest-xdist (the root conftest groups the tests of a shared fixture) spreads the recordings over its
+# workers instead of checking all 8 in one.  Every test uses exactly one of these fixtures.
+CHECKED_TOGETHER = (("P01", "P03", "P04"), ("P02",), ("P05",), ("P06",), ("P07",), ("P08",))
+
+
+def _checked_fixture(names: tuple[str, ...]):
+    @pytest.fixture(scope="module", name="checked_" + "_".join(names))
     def checked():
-        """One recording checked once for the module."""
-        return check(read_csv(FOLDER / f"{name}.csv.gz"), NOMINAL)
+        """These recordings checked once for the module, by name."""
+        return {name: check(read_csv(FOLDER / f"{name}.csv.gz"), NOMINAL) for name in names}
     return checked
 
 
-# One module fixture per recording, so that pytest-xdist (the root conftest groups the tests of a shared
-# fixture) spreads the recordings over its workers instead of checking all 8 in one.
-for _name in PLANTED:
-    globals()[f"checked_{_name}"] = _checked_fixture(_name)
+for _names in CHECKED_TOGETHER:
+    globals()["checked_" + "_".join(_names)] = _checked_fixture(_names)
 
 
 def _nominal(name: str, axis: str) -> float | None:
@@ -99,53 +104,53 @@ def assert_intervals_exclude_nominal(name: str, result) -> None:
 
 # One test per recording (each with its own fixture: see above): named right, and every named cause's
 # interval excludes its nominal value.
-def test_p01_clean_is_named_right(checked_P01):
-    assert_named_right("P01", checked_P01)
-    assert_intervals_exclude_nominal("P01", checked_P01)
+def test_p01_clean_is_named_right(checked_P01_P03_P04):
+    assert_named_right("P01", checked_P01_P03_P04["P01"])
+    assert_intervals_exclude_nominal("P01", checked_P01_P03_P04["P01"])
 
 
 def test_p02_clean_under_the_hybrid_controller_is_named_right(checked_P02):
-    assert_named_right("P02", checked_P02)
-    assert_intervals_exclude_nominal("P02", checked_P02)
+    assert_named_right("P02", checked_P02["P02"])
+    assert_intervals_exclude_nominal("P02", checked_P02["P02"])
 
 
-def test_p03_cogging_on_y_is_named_right_with_its_interval_off_nominal(checked_P03):
-    assert_named_right("P03", checked_P03)
-    assert_intervals_exclude_nominal("P03", checked_P03)
+def test_p03_cogging_on_y_is_named_right_with_its_interval_off_nominal(checked_P01_P03_P04):
+    assert_named_right("P03", checked_P01_P03_P04["P03"])
+    assert_intervals_exclude_nominal("P03", checked_P01_P03_P04["P03"])
 
 
-def test_p04_dac_dead_zone_on_y_is_named_right_with_its_interval_off_nominal(checked_P04):
-    assert_named_right("P04", checked_P04)
-    assert_intervals_exclude_nominal("P04", checked_P04)
+def test_p04_dac_dead_zone_on_y_is_named_right_with_its_interval_off_nominal(checked_P01_P03_P04):
+    assert_named_right("P04", checked_P01_P03_P04["P04"])
+    assert_intervals_exclude_nominal("P04", checked_P01_P03_P04["P04"])
 
 
 def test_p05_servo_gain_on_x_is_named_right_with_its_interval_off_nominal(checked_P05):
-    assert_named_right("P05", checked_P05)
-    assert_intervals_exclude_nominal("P05", checked_P05)
+    assert_named_right("P05", checked_P05["P05"])
+    assert_intervals_exclude_nominal("P05", checked_P05["P05"])
 
 
 def test_p06_input_delay_and_cable_spring_are_both_named_right_with_intervals_off_nominal(checked_P06):
-    assert_named_right("P06", checked_P06)
-    assert_intervals_exclude_nominal("P06", checked_P06)
+    assert_named_right("P06", checked_P06["P06"])
+    assert_intervals_exclude_nominal("P06", checked_P06["P06"])
 
 
 def test_p07_viscous_on_x_is_named_right_with_its_interval_off_nominal(checked_P07):
-    assert_named_right("P07", checked_P07)
-    assert_intervals_exclude_nominal("P07", checked_P07)
+    assert_named_right("P07", checked_P07["P07"])
+    assert_intervals_exclude_nominal("P07", checked_P07["P07"])
 
 
 def test_p08_phi_encoder_offset_is_named_right_with_its_interval_off_nominal(checked_P08):
-    assert_named_right("P08", checked_P08)
-    assert_intervals_exclude_nominal("P08", checked_P08)
+    assert_named_right("P08", checked_P08["P08"])
+    assert_intervals_exclude_nominal("P08", checked_P08["P08"])
 
 
-def test_every_development_recording_has_its_test():
-    assert {n for n in PLANTED} == {name.split("_")[1].upper() for name in globals() if
-                                    name.startswith("test_p0")}
+def test_every_development_recording_has_its_test_and_its_check():
+    assert set(PLANTED) == {name.split("_")[1].upper() for name in globals() if name.startswith("test_p0")}
+    assert sorted(PLANTED) == sorted(name for names in CHECKED_TOGETHER for name in names)
 
 
 def test_two_effects_are_both_reported_ranked_and_both_in_the_extended_model(checked_P06, tmp_path):
-    result = checked_P06
+    result = checked_P06["P06"]
     d = write_report(result, tmp_path, "P06.csv.gz")
     on_disk = json.loads((tmp_path / "report.json").read_text())
     assert on_disk["causes"] == json.loads(json.dumps(d["causes"]))
@@ -162,7 +167,7 @@ def test_two_effects_are_both_reported_ranked_and_both_in_the_extended_model(che
 
 
 def test_report_json_carries_the_interval_of_the_named_parameter(checked_P05):
-    d = report_dict(checked_P05, "P05.csv.gz")
+    d = report_dict(checked_P05["P05"], "P05.csv.gz")
     ci = d["parameters_ci"]["gain_ratio"]
     assert ci["low"] < d["parameters"]["gain_ratio"] < ci["high"]
     assert ci["nominal"] == 1.0 and ci["excludes_nominal"]
@@ -170,12 +175,11 @@ def test_report_json_carries_the_interval_of_the_named_parameter(checked_P05):
     assert ci["block_spread"] > 0 and ci["low"] <= 1.1 <= ci["high"]
 
 
-def test_the_evidence_shows_the_dead_zone_near_0_v_and_the_cogging_in_position(checked_P01, checked_P03, checked_P04):
+def test_the_evidence_shows_the_dead_zone_near_0_v_and_the_cogging_in_position(checked_P01_P03_P04):
     """report.json's evidence: P04's Y dead zone is a negative odd step of the residual near 0 V (the drive
     makes less force than commanded on both sides), P03's Y cogging a position-domain peak at its 5 mm;
     the clean P01 shows neither."""
-    results = {"P01": checked_P01, "P03": checked_P03, "P04": checked_P04}
-    ev = {name: report_dict(results[name], name)["evidence"] for name in results}
+    ev = {name: report_dict(result, name)["evidence"] for name, result in checked_P01_P03_P04.items()}
     dead = ev["P04"]["near_zero_command"]["y"]
     assert dead["step_n"] < -5.0 * dead["step_se_n"], dead
     clean = ev["P01"]["near_zero_command"]["y"]
