@@ -198,7 +198,7 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
     """
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
-    return np.vectorize(lambda v: actuator.driver_input_volts(imp, v), otypes=[float])(u)
+    return actuator.driver_input_volts_array(imp, u)
 
 
 @dataclass
@@ -321,7 +321,10 @@ class EquationError:
         other = replace(self)
         q = self.q.copy()
         q[:, :2] = positions
-        other.__dict__.update(q=q, mass_terms=self.mass_terms)
+        qd = self.qd.copy()       # each column's rate is its own fit: only the carts' change
+        for i in range(2):
+            qd[:, i] = savgol_filter(positions[:, i], CART_RATE_WINDOW, 2, deriv=1, delta=self.rec.dt, mode="interp")
+        other.__dict__.update(q=q, qd=qd, mass_terms=self.mass_terms)
         return other
 
     def with_params(self, params: RigParams) -> EquationError:
@@ -355,14 +358,12 @@ class EquationError:
             # Cart-only data: the pendulum is carried rigidly (resting on its stops), the carts move k0.
             m = dynamics.mass_matrix_of(masses, 0.0, 0.0)[:2, :2]
             return np.broadcast_to(np.linalg.inv(m), (n, 2, 2)), np.zeros((n, 2))
-        gravity = dynamics.level_gravity(self.params)
-        mats = np.empty((n, 4, 4))
-        free = np.empty((n, 4))
         states = np.concatenate([q, self.qd], axis=1)
-        for k, s in enumerate((states if rows is None else states[rows]).tolist()):
-            mats[k] = dynamics.mass_matrix_of(masses, s[2], s[3])
-            free[k] = dynamics.free_accelerations(masses, s, 0.0, 0.0, 0.0, 0.0, gravity)
-        return np.linalg.inv(mats), free
+        if rows is not None:
+            states = states[rows]
+        inverse = np.linalg.inv(dynamics.mass_matrices_of(masses, states[:, 2], states[:, 3]))
+        rhs = dynamics.unforced_rhs_of_states(masses, states, dynamics.level_gravity(self.params))
+        return inverse, np.einsum("nij,nj->ni", inverse, rhs)
 
     def offset_derivative_terms(self, angle: str, step: float, stride: int = 4):
         """Mass terms with the encoder of `angle` reading `step` high, to first order.
@@ -492,13 +493,15 @@ class EquationError:
         res = np.stack([np.convolve(r, w)[self.out - m0] if r.any() else np.zeros(len(self.out)) for r in rows])
         return res.reshape(u.shape[:-1] + (len(self.out),))
 
-    def measured_from(self, q: np.ndarray) -> dict[str, np.ndarray]:
+    def measured_from(self, q: np.ndarray, groups=None) -> dict[str, np.ndarray]:
         """K'' * q per kernel group.
 
         Parameters
         ----------
         q : numpy.ndarray
             Positions (n, channels).
+        groups : Iterable of str or None
+            Kernel groups ("cart", "angle") to compute; None for all.
 
         Returns
         -------
@@ -508,6 +511,8 @@ class EquationError:
         """
         out = {}
         for group, cols in self.groups.items():
+            if groups is not None and group not in groups:
+                continue
             k = self.kernels[group]
             take = cols if group == "cart" else list(range(q.shape[1]))
             acc = np.zeros((len(self.out), q.shape[1]))
@@ -823,7 +828,7 @@ class EquationError:
             (n_out, channels), in m/s^2 and rad/s^2 (columns of groups not computed are zero).
         """
         models, mass_terms = self.model(params, groups=groups, **kw)
-        measured = self._measured_groups
+        measured = self._measured_groups(models)
         r = np.zeros((len(self.out), len(self.channels)))
         if "cart" in models:
             r[:, :2] = (measured["cart"] - models["cart"])[:, :2]
@@ -833,9 +838,13 @@ class EquationError:
             r[:, 2:] = np.einsum("nij,nj->ni", m_out[:, 2:, :], e) / self.force_scale[2:]
         return r
 
-    @cached_property
-    def _measured_groups(self) -> dict[str, np.ndarray]:
-        return self.measured_from(self.q)
+    def _measured_groups(self, groups) -> dict[str, np.ndarray]:
+        """K'' * q of the given kernel groups, each computed once."""
+        cache = self.__dict__.setdefault("_measured_cache", {})
+        missing = [g for g in groups if g not in cache]
+        if missing:
+            cache.update(self.measured_from(self.q, missing))
+        return cache
 
     def mass_matrices_out(self, mass_terms) -> np.ndarray:
         """M at the output samples (the inverse of A), cached per set of mass terms.
