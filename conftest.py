@@ -32,10 +32,13 @@ def _groups(items) -> dict[int, str]:
 
     first_user: dict[tuple[str, str], int] = {}
     for index, item in enumerate(items):
-        for name in _shared_fixtures(item):
+        for name in sorted(_shared_fixtures(item)):
             key = (str(item.path), name)
             if key in first_user:
-                parent[root(index)] = root(first_user[key])
+                # The smaller index becomes the root: every worker, whatever its set order, names a group
+                # after the same (first) item, or xdist sees different collections in its workers.
+                a, b = root(index), root(first_user[key])
+                parent[max(a, b)] = min(a, b)
             else:
                 first_user[key] = index
     sizes: dict[int, int] = {}
