@@ -182,20 +182,7 @@ def drive_side(params: RigParams, axis: str, volts: np.ndarray) -> np.ndarray:
 
 
 def driver_volts(imp, u: np.ndarray) -> np.ndarray:
-    """ipcs_model.actuator.driver_input_volts over an array (offset, then dead zone).
-
-    Parameters
-    ----------
-    imp : AxisImperfections
-        The axis's offset and dead zone.
-    u : numpy.ndarray
-        DAC commands, in V.
-
-    Returns
-    -------
-    numpy.ndarray
-        Driver input, in V.
-    """
+    """ipcs_model.actuator.driver_input_volts_array of DAC commands `u` (V), `u` itself when `imp` is neutral."""
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
     return actuator.driver_input_volts_array(imp, u)
