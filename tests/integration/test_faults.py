@@ -319,8 +319,14 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
     assert len(counters) > 500 and counters == sorted(counters)
 
 
+PHASE_SAMPLES = 150               # 0.3 s of simulated time per phase
+
+
 def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
-    """A test controller sends NaN, Inf and 1e9 N between sane commands; the card shows 0 V or the clip."""
+    """Lockstep: a test controller sends NaN, Inf and 1e9 N between sane commands, one phase of 150 samples
+    each; the card shows the clip for the huge ones and 0 V for any command with a non-finite value (refused
+    whole), from the tick after the phase's first sample (the answer to sample k acts from tick k + 1) to
+    its last, and the driver stays ARMED (0 V is the refusal, not a fault)."""
     limit_v = 0.2                       # the driver's clip; below the breakaway force on both axes
     saturated = volts_to_code(PARAMS, limit_v)
     nan, inf = math.nan, math.inf
@@ -328,45 +334,56 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
               ("sane", (-0.2, -1.0)), ("nan_x", (nan, 1.0)), ("sane", (0.2, 1.0)), ("inf_y", (0.2, inf)),
               ("sane", (0.2, 1.0)), ("huge", (1e9, -1e9)), ("sane", (-0.2, -1.0)), ("huge", (-1e9, 1e9)),
               ("sane", (0.2, 1.0))]
-    current = {"forces": (0.0, 0.0)}
-    p = probe(answer=lambda m: current["forces"])
-    stack = Stack(group=processes, hub_channel="faults")
+    first_phase_at = {"counter": None}  # the sample the first phase answers, set once the driver is armed
+
+    def answer(m):
+        start = first_phase_at["counter"]
+        if start is None or m.sample_counter < start:
+            return (0.0, 0.0)
+        index = min((m.sample_counter - start) // PHASE_SAMPLES, len(phases) - 1)
+        return phases[index][1]
+
+    p = probe(answer=answer)
+    stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")                  # at rest on the 18 deg stop; the clipped forces cannot move it
-    stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5,
-                           "safety.sample_timeout_s": 0.5})
-    p.wait_for(p.armed, 30, "the driver to arm", stack)
+    stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5})
+    p.wait_for(p.armed, 60, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
-    first = len(p.states)
-    windows = []
-    for name, forces in phases:
-        start = time.time()
-        current["forces"] = forces
-        time.sleep(0.3)
-        windows.append((name, forces, start, time.time()))
+    with p.lock:
+        start = p.states[-1].sample_counter + 20
+        first_phase_at["counter"] = start
+        first = len(p.states)
+    end = start + len(phases) * PHASE_SAMPLES
+    p.wait_for(lambda: p.states[-1].sample_counter >= end + 10, 60 + len(phases) * PHASE_SAMPLES * DT * 10,
+               "every phase", stack)
     after = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
-        changes, states = list(p.rig_dac), p.states[first:]
+        changes = sorted(p.rig_dac, key=lambda m: m.state_sample_counter)
+        states = [s for s in p.states[first:] if s.sample_counter <= end]
 
-    def held_at(t):
-        held = [m for m in changes if stamp_s(m) <= t]
+    def held_at(tick):
+        held = [m for m in changes if m.state_sample_counter <= tick]
         return codes_of(held[-1]) if held else None
 
     assert all(max(abs(c) for c in codes_of(m)) <= saturated for m in changes), "no code beyond the clip"
-    for name, forces, start, end in windows:
+    for index, (name, forces) in enumerate(phases):
         if name == "sane":
             expected = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
         elif name == "huge":
             expected = tuple(int(math.copysign(saturated, f)) for f in forces)
         else:
             expected = (0, 0)          # a command with any non-finite value is refused whole
-        settled = [codes_of(m) for m in changes if start + 0.1 <= stamp_s(m) <= end]
-        assert held_at(start + 0.2) == expected, (name, forces)
-        assert all(c == expected for c in settled), (name, settled)
+        first_tick = start + index * PHASE_SAMPLES + 1
+        last_tick = first_tick + PHASE_SAMPLES - 1
+        inside = [codes_of(m) for m in changes if first_tick <= m.state_sample_counter <= last_tick]
+        assert held_at(first_tick) == expected, (name, forces, held_at(first_tick))
+        assert all(c == expected for c in inside), (name, inside)
     refused = int(after["rejected_commands"]) - int(before["rejected_commands"])
-    assert refused > 4 * 0.3 * 400, "the driver refused the NaN and Inf commands (4 phases)"
+    assert refused == 4 * PHASE_SAMPLES, "the driver refused every NaN and Inf command (4 phases)"
     assert int(after["saturated_commands"]) > int(before["saturated_commands"])
-    assert all(s.driver_state == PendulumState.DRIVER_ARMED for s in states), "0 V was the refusal, not a fault"
+    assert states and all(s.driver_state == PendulumState.DRIVER_ARMED for s in states), \
+        "0 V was the refusal, not a fault"
     assert_no_trip(after, "bad commands")
 
 
