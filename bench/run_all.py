@@ -75,7 +75,7 @@ def rig_alone(seconds: float = 10.0) -> dict:
     params = load_rig_params()
     n = int(round(seconds * params.hardware.sample_rate_hz))
     tilted = [0.01, -0.02, 0.03, -0.02, 0.0, 0.0, 0.0, 0.0]
-    lqr = sim_speed.Lqr(params)
+    lqr = sim_speed.ReferenceLqr(params)
     plant = RigPlant(params)
     plant.reset(tilted)
     codes = []
