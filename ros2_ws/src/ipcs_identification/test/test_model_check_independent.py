@@ -102,46 +102,44 @@ def assert_intervals_exclude_nominal(name: str, result) -> None:
             f"{name}: {c.label} named although its intervals {c.intervals} contain the nominal value"
 
 
+def assert_checked_right(name: str, checked: dict) -> None:
+    """The check of recording `name` (from its fixture's `checked`) names it right, every interval off nominal."""
+    assert_named_right(name, checked[name])
+    assert_intervals_exclude_nominal(name, checked[name])
+
+
 # One test per recording (each with its own fixture: see above): named right, and every named cause's
 # interval excludes its nominal value.
 def test_p01_clean_is_named_right(checked_P01_P03_P04):
-    assert_named_right("P01", checked_P01_P03_P04["P01"])
-    assert_intervals_exclude_nominal("P01", checked_P01_P03_P04["P01"])
+    assert_checked_right("P01", checked_P01_P03_P04)
 
 
 def test_p02_clean_under_the_hybrid_controller_is_named_right(checked_P02):
-    assert_named_right("P02", checked_P02["P02"])
-    assert_intervals_exclude_nominal("P02", checked_P02["P02"])
+    assert_checked_right("P02", checked_P02)
 
 
 def test_p03_cogging_on_y_is_named_right_with_its_interval_off_nominal(checked_P01_P03_P04):
-    assert_named_right("P03", checked_P01_P03_P04["P03"])
-    assert_intervals_exclude_nominal("P03", checked_P01_P03_P04["P03"])
+    assert_checked_right("P03", checked_P01_P03_P04)
 
 
 def test_p04_dac_dead_zone_on_y_is_named_right_with_its_interval_off_nominal(checked_P01_P03_P04):
-    assert_named_right("P04", checked_P01_P03_P04["P04"])
-    assert_intervals_exclude_nominal("P04", checked_P01_P03_P04["P04"])
+    assert_checked_right("P04", checked_P01_P03_P04)
 
 
 def test_p05_servo_gain_on_x_is_named_right_with_its_interval_off_nominal(checked_P05):
-    assert_named_right("P05", checked_P05["P05"])
-    assert_intervals_exclude_nominal("P05", checked_P05["P05"])
+    assert_checked_right("P05", checked_P05)
 
 
 def test_p06_input_delay_and_cable_spring_are_both_named_right_with_intervals_off_nominal(checked_P06):
-    assert_named_right("P06", checked_P06["P06"])
-    assert_intervals_exclude_nominal("P06", checked_P06["P06"])
+    assert_checked_right("P06", checked_P06)
 
 
 def test_p07_viscous_on_x_is_named_right_with_its_interval_off_nominal(checked_P07):
-    assert_named_right("P07", checked_P07["P07"])
-    assert_intervals_exclude_nominal("P07", checked_P07["P07"])
+    assert_checked_right("P07", checked_P07)
 
 
 def test_p08_phi_encoder_offset_is_named_right_with_its_interval_off_nominal(checked_P08):
-    assert_named_right("P08", checked_P08["P08"])
-    assert_intervals_exclude_nominal("P08", checked_P08["P08"])
+    assert_checked_right("P08", checked_P08)
 
 
 def test_every_development_recording_has_its_test_and_its_check():
