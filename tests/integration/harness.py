@@ -135,11 +135,17 @@ class Probe(TestNode):
         self.last_command_wall: float | None = None            # time.time() of the latest command published
         deep, reliable, deep_reliable = _keep_last(500, False), _keep_last(200, True), _keep_last(1000, True)
         latched = _keep_last(100, True, DurabilityPolicy.TRANSIENT_LOCAL)
-        self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL) \
-            if answer is not None else None
+        self.command_pub = None
         self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
-        if truth:
-            self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_reliable)
+        truth_sub = self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_reliable) \
+            if truth else None
+        if answer is not None and truth_sub is not None:
+            # A lockstep driver lets the plant go once a controller is matched; on a loaded machine the truth
+            # matched up to 3 s after the state (CI: none of 1500 samples in common between two runs). The
+            # probe shows itself as a controller only once the truth flows to it.
+            threading.Thread(target=self._become_controller_after, args=(truth_sub,), daemon=True).start()
+        elif answer is not None:
+            self._become_controller()
         if commands:
             self.node.create_subscription(ActuatorCommand, names.COMMAND, self._on_command, deep)
         if driver_dac:
@@ -154,8 +160,20 @@ class Probe(TestNode):
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PROBE_PRIORITY))
         super()._spin()
 
+    def _become_controller(self) -> None:
+        self.command_pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.CONTROL)
+
+    def _become_controller_after(self, truth_sub, settle_s: float = 0.5, timeout_s: float = 60.0) -> None:
+        """Publish commands once `truth_sub` is matched and `settle_s` has passed (the writer's side too)."""
+        deadline = time.monotonic() + timeout_s
+        while truth_sub.get_publisher_count() == 0 and time.monotonic() < deadline and self.context.ok():
+            time.sleep(0.02)
+        time.sleep(settle_s)
+        if self.context.ok():
+            self._become_controller()
+
     def _on_state(self, msg: PendulumState) -> None:
-        if self.answer is not None:
+        if self.answer is not None and self.command_pub is not None:
             forces = self.answer(msg)
             if forces is not None:
                 self.publish_command(*forces, answers=msg.sample_counter, stamp=msg.header.stamp)

@@ -29,7 +29,8 @@ PARAMS = {
             "initial_state": [0.0, 0.0, math.radians(1.0), math.radians(-0.6), 0.0, 0.0, 0.0, 0.0]},
     # A run is a function of its seed only when the controller answers every sample: at load 20 it once
     # took longer than the 0.2 s the driver waits by default, and the driver went on with the held command.
-    "driver": {"auto_arm": True, "lockstep_controller_timeout_s": 2.0},
+    # The probe shows itself as the controller once the truth reaches it (harness.Probe): the driver waits.
+    "driver": {"auto_arm": True, "lockstep_controller_timeout_s": 2.0, "lockstep_controller_wait_s": 30.0},
 }
 
 
