@@ -114,10 +114,12 @@ class Probe(TestNode):
 
     Records the driver's states (and when they came), and if asked the rig's ground truth (reliable: a
     lockstep comparison needs every sample), the controller's commands, the driver's DAC frames; always
-    the card's DAC output changes and the diagnostics."""
+    the card's DAC output changes and the diagnostics. `controller_once_truth_flows`: publish no command
+    (so a lockstep driver waits) until the truth subscription is matched."""
 
     def __init__(self, name: str = "rig_test_probe", domain_id: int | None = None, answer=None,
-                 truth: bool = False, commands: bool = False, driver_dac: bool = False) -> None:
+                 truth: bool = False, commands: bool = False, driver_dac: bool = False,
+                 controller_once_truth_flows: bool = False) -> None:
         # The test process's own start-up objects (pytest, hypothesis, scipy, ...: about 95 000) out of the
         # garbage collector, as the nodes do: a full collection of them took 50 ms, and a test controller
         # that pauses for that under load misses the driver's lockstep timeout (0.2 s).
@@ -139,10 +141,11 @@ class Probe(TestNode):
         self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
         truth_sub = self.node.create_subscription(PendulumState, names.RIG_TRUTH, self._on_truth, deep_reliable) \
             if truth else None
-        if answer is not None and truth_sub is not None:
+        if answer is not None and truth_sub is not None and controller_once_truth_flows:
             # A lockstep driver lets the plant go once a controller is matched; on a loaded machine the truth
-            # matched up to 3 s after the state (CI: none of 1500 samples in common between two runs). The
-            # probe shows itself as a controller only once the truth flows to it.
+            # matched up to 3 s after the state (CI: none of 1500 samples in common between two runs). With the
+            # rig and the driver started together (composed) the probe shows itself as a controller only once the
+            # truth flows to it; started apart, test_rig_driver.follow_truth waits before starting the driver.
             threading.Thread(target=self._become_controller_after, args=(truth_sub,), daemon=True).start()
         elif answer is not None:
             self._become_controller()

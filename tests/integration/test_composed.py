@@ -49,7 +49,8 @@ def _run(tmp_path, composed: bool):
     lease = DomainLease()
     log_dir = tmp_path / ("composed" if composed else "separate")
     group = ProcessGroup(env=ros_environment(lease.domain_id), log_dir=log_dir)
-    p = Probe(name="composed_test_probe", domain_id=lease.domain_id, truth=True, answer=answer)
+    p = Probe(name="composed_test_probe", domain_id=lease.domain_id, truth=True, answer=answer,
+              controller_once_truth_flows=True)
     stack = Stack(mode="lockstep", group=group)
     try:
         if composed:

@@ -318,8 +318,10 @@ def _lockstep_recording(tmp_path, seed):
             "seed": seed, "encoder_noise_counts": 0.4,
             "initial_state": [0.0, 0.0, math.radians(6.0), math.radians(-4.0), 0, 0, 0, 0]})
         follow_truth(p, bench)
-        bench.start_driver({"auto_arm": True})
-        p.wait_for(lambda: len(p.states) > 1500, 30, "1500 lockstep samples", bench)
+        # Every sample answered, however loaded the machine: the driver's default 0.2 s of wall time for an
+        # answer ran out 3 and 1 times in the two runs of seed 7 at load 12 (fresh clone, 2026-12-17).
+        bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+        p.wait_for(lambda: len(p.states) > 1500, 60, "1500 lockstep samples", bench)
         states, truth, _ = p.snapshot()
         misses = int(p.fresh_diag(DRIVER_STATUS)["controller_misses"])
     finally:

@@ -175,7 +175,8 @@ class DriverNode(LifecycleNode):
                           if values["publish_joint_states"] else None)
         self.dac_pub = self.create_lifecycle_publisher(ActuatorCommand, names.relative(names.DAC), qos.STREAM)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RELIABLE)
-        self.create_subscription(ActuatorCommand, names.relative(names.COMMAND), self._on_command, qos.CONTROL)
+        self.command_sub = self.create_subscription(ActuatorCommand, names.relative(names.COMMAND), self._on_command,
+                                                    qos.CONTROL)
         self.create_service(Trigger, names.relative(names.ARM), self._srv_arm)
         self.create_service(Trigger, names.relative(names.DISARM), self._srv_disarm)
         self.create_service(Trigger, names.relative(names.ESTOP), self._srv_estop)
@@ -537,7 +538,9 @@ class DriverNode(LifecycleNode):
         if self._gate_open or not self._active:
             return
         now = time.monotonic()
-        ready = self.count_publishers(names.relative(names.COMMAND)) > 0 and self.state_pub.get_subscription_count() > 0
+        # Matched endpoints, not the graph: a controller in the graph (ros_discovery_info) may not be matched yet,
+        # and its first answers would be lost.
+        ready = self.command_sub.get_publisher_count() > 0 and self.state_pub.get_subscription_count() > 0
         if ready and self._gate_ready_since is None:
             self._gate_ready_since = now
         settled = self._gate_ready_since is not None and now - self._gate_ready_since >= _GATE_SETTLE_S
@@ -551,7 +554,7 @@ class DriverNode(LifecycleNode):
 
     def _refresh_controller_presence(self) -> None:
         if self._gate_open:
-            present = self.count_publishers(names.relative(names.COMMAND)) > 0
+            present = self.command_sub.get_publisher_count() > 0
             with self._lock:
                 self.core.controller_present = present
 
