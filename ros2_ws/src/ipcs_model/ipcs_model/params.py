@@ -136,7 +136,9 @@ class HardwareParams:
 
 @dataclass(frozen=True)
 class AxisImperfections:
-    """Effects outside the paper's model, neutral by default (see docs/model.md).
+    """Effects outside the paper's model on one cart axis, neutral by default (see docs/model.md).
+
+    The defaults are the paper's ideal drive and table: a file sets only the effects measured on its rig.
 
     Attributes
     ----------
@@ -435,7 +437,7 @@ def load_rig_params(path: str | Path | None = None) -> RigParams:
     Returns
     -------
     RigParams
-        The validated parameters.
+        What `rig_params_from_mapping` makes of the file's mapping.
 
     Raises
     ------

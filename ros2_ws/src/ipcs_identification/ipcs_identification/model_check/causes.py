@@ -139,6 +139,22 @@ class Fitter:
         """
         return Fitter(self.ee, self.train, self.weights, list(cols))
 
+    def on_axis(self, axis: str) -> tuple[Fitter, EquationError, RigParams]:
+        """The start of every one-axis fit: this fitter on `subsystem(ee, axis)`, its analysis and model.
+
+        Parameters
+        ----------
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        tuple of (Fitter, EquationError, RigParams)
+            The restricted fitter, its EquationError and the parameters under test.
+        """
+        f = self.on(subsystem(self.ee, axis))
+        return f, f.ee, f.ee.params
+
     def _rows(self, r: np.ndarray, cols=None) -> np.ndarray:
         cols = self.cols if cols is None else cols
         if cols is None:
@@ -354,8 +370,7 @@ def fit_joint_friction(f: Fitter, angle: str) -> Candidate:
     angle : str
         "theta" or "phi".
     """
-    f = f.on(subsystem(f.ee, AXES[ANGLES.index(angle)]))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(AXES[ANGLES.index(angle)])
     pend = p.pendulum
     col = 2 + ANGLES.index(angle)
     s = np.zeros((len(ee.channels), ee.rec.n))
@@ -384,8 +399,7 @@ def fit_stribeck(f: Fitter, axis: str, velocity_m_s: float | None = None) -> Can
     velocity_m_s : float or None
         If given, keep the Stribeck velocity there and fit the level only.
     """
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     fr = p.cart[axis].friction
     speed = np.abs(ee.velocity(axis))
     alpha = ee.positive_fraction(axis)          # the direction, as the model splits it
@@ -413,8 +427,7 @@ def fit_stribeck(f: Fitter, axis: str, velocity_m_s: float | None = None) -> Can
 
 def fit_coulomb(f: Fitter, axis: str) -> Candidate:
     """Fit the two directions' Coulomb levels of one cart (an asymmetry)."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     alpha = ee.positive_fraction(axis)
     g_pos = _friction_response(ee, axis, alpha)
     g_neg = _friction_response(ee, axis, -(1.0 - alpha))
@@ -435,8 +448,7 @@ def fit_viscous(f: Fitter, axis: str) -> Candidate:
     Their ratio is kept (a change of lubricant or temperature thickens both); reported as their mean,
     like the DOB's nominal Td.
     """
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     speed, alpha = np.abs(ee.velocity(axis)), ee.positive_fraction(axis)
     pos, neg = p.cart[axis].friction.positive, p.cart[axis].friction.negative
     g = _friction_response(ee, axis, (alpha * pos.viscous_n_s_per_m - (1.0 - alpha) * neg.viscous_n_s_per_m) * speed)
@@ -450,8 +462,7 @@ def fit_viscous(f: Fitter, axis: str) -> Candidate:
 
 def fit_dac_offset(f: Fitter, axis: str) -> Candidate:
     """Fit a constant offset of one axis's DAC output, in V."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     imp = getattr(p.imperfections, axis)
     gain = p.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
     g = ee.response(held=_held_force(axis, np.full(ee.rec.n, gain)), delay_s=p.imperfections.input_delay_s)
@@ -471,8 +482,7 @@ def fit_dac_deadzone(f: Fitter, axis: str, near: float | None = None) -> Candida
         If given (V), search only [0, 2 near + 10 mV] on a coarser grid (the intervals' per-block
         refits).
     """
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     imp = getattr(p.imperfections, axis)
     gain = p.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
     u = ee.rec.volts(axis) + imp.dac_offset_v
@@ -493,8 +503,7 @@ def fit_dac_deadzone(f: Fitter, axis: str, near: float | None = None) -> Candida
 
 def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
     """Fit the ratio of one axis's true servo gain to the nominal one."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     drive = ee.drive_force_samples(p, axis)
     g = ee.response(held=_held_force(axis, drive), delay_s=p.imperfections.input_delay_s)
     ratio0 = getattr(p.imperfections, axis).servo_gain_ratio
@@ -508,8 +517,7 @@ def fit_servo_gain(f: Fitter, axis: str) -> Candidate:
 
 def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
     """Fit extra mass on one cart, in kg."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     i = AXES.index(axis)
     a_out = ee.mass_terms[0][ee.out]
     # True masses M + dm e e^T: the nominal model misses -dm M^-1 e xdd, so r = r0 + dm g.
@@ -527,8 +535,7 @@ def fit_cart_mass(f: Fitter, axis: str) -> Candidate:
 
 def fit_cable_spring(f: Fitter, axis: str) -> Candidate:
     """Fit a cable spring pulling one cart toward the centre, in N/m."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     x = ee.q[:, AXES.index(axis)]
     g = ee.response(sampled=_cart_force(ee, axis, -x))
     k0 = getattr(p.imperfections, axis).cable_spring_n_per_m
@@ -549,8 +556,7 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
     period_m : float or None
         If given, keep the period there and fit amplitude and phase only.
     """
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     i = AXES.index(axis)
     x = ee.q[:, i]
     moving = ee.moving(axis)
@@ -609,8 +615,7 @@ def fit_cogging(f: Fitter, axis: str, period_m: float | None = None) -> Candidat
 
 def fit_backlash(f: Fitter, axis: str) -> Candidate:
     """Fit the backlash between one axis's motor encoder and its cart, in m (1-D search)."""
-    f = f.on(subsystem(f.ee, axis))
-    ee, p = f.ee, f.ee.params
+    f, ee, p = f.on_axis(axis)
     i = AXES.index(axis)
     # The encoder reads the motor, half the play ahead of the cart on the side the drive pushes;
     # the measurement at sample k follows the command held over the sample before.

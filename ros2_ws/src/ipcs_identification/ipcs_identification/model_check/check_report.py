@@ -519,12 +519,10 @@ def plot_friction_data(result: FrictionMapResult, path: Path) -> None:
 
 
 def write_friction_report(result: FrictionMapResult, out_dir: Path) -> dict:
-    """Write the friction-map report.json, report.md and plot.
+    """Write the friction-map report.json, report.md and the plot of `plot_friction_data` (same `result`).
 
     Parameters
     ----------
-    result : FrictionMapResult
-        The friction map's outcome.
     out_dir : Path
         Output directory (created).
 

@@ -226,9 +226,9 @@ def write_csv(rec: Recording, path: str | Path) -> None:
     Parameters
     ----------
     rec : Recording
-        The recording.
+        Written as it is: `read_csv` validates it when it is read back.
     path : str or Path
-        The file.
+        The CSV to (over)write, with `read_csv`'s header (angle columns only when `rec` has angles).
     """
     names = ["t", "x", "y"] + (["theta", "phi"] if rec.has_angles else []) + ["u_x", "u_y"]
     data = np.column_stack([getattr(rec, n) for n in names])

@@ -17,7 +17,7 @@ m dv/dt is removed with `mass_kg`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -63,14 +63,14 @@ class FrictionSamples:
 
 @dataclass(frozen=True)
 class RackPinionCalibration:
-    """The published calibration of the rack-and-pinion data set (its README).
+    """The calibration of a rack-and-pinion recorder pair (`PUBLISHED_CALIBRATION`: the data set's README).
 
     Attributes
     ----------
     newton_per_volt : float
-        Load-cell gain, in N/V.
+        Load-cell gain on the force card's voltage, in N/V.
     metres_per_rev : float
-        Pinion travel per motor revolution, in m.
+        Pinion travel per motor revolution (the servo recorder logs rev/min), in m.
     clock_offset_s : float
         Added to the force recorder's time, in s.
     moving_mass_kg : float
@@ -81,12 +81,16 @@ class RackPinionCalibration:
         Leading samples that define the load cell's zero.
     """
 
-    newton_per_volt: float = 200.0
-    metres_per_rev: float = 0.020
-    clock_offset_s: float = 0.004       # added to the force recorder's time
-    moving_mass_kg: float = 24.7
-    lowpass_hz: float = 30.0
-    zero_samples: int = 10
+    newton_per_volt: float
+    metres_per_rev: float
+    clock_offset_s: float
+    moving_mass_kg: float
+    lowpass_hz: float
+    zero_samples: int
+
+
+PUBLISHED_CALIBRATION = RackPinionCalibration(newton_per_volt=200.0, metres_per_rev=0.020, clock_offset_s=0.004,
+                                              moving_mass_kg=24.7, lowpass_hz=30.0, zero_samples=10)
 
 
 # ----------------------------------------------------------------------------
@@ -109,7 +113,7 @@ def _lowpass(x: np.ndarray, dt: float, hz: float) -> np.ndarray:
     return filtfilt(b, a, x)
 
 
-def load_rack_pinion(force_csv: Path, speed_csv: Path, cal: RackPinionCalibration = RackPinionCalibration(),
+def load_rack_pinion(force_csv: Path, speed_csv: Path, cal: RackPinionCalibration = PUBLISHED_CALIBRATION,
                      clock_offset_s: float | None = None) -> FrictionSamples:
     """Friction F - m dv/dt on the servo recorder's time base, both signals low-passed.
 
@@ -156,19 +160,14 @@ def load_generic(path: Path, mass_kg: float = 0.0) -> FrictionSamples:
     Parameters
     ----------
     path : Path
-        The file.
+        The CSV: a header naming t (s), v (m/s) and force (N) among its columns, then one row per sample.
     mass_kg : float
         Moving mass, in kg (0: the force is the friction).
 
     Returns
     -------
     FrictionSamples
-        The samples.
-
-    Raises
-    ------
-    ModelCheckInputError
-        One line saying what is wrong with the input.
+        The samples; errors as `load_friction_data`.
     """
     header = [h.strip() for h in _head(path, 1).strip().split(",")]
     missing = [c for c in ("t", "v", "force") if c not in header]
@@ -253,18 +252,7 @@ class MapFit:
     stribeck_velocity_m_s: float | None = None
 
     def predict(self, speed: np.ndarray) -> np.ndarray:
-        """The map's friction at these speeds.
-
-        Parameters
-        ----------
-        speed : numpy.ndarray
-            Speeds, in m/s.
-
-        Returns
-        -------
-        numpy.ndarray
-            Friction, in N.
-        """
+        """The map's friction (N) at these speeds (m/s)."""
         f = self.coulomb_n + self.viscous_n_s_per_m * speed
         if self.stribeck_velocity_m_s:
             f = f + self.stribeck_level_n * np.exp(-speed / self.stribeck_velocity_m_s)
@@ -291,18 +279,7 @@ def fit_coulomb_viscous(speed: np.ndarray, f: np.ndarray) -> MapFit:
 
 
 def stribeck_velocity_grid(speed: np.ndarray) -> np.ndarray:
-    """Stribeck velocities the data can resolve: from the slowest moving sample to a third of the fastest.
-
-    Parameters
-    ----------
-    speed : numpy.ndarray
-        Speeds, in m/s.
-
-    Returns
-    -------
-    numpy.ndarray
-        Candidate vs values, in m/s.
-    """
+    """Candidate vs (m/s) the data can resolve: from the slowest `speed` (m/s) to a third of the fastest."""
     lo = max(float(np.min(speed)), 1e-5)
     hi = max(float(np.max(speed)) / 3.0, 2.0 * lo)
     return np.geomspace(lo, hi, STRIBECK_VELOCITY_GRID)
@@ -311,12 +288,10 @@ def stribeck_velocity_grid(speed: np.ndarray) -> np.ndarray:
 def fit_stribeck(speed: np.ndarray, f: np.ndarray, grid: np.ndarray | None = None) -> MapFit:
     """Coulomb + viscous + Stribeck map: non-negative least squares for each vs of a grid, the best kept.
 
+    `speed` and `f` as in `fit_coulomb_viscous`.
+
     Parameters
     ----------
-    speed : numpy.ndarray
-        Speeds, in m/s.
-    f : numpy.ndarray
-        Friction magnitudes, in N.
     grid : numpy.ndarray or None
         Candidate vs, in m/s; None for `stribeck_velocity_grid(speed)`.
 
@@ -388,7 +363,7 @@ class DirectionResult:
     Attributes
     ----------
     direction : str
-        "positive" or "negative".
+        "positive" (v > 0) or "negative"; speeds and friction are magnitudes either way.
     n_samples : int
         Moving samples used.
     speed_range : tuple of float
@@ -440,18 +415,7 @@ class DirectionResult:
 
 
 def moving_threshold(samples: FrictionSamples) -> float:
-    """Speeds below 1 % of the largest are standstill / presliding.
-
-    Parameters
-    ----------
-    samples : FrictionSamples
-        The data.
-
-    Returns
-    -------
-    float
-        The threshold, in m/s.
-    """
+    """The speed (m/s) below which `samples` stand still or preslide: 1 % of their largest."""
     return 0.01 * float(np.max(np.abs(samples.v)))
 
 
@@ -763,21 +727,3 @@ def analyse_dynamics(samples: FrictionSamples, sign: int, folds: int = CV_FOLDS,
                          gap_cv_n=_phase_gap(speed, f - fit_coulomb_viscous(speed, f).predict(speed), up),
                          gap_lag_n=_phase_gap(speed, res_lag, up), gap_inertia_n=_phase_gap(speed, res_inertia, up),
                          published_gauss_rms_n=_rms(published_gauss))
-
-
-def with_source(samples: FrictionSamples, source: str) -> FrictionSamples:
-    """The same samples under another name.
-
-    Parameters
-    ----------
-    samples : FrictionSamples
-        The data.
-    source : str
-        The new name.
-
-    Returns
-    -------
-    FrictionSamples
-        A copy.
-    """
-    return replace(samples, source=source)

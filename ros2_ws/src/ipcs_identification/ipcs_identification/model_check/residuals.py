@@ -160,12 +160,10 @@ def cart_spring_forces(params: RigParams, axis: str, position: np.ndarray) -> np
 def drive_side(params: RigParams, axis: str, volts: np.ndarray) -> np.ndarray:
     """Sign of the drive force each command makes, held through zero (the side the backlash takes up).
 
+    `params` and `axis` as in `cart_spring_forces`.
+
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     volts : numpy.ndarray
         DAC commands, in V.
 
@@ -209,6 +207,13 @@ class EquationError:
     ------
     ValueError
         If the recording is shorter than the smoothing kernels.
+
+    Notes
+    -----
+    The per-sample model pieces (`drive_force_samples`, `friction_samples`, `joint_torque_samples`,
+    `velocity`, `moving`, `positive_fraction`, `joint_sign`) take one cart `axis` ("x" or "y") or one
+    joint `angle` ("theta" or "phi"), and where they evaluate a model, that model as `params`
+    (RigParams); each returns one value per recording sample, an (n,) array.
     """
 
     rec: Recording
@@ -523,41 +528,17 @@ class EquationError:
 
     # ------------------------------------------------------------------ model pieces
     def drive_force_samples(self, params: RigParams, axis: str) -> np.ndarray:
-        """The force the (imperfect) drive makes of each held command, as ipcs_model.actuator has it.
-
-        Parameters
-        ----------
-        params : RigParams
-            The model.
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            Forces (n,), in N.
-        """
+        """The force (N) the (imperfect) drive makes of each held command, as ipcs_model.actuator has it."""
         imp = getattr(params.imperfections, axis)
         gain = params.cart[axis].servo_gain_n_per_v * imp.servo_gain_ratio
         return gain * driver_volts(imp, self.rec.volts(axis))
 
     def velocity(self, axis: str) -> np.ndarray:
-        """One cart's rate estimate (`axis` "x" or "y"), (n,) in m/s."""
+        """One cart's rate estimate, in m/s."""
         return self.qd[:, AXES.index(axis)]
 
     def moving(self, axis: str) -> np.ndarray:
-        """Samples at which one cart slides (not held by stiction).
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,) bool.
-        """
+        """Samples at which one cart slides (not held by stiction), bool."""
         return ~self.stuck[:, AXES.index(axis)]
 
     def positive_fraction(self, axis: str) -> np.ndarray:
@@ -565,17 +546,7 @@ class EquationError:
 
         Over [t_k - dt/2, t_k + dt/2], with the velocity interpolated linearly between samples.  A
         reversal inside an interval then splits its friction instead of flipping it a whole sample early
-        or late.
-
-        Parameters
-        ----------
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,) in [0, 1].
+        or late.  Values in [0, 1].
         """
         cache = self.__dict__.setdefault("_fraction_cache", {})
         if axis not in cache:
@@ -589,17 +560,7 @@ class EquationError:
     def friction_samples(self, params: RigParams, axis: str) -> np.ndarray:
         """Eq. (7) at the measured speed while sliding, with the direction from `positive_fraction`.
 
-        Parameters
-        ----------
-        params : RigParams
-            The model.
-        axis : str
-            "x" or "y".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,), in N; 0 while stuck (see `stuck_friction`).
+        In N; 0 while stuck (see `stuck_friction`).
         """
         v = self.velocity(axis)
         fr = params.cart[axis].friction
@@ -619,36 +580,12 @@ class EquationError:
                      * np.linalg.norm(coefficients) / self.rec.dt)
 
     def joint_sign(self, angle: str) -> np.ndarray:
-        """E[sgn(rate)] given the estimate: near zero the quantised angle cannot tell the sign.
-
-        Parameters
-        ----------
-        angle : str
-            "theta" or "phi".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,) in [-1, 1].
-        """
+        """E[sgn(rate)] given the estimate, in [-1, 1]: near zero the quantised angle cannot tell the sign."""
         rate = self.qd[:, 2 + ANGLES.index(angle)]
         return erf(rate / (math.sqrt(2.0) * self.angle_rate_noise))
 
     def joint_torque_samples(self, params: RigParams, angle: str) -> np.ndarray:
-        """Eq. (8) with ipcs_model.friction's constants; its sgn(rate) is the expectation above.
-
-        Parameters
-        ----------
-        params : RigParams
-            The model.
-        angle : str
-            "theta" or "phi".
-
-        Returns
-        -------
-        numpy.ndarray
-            (n,), in N m.
-        """
+        """Eq. (8) with ipcs_model.friction's constants, in N m; its sgn(rate) is `joint_sign`."""
         rate = self.qd[:, 2 + ANGLES.index(angle)]
         return (friction.joint_viscous_coefficient(params, angle) * rate
                 + friction.joint_coulomb_torque(params, angle) * self.joint_sign(angle))
