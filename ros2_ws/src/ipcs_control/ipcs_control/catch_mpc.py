@@ -18,8 +18,9 @@ As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x"
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import optimize, signal
@@ -30,7 +31,9 @@ from ipcs_model.params import RigParams
 
 @dataclass(frozen=True)
 class CatchSettings:
-    """The catch's configuration (`catch` in the controller configuration).
+    """The catch's configuration: the `catch` section of the controller configuration, but its `law`.
+
+    The defaults are those of that section (`ipcs_control.design.DEFAULT_CONFIG`): build it with `from_config`.
 
     Attributes
     ----------
@@ -46,12 +49,28 @@ class CatchSettings:
         Below these rod rate and cart speed (and inside the H-inf region) the H-inf law takes over.
     """
 
-    horizon_s: float = 1.5
-    block_samples: int = 5
-    travel_limit_m: float = 0.15
-    force_fraction: float = 0.95
-    handover_rate_deg_s: float = 5.0
-    handover_speed_m_s: float = 0.05
+    horizon_s: float
+    block_samples: int
+    travel_limit_m: float
+    force_fraction: float
+    handover_rate_deg_s: float
+    handover_speed_m_s: float
+
+    @classmethod
+    def from_config(cls, catch: Mapping[str, Any]) -> CatchSettings:
+        """The settings of a validated `catch` section (its `law` chooses whether the MPC catch runs at all).
+
+        Parameters
+        ----------
+        catch : Mapping of str to Any
+            The `catch` section of `ipcs_control.design.controller_config()`.
+
+        Returns
+        -------
+        CatchSettings
+            Its settings.
+        """
+        return cls(**{k: v for k, v in catch.items() if k != "law"})
 
 
 class CatchPlanner:

@@ -154,7 +154,7 @@ class HybridController:
         catch = cfg["catch"]
         self.catches: tuple[CatchMPC, ...] | None = None
         if catch["law"] == "mpc":
-            settings = CatchSettings(**{k: v for k, v in catch.items() if k != "law"})
+            settings = CatchSettings.from_config(catch)
             self.catches = tuple(CatchMPC(CatchPlanner(params, a, settings, cfg["timing"]["command_delay_samples"],
                                                        limit), params.sample_time_s)
                                  for a, limit in zip(AXES, self.force_limit))

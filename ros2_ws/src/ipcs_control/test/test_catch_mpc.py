@@ -8,6 +8,7 @@ import pytest
 
 from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
 from ipcs_control.catch_mpc import CatchPlanner, CatchSettings
+from ipcs_control.design import controller_config
 from ipcs_control.hybrid_controller import HybridController, Law
 from ipcs_model.params import load_rig_params
 
@@ -21,7 +22,7 @@ ON_TABLE_M = 0.5 * P.hardware.table_travel_m - 0.004      # the MOA searches' "n
 
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_the_plan_brings_the_rod_to_rest_within_the_dac_and_the_table(axis):
-    settings = CatchSettings()
+    settings = CatchSettings.from_config(controller_config()["catch"])
     planner = CatchPlanner(P, axis, settings, COMMAND_DELAY_SAMPLES, LIMIT[axis])
     start = [0.0, 0.0, math.radians(9.0), 0.0]
     forces = planner.plan(start, [0.0], planner.max_blocks)

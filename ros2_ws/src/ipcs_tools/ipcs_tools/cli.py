@@ -46,15 +46,20 @@ def listing_done(since_start_s: float, since_change_s: float, named: bool, spin_
 
     Parameters
     ----------
-    since_start_s : time since this process's participant was created
-    since_change_s : time since the listed graph last changed
-    named : whether every discovered ROS endpoint has its node name
-    spin_time_s : `--spin-time`, the longest wait (twice that while an endpoint has no node name)
+    since_start_s : float
+        Time since this process's participant was created, in s.
+    since_change_s : float
+        Time since the listed graph last changed, in s.
+    named : bool
+        Whether every discovered ROS endpoint has its node name.
+    spin_time_s : float
+        `--spin-time`, the longest wait, in s (twice that while an endpoint has no node name).
 
     Returns
     -------
-    True once one announcement period and QUIET_S of no change have passed with every endpoint named,
-    or at the longest wait.
+    bool
+        True once one announcement period and QUIET_S of no change have passed with every endpoint named,
+        or at the longest wait.
     """
     if since_start_s >= 2 * spin_time_s or (named and since_start_s >= spin_time_s):
         return True
