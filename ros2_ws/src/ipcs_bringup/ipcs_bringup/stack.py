@@ -28,9 +28,18 @@ from .processes import (
     ros_environment,
     wait_for_port,
 )
-from .suite import MODES, NODES, ParamValue, SuiteError, fifo_allowed, node_spec, package_config, render_value
+from .suite import (
+    HUB_PRIORITY,
+    MODES,
+    NODES,
+    ParamValue,
+    SuiteError,
+    fifo_allowed,
+    node_spec,
+    package_config,
+    render_value,
+)
 
-HUB_PRIORITY = 10          # SCHED_FIFO of the hub where allowed: it stands in for the CAN wire
 HUB_LABEL = "can_hub"
 
 

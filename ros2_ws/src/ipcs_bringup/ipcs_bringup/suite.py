@@ -108,12 +108,17 @@ class Suite:
         raise KeyError(name)
 
 
+# SCHED_FIFO of the CAN hub where allowed: it stands in for the CAN wire, below the nodes' own threads (rig 20,
+# controller 25, driver 30); the launcher's default and the Stack's (docs/performance.md, item 11).
+HUB_PRIORITY = 15
+
+
 @dataclass(frozen=True)
 class SuiteOptions:
     mode: str = "lockstep"
     can_port: int = 0                  # 0: any free port, picked when the suite is built
     can_channel: str = "ipcs"          # the hub's virtual bus name
-    hub_priority: int = 15             # SCHED_FIFO of the hub in real time (0: normal scheduling)
+    hub_priority: int = HUB_PRIORITY   # SCHED_FIFO of the hub in real time (0: normal scheduling)
     nodes: tuple[str, ...] = tuple(NODES)
     # node -> parameter files used INSTEAD of the package's config/<executable>.yaml
     params_files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
@@ -302,7 +307,8 @@ LAUNCH_ARGUMENTS = (
     ("mode", "lockstep", "lockstep (the rig advances one sample per driver cycle, /clock) or realtime (500 Hz)"),
     ("can_port", "0", "TCP port of the CAN hub on 127.0.0.1; 0 picks a free one"),
     ("can_channel", "ipcs", "virtual bus name inside the CAN hub"),
-    ("hub_priority", "15", "SCHED_FIFO priority of the CAN hub in real time, where allowed (0: normal scheduling)"),
+    ("hub_priority", str(HUB_PRIORITY),
+     "SCHED_FIFO priority of the CAN hub in real time, where allowed (0: normal scheduling)"),
     ("nodes", ",".join(NODES), "comma-separated nodes to run, of: " + ", ".join(NODES)),
     ("composed", "false", "true: the nodes in one process, one executor, python-can's virtual bus for the rig and "
      "the driver, no hub (`ros2 run ipcs_bringup composed`)"),

@@ -30,8 +30,7 @@ import yaml
 
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import ProcessGroup, local_ros_domain
-from ipcs_bringup.stack import Stack
-from ipcs_bringup.suite import SuiteOptions
+from ipcs_bringup.stack import HUB_PRIORITY, Stack
 from ipcs_common import names
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
@@ -355,7 +354,7 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
     started = time.monotonic()
 
     # The hub at SCHED_FIFO (where allowed) in real time only, as the launcher runs it.
-    hub_priority = SuiteOptions().hub_priority if experiment.mode == "realtime" else 0
+    hub_priority = HUB_PRIORITY if experiment.mode == "realtime" else 0
     stack = Stack(mode=experiment.mode, log_dir=log_dir, hub_priority=hub_priority,
                   params_files=overlay_files(experiment, out_dir / "params"))
     group = stack.group

@@ -30,8 +30,7 @@ import yaml
 
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import ProcessGroup, local_ros_domain
-from ipcs_bringup.stack import Stack
-from ipcs_bringup.suite import SuiteOptions
+from ipcs_bringup.stack import HUB_PRIORITY, Stack
 from ipcs_common import names
 from ipcs_identification.model_check.data import load_recording, validate
 from ipcs_identification.rig_friction.fit import IdentificationInputError, identify
@@ -153,7 +152,7 @@ def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: s
     # Real time: the separate processes and the hub, as on the rig.
     composed = mode == "lockstep"
     stack = Stack(mode=mode, log_dir=out_dir / "logs", params_files=files,
-                  hub_priority=0 if composed else SuiteOptions().hub_priority)
+                  hub_priority=0 if composed else HUB_PRIORITY)
     group = stack.group
     sequencer = None
     with local_ros_domain(stack.domain_id):
