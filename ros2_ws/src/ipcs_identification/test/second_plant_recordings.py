@@ -187,6 +187,12 @@ class SecondRig:
     def _accelerations(self, s: list[float]) -> tuple[list[float], list[float]]:
         """qdd, and the friction each stuck cart needs to stay stuck (0 for a sliding cart)."""
         m, rhs = self._terms(s)
+        mode = self.mode
+        if mode[0] and mode[1] and not self.rod_on_stops:
+            # Both carts sliding, the rod free (most substeps): the 4 x 4 solve on M itself, the same arithmetic.
+            rhs[0] -= self._sliding_friction(0, mode[0], s[4])
+            rhs[1] -= self._sliding_friction(1, mode[1], s[5])
+            return _cholesky_solve_4(m, rhs), [0.0, 0.0]
         for i in range(2):
             if self.mode[i]:
                 rhs[i] -= self._sliding_friction(i, self.mode[i], s[4 + i])

@@ -21,7 +21,11 @@ from ipcs_sim.simulate import simulate
 pytestmark = pytest.mark.slow
 
 NOMINAL = load_rig_params()
-BALANCING_S = 30.0
+# 20 s recordings (30 s until 2026-12-17, a third of this file's time). Measured at 20 s with the seeds
+# below: every planted cause named on its axis, its main parameter within 11 % of the planted move (the
+# tolerance is 25 %; joint_friction 10.1 %, backlash 6.1 %, the others <= 0.6 %), the held-out residual
+# cut by 0.499 (joint_friction) to 0.98 (MIN_REDUCTION 0.30), and the clean recordings' best score below 0.
+BALANCING_S = 20.0
 CART_ONLY_CAUSES = {"stribeck"}
 # The parameters each cause is judged by; the ones marked as deviations are compared as the change
 # from nominal (a ratio of 1.2 is within 25 % of the nominal 1.0, so the value alone would prove little).

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ipcs_model.actuator import code_to_volts, volts_to_code
+from ipcs_model.actuator import code_to_volts, dac_code_limits
 from ipcs_model.estimation import StateEstimator
 from ipcs_model.linear import linear_axis_model
 from ipcs_model.params import AXES, RigParams
@@ -71,6 +71,16 @@ class SimResult:
 
 
 def _forces(raw: Any, t: float) -> tuple[float, float]:
+    # The usual answers (a float64 array of 2, or 2 floats) are checked without building an array each sample.
+    if type(raw) is np.ndarray:
+        if raw.shape == (2,) and raw.dtype == np.float64:
+            fx, fy = float(raw[0]), float(raw[1])
+            if math.isfinite(fx) and math.isfinite(fy):
+                return fx, fy
+    elif type(raw) in (tuple, list) and len(raw) == 2 and isinstance(raw[0], float) and isinstance(raw[1], float):
+        fx, fy = float(raw[0]), float(raw[1])
+        if math.isfinite(fx) and math.isfinite(fy):
+            return fx, fy
     try:
         f = np.asarray(raw, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -100,10 +110,11 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
     gains = (params.cart["x"].servo_gain_n_per_v, params.cart["y"].servo_gain_n_per_v)
 
     true_state, counts_out, estimate, forces, volts, codes = [], [], [], [], [], []
-    info: dict[str, list] = {}
+    extras: list[dict | None] = []
     events = list(scenario.events)
     next_event = 0
     volts_per_code = code_to_volts(params, 1)
+    code_lo, code_hi = dac_code_limits(params)
     pending = deque([(0, 0)] * command_delay_samples)
 
     for k in range(n):
@@ -116,25 +127,38 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
         state_hat = estimator.update(counts)
         estimate.append(state_hat)
         fx, fy = _forces(controller.step(t, state_hat, scenario.setpoint_at(t)), t)
-        pending.append((volts_to_code(params, fx / gains[0]), volts_to_code(params, fy / gains[1])))
+        pending.append((_code(params, fx / gains[0], code_lo, code_hi), _code(params, fy / gains[1], code_lo, code_hi)))
         code = pending.popleft()
         forces.append((fx, fy))
         volts.append((code[0] * volts_per_code, code[1] * volts_per_code))
         codes.append(code)
         extra = getattr(controller, "last_info", None)
-        if extra:
-            for key, value in extra.items():
-                info.setdefault(key, [None] * k).append(value)
-        for values in info.values():
-            if len(values) < k + 1:
-                values.append(None)
+        extras.append(dict(extra) if extra else None)
         counts = plant.step(code)
 
+    info = _info_columns(extras)
     return SimResult(scenario=scenario, t=np.arange(n) * dt, true_state=np.array(true_state).reshape(n, 8),
                      counts=np.array(counts_out, dtype=np.int64).reshape(n, 4),
                      estimated_state=np.array(estimate).reshape(n, 8), forces=np.array(forces).reshape(n, 2),
                      volts=np.array(volts).reshape(n, 2), codes=np.array(codes, dtype=np.int64).reshape(n, 2),
                      info={key: _as_array(values) for key, values in info.items()}, final_state=plant.state)
+
+
+def _code(params: RigParams, volts: float, lo: int, hi: int) -> int:
+    """`volts_to_code` for a volts value known to be finite (the same arithmetic, without its checks)."""
+    scaled = volts / params.hardware.dac_range_v * hi
+    code = int(math.floor(abs(scaled) + 0.5)) * (1 if scaled >= 0 else -1)
+    return max(lo, min(hi, code))
+
+
+def _info_columns(extras: list[dict | None]) -> dict[str, list]:
+    """Per-sample `last_info` mappings -> per-key lists over all samples, None where a sample lacks the key."""
+    keys: dict[str, None] = {}
+    for extra in extras:
+        if extra:
+            for key in extra:
+                keys.setdefault(key, None)
+    return {key: [extra.get(key) if extra else None for extra in extras] for key in keys}
 
 
 def _as_array(values: list) -> np.ndarray:
