@@ -1,5 +1,7 @@
 """The model_check command: outputs on good data, one clear line and exit code 2 on bad data."""
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -31,9 +33,20 @@ def offset_csv(tmp_path_factory):
     return path
 
 
-def test_report_names_the_cause_and_writes_everything(offset_csv, tmp_path, capsys):
-    out = tmp_path / "out"
-    assert main([str(offset_csv), "--out", str(out)]) == 0
+@pytest.fixture(scope="module")
+def offset_report(offset_csv, tmp_path_factory):
+    """One run of the command on the offset recording: (exit code, output directory, its stderr).
+    Both tests below read it (the second checks again against the extended model it wrote)."""
+    out = tmp_path_factory.mktemp("report") / "out"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main([str(offset_csv), "--out", str(out)])
+    return rc, out, err.getvalue()
+
+
+def test_report_names_the_cause_and_writes_everything(offset_report):
+    rc, out, err = offset_report
+    assert rc == 0
     d = json.loads((out / "report.json").read_text())
     assert set(d) >= {"cause", "axis", "parameters", "gain", "candidates"}
     assert set(d["gain"]) >= {"metric", "before", "after", "reduction"}
@@ -49,15 +62,15 @@ def test_report_names_the_cause_and_writes_everything(offset_csv, tmp_path, caps
     extended = load_rig_params(out / d["extended_params"])
     assert extended.imperfections.x.dac_offset_v == pytest.approx(d["parameters"]["offset_v"])
     assert "dac_offset" in (out / "report.md").read_text()
-    err = capsys.readouterr().err
     assert "verdict: dac_offset" in err          # progress goes to stderr
 
 
-def test_checking_against_the_extended_model_finds_nothing_left(offset_csv, tmp_path):
-    first, second = tmp_path / "a", tmp_path / "b"
-    assert main([str(offset_csv), "--out", str(first), "--quiet"]) == 0
-    assert main([str(offset_csv), "--params", str(first / "extended_params.yaml"), "--out", str(second),
-                 "--quiet"]) == 0
+def test_checking_against_the_extended_model_finds_nothing_left(offset_csv, offset_report, tmp_path):
+    rc, first, _ = offset_report
+    assert rc == 0
+    second = tmp_path / "b"
+    assert main([str(offset_csv), "--params", str(first / "extended_params.yaml"), "--out",
+                 str(second), "--quiet"]) == 0
     assert json.loads((second / "report.json").read_text())["cause"] == "none"
 
 
