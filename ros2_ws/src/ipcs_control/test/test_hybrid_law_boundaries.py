@@ -205,3 +205,52 @@ def test_the_force_is_the_clamped_sum_of_law_tustin_dob_and_dither_terms(control
 def test_the_force_limits_are_the_dac_range_times_each_servo_gain(controller):
     assert controller.force_limit == pytest.approx(LIMITS_N, rel=1e-15)
     assert controller.force_limit[0] == pytest.approx(23.0) and controller.force_limit[1] == pytest.approx(105.7)
+
+
+# -- the constraint-aware catch (catch.law: mpc, opt-in): started on a release in the FL band or an H-inf exit,
+# handed over to H-inf once settled (in the region, rod and cart slow), the H-inf output continuing its force
+
+@pytest.fixture(scope="module")
+def catching():
+    return HybridController(P, {"catch": {"law": "mpc"}})
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_a_release_in_the_fl_band_starts_the_catch_on_that_axis_only(catching, axis):
+    catching.arm(0.0)
+    catching.step(0.0, state(6.0, axis))
+    assert catching.last.law[axis] == F and catching.last.law[1 - axis] == H
+    assert catching.catches[axis].active and not catching.catches[1 - axis].active
+    assert catching.catches[axis].solves == 1
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_the_settled_catch_hands_over_to_hinf_which_continues_its_last_force(catching, axis):
+    catching.arm(0.0)
+    catching.step(0.0, state(6.0, axis))
+    planned = catching.catches[axis].last_force
+    assert abs(planned) > 1.0, "a release at 6 deg needs a real push"
+    catching.step(DT, state(ENTER - 0.5, axis))        # in the H-inf region, rod and cart at rest: settled
+    last = catching.last
+    assert last.law[axis] == H and not catching.catches[axis].active
+    # bumpless: the H-inf output starts where the catch was, less the DOB's share that is added to it
+    assert last.hinf_force[axis] + last.dob[axis] == pytest.approx(planned, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_the_catch_keeps_the_axis_in_the_region_until_the_rod_is_slow(catching, axis):
+    """Below hinf_enter but turning faster than the handover rate (5 deg/s): not settled, the catch goes on."""
+    catching.arm(0.0)
+    catching.step(0.0, state(6.0, axis))
+    fast = state(ENTER - 0.5, axis, **{("wt", "wp")[axis]: math.radians(10.0)})
+    catching.step(DT, fast)
+    assert catching.last.law[axis] == F and catching.catches[axis].active
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_an_hinf_exit_starts_the_catch(catching, axis):
+    catching.arm(0.0)
+    catching.step(0.0, state(1.0, axis))
+    assert catching.last.law[axis] == H and not catching.catches[axis].active
+    catching.step(DT, state(EXIT + STEP_DEG, axis))
+    assert catching.last.law[axis] == F and catching.catches[axis].active
