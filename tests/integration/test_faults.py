@@ -396,7 +396,9 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     stack = Stack(group=processes, hub_channel="faults")
     hub = stack.start_hub()
     stack.start("rig")
-    stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5})
+    # The driver's own command watchdog is not under test: at 50 ms it tripped 1.7 s after arming in a fresh clone
+    # at load 4.5 (the probe's commands late), and the output never reached the card.
+    stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
     p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 30, "the commanded output at the card", stack)
 
     lost_at = time.time()
