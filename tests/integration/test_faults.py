@@ -143,14 +143,17 @@ def test_a_killed_controller_leaves_0_v_at_the_card_from_the_first_tick_past_the
     zero_at = next(i for i, m in enumerate(changes)
                    if codes_of(m) == (0, 0) and m.state_sample_counter > killed_after)
     zero, last_live = changes[zero_at], changes[zero_at - 1]
-    silent_from = last_command + 1
+    silent_from = last_live.state_sample_counter
     print(f"killed after sample {killed_after}; the controller's last command answers sample {last_command}, "
-          f"the card's last live change at tick {last_live.state_sample_counter}; 0 V from tick "
+          f"the card's last live change at tick {silent_from}; 0 V from tick "
           f"{zero.state_sample_counter} (watchdog {WATCHDOG_SAMPLES} samples)")
-    assert codes_of(last_live) != (0, 0) and last_live.state_sample_counter == silent_from, \
-        "the controller's last command is the last output at the card, from the tick after its sample"
+    # The last output at the card comes from the controller's last command, or from the one before when the
+    # SIGKILL cut the last one off on its way to the driver (with one core busy the test's subscription got a
+    # command, answering sample 2296, that the driver never took: its last live change was at tick 2296).
+    assert codes_of(last_live) != (0, 0) and silent_from in (last_command, last_command + 1), \
+        "the controller's last command (or the one before it) is the last output at the card"
     assert zero.state_sample_counter == silent_from + WATCHDOG_SAMPLES, \
-        "0 V from the first tick past the watchdog, not a tick later or earlier"
+        "0 V from the first tick past the watchdog after the last output, not a tick later or earlier"
     assert all(codes_of(m) == (0, 0) for m in changes[zero_at:]), "and the output stays at 0 V"
     diag = p.fresh_diag(DRIVER_STATUS)
     assert diag["state"] == "fault" and "no command" in diag["reason"] and diag["watchdog_trips"] == "1", diag

@@ -36,7 +36,9 @@ rec = read_csv(sys.argv[1])
 rate = float(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node("recording_player")
-qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# every row kept until acknowledged: a reliable writer of depth 1000 overwrote 21 unacknowledged states when
+# the recorder stalled with one core busy (keeping up is bench/recorder_keeps_up.py's, not this test's)
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=rec.n, reliability=ReliabilityPolicy.RELIABLE)
 states = node.create_publisher(PendulumState, "/ipcs/state", qos)
 dac = node.create_publisher(ActuatorCommand, "/ipcs/dac", qos)
 while states.get_subscription_count() == 0 or dac.get_subscription_count() == 0:
