@@ -42,9 +42,13 @@ def volts_per_code(params: RigParams) -> float:
 
 def volts_to_code(params: RigParams, volts: float) -> int:
     """The DAC code nearest to `volts` (V), saturated at the DAC's ends."""
-    volts = _finite("volts", volts)
     lo, hi = dac_code_limits(params)
-    scaled = volts / params.hardware.dac_range_v * hi
+    return nearest_code(_finite("volts", volts), params.hardware.dac_range_v, lo, hi)
+
+
+def nearest_code(volts: float, dac_range_v: float, lo: int, hi: int) -> int:
+    """`volts_to_code` for finite `volts` with the DAC's range and code limits given (no checks: hot loops)."""
+    scaled = volts / dac_range_v * hi
     code = int(math.floor(abs(scaled) + 0.5)) * (1 if scaled >= 0 else -1)
     return max(lo, min(hi, code))
 

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ipcs_model.actuator import code_to_volts, dac_code_limits
+from ipcs_model.actuator import code_to_volts, dac_code_limits, nearest_code
 from ipcs_model.estimation import StateEstimator
 from ipcs_model.linear import linear_axis_model
 from ipcs_model.params import AXES, RigParams
@@ -115,6 +115,7 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
     next_event = 0
     volts_per_code = code_to_volts(params, 1)
     code_lo, code_hi = dac_code_limits(params)
+    dac_range_v = params.hardware.dac_range_v
     pending = deque([(0, 0)] * command_delay_samples)
 
     for k in range(n):
@@ -127,7 +128,8 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
         state_hat = estimator.update(counts)
         estimate.append(state_hat)
         fx, fy = _forces(controller.step(t, state_hat, scenario.setpoint_at(t)), t)
-        pending.append((_code(params, fx / gains[0], code_lo, code_hi), _code(params, fy / gains[1], code_lo, code_hi)))
+        pending.append((nearest_code(fx / gains[0], dac_range_v, code_lo, code_hi),
+                        nearest_code(fy / gains[1], dac_range_v, code_lo, code_hi)))
         code = pending.popleft()
         forces.append((fx, fy))
         volts.append((code[0] * volts_per_code, code[1] * volts_per_code))
@@ -142,13 +144,6 @@ def simulate(controller: Controller, scenario: Scenario, seconds: float, seed: i
                      estimated_state=np.array(estimate).reshape(n, 8), forces=np.array(forces).reshape(n, 2),
                      volts=np.array(volts).reshape(n, 2), codes=np.array(codes, dtype=np.int64).reshape(n, 2),
                      info={key: _as_array(values) for key, values in info.items()}, final_state=plant.state)
-
-
-def _code(params: RigParams, volts: float, lo: int, hi: int) -> int:
-    """`volts_to_code` for a volts value known to be finite (the same arithmetic, without its checks)."""
-    scaled = volts / params.hardware.dac_range_v * hi
-    code = int(math.floor(abs(scaled) + 0.5)) * (1 if scaled >= 0 else -1)
-    return max(lo, min(hi, code))
 
 
 def _info_columns(extras: list[dict | None]) -> dict[str, list]:
