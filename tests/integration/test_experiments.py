@@ -1,8 +1,8 @@
 """The paper's experiments, end to end (ipcs_experiments.registry: one module per experiment in ipcs_experiments.paper).
 
 Full stack (rig, driver and controller over DDS, recorded to a rosbag2 and read back; in lockstep
-composed in one process where nothing is scheduled after t = 0 (the swing-up), else separate processes
-on the CAN hub, fullstack.composed_by_default): swing-up, battery impacts, the 75 mm shift, the 50 g
+composed in one process, each setpoint and disturbance sent ahead for its sample; in real time separate
+processes on the CAN hub: fullstack.composed_by_default): swing-up, battery impacts, the 75 mm shift, the 50 g
 head, the inclined table, and a real-time run. In process (ipcs_sim.simulate, the same plant and
 controller library): the Table VI sweep and the maximum-operation-angle search. The assertions are
 physical properties of the runs (balanced, recovered, the sign of the undershoot, the ordering of Table
@@ -166,7 +166,8 @@ def test_battery_impact_reaches_the_rod(impacts):
     trace = recorded(impacts)
     first = [e for e in trace.events if e.kind == "head_impulse"][0]
     assert first.axis == "x" and first.magnitude == pytest.approx(sc.BATTERY_IMPULSE_NS)
-    assert first.time_s == pytest.approx(PAPER.battery_impact_times_s[0], abs=0.05), "landed far from its planned time"
+    # Sent ahead for its sample, the impulse lands on it exactly (lockstep, composed).
+    assert first.time_s == pytest.approx(PAPER.battery_impact_times_s[0], abs=1e-9), "did not land on its sample"
     r = impacts.data["recoveries"][0]
     assert r.peak_angle_deg > r.band_deg + sc.DEG_PER_COUNT, "the impact did not move the rod"
     # Before the impact the rod is balanced.
@@ -176,6 +177,8 @@ def test_battery_impact_reaches_the_rod(impacts):
 def test_battery_impacts_recover(impacts):
     trace = impacts.traces["run"]
     assert [e.axis for e in trace.events if e.kind == "head_impulse"] == ["x", "y"]
+    assert [e.time_s for e in trace.events] == pytest.approx(list(PAPER.battery_impact_times_s), abs=1e-9)
+    assert trace.meta["configuration"] == "composed"
     for r in impacts.data["recoveries"]:
         assert r.recovery_time_s is not None, f"no recovery from the impact at {r.time_s:.2f} s " \
                                               f"(peak {r.peak_angle_deg:.2f} deg)"
@@ -190,7 +193,7 @@ def test_rapid_shift_shows_the_non_minimum_phase_undershoot(tmp_path):
     first = [u for u in result.data["undershoots"] if u.time_s < 5.0]
     assert sorted(u.axis for u in first) == ["x", "y"]
     for u in first:
-        assert u.time_s == pytest.approx(PAPER.shift_undershoot_times_s[0], abs=0.05)
+        assert u.time_s == pytest.approx(PAPER.shift_undershoot_times_s[0], abs=1e-9)   # on its sample
         assert u.setpoint_step_mm == pytest.approx(-PAPER.shift_mm) and u.step_mm < 0
         # The cart first moves the other way: against the step, beyond its motion before the step.
         assert u.undershoot_mm > max(u.pre_step_ptp_mm, sc.MM_PER_COUNT), \

@@ -51,6 +51,7 @@ from ipcs_common.parameters import (
 )
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
+from ipcs_common.sample_schedule import SampleSchedule, reached
 from ipcs_model.actuator import force_to_volts, volts_to_code
 from ipcs_model.params import RigParamsError, load_rig_params
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
@@ -191,6 +192,7 @@ class ControllerNode(LifecycleNode):
         self.decimation = values["status_decimation"]
         self.sample_time_s = self.rig.sample_time_s
         self.setpoint = (0.0, 0.0)
+        self._scheduled_setpoints: SampleSchedule[tuple[float, float]] = SampleSchedule()
         self._setpoint_limit = 0.5 * self.rig.hardware.table_travel_m
 
         self.active = False
@@ -199,7 +201,8 @@ class ControllerNode(LifecycleNode):
         self.driver_state = None
         self.cycles = 0
         self.sequence = 0
-        self.counts = {"nonfinite_inputs": 0, "sample_gaps": 0, "rejected_setpoints": 0, "arms": 0}
+        self.counts = {"nonfinite_inputs": 0, "sample_gaps": 0, "rejected_setpoints": 0, "late_setpoints": 0,
+                       "arms": 0}
         self._last_counter: int | None = None
         self._last_stamp = None
         self._laws = (ControllerStatus.LAW_OFF, ControllerStatus.LAW_OFF)
@@ -318,6 +321,8 @@ class ControllerNode(LifecycleNode):
         if self._last_counter is not None and counter != (self._last_counter + 1) & _U32:
             self.counts["sample_gaps"] += 1
         self._last_counter = counter
+        for target in self._scheduled_setpoints.due(counter):
+            self.setpoint = target
         finite = all(map(math.isfinite, state))
         if not finite:
             self._on_nonfinite(counter)
@@ -408,7 +413,16 @@ class ControllerNode(LifecycleNode):
             self.get_logger().warning(f"setpoint ({msg.x_d}, {msg.y_d}) m rejected: must be finite and within "
                                       f"+-{limit:g} m (half the table travel)")
             return
-        self.setpoint = (float(msg.x_d), float(msg.y_d))
+        target = (float(msg.x_d), float(msg.y_d))
+        if msg.scheduled and not (self._last_counter is not None
+                                  and reached(self._last_counter, msg.apply_at_sample_counter)):
+            self._scheduled_setpoints.add(msg.apply_at_sample_counter, target)
+            return
+        if msg.scheduled:
+            self.counts["late_setpoints"] += 1
+            self.get_logger().warning(f"setpoint ({msg.x_d}, {msg.y_d}) m for sample {msg.apply_at_sample_counter} "
+                                      f"came after it (sample {self._last_counter}): taken at once")
+        self.setpoint = target
 
     # ------------------------------------------------------------------ services
 

@@ -201,7 +201,7 @@ class Conductor:
         self.node = self.ros.node
         self.lock = threading.Lock()
         self.schedule = schedule_of(experiment)
-        self.next_item = 0
+        self.schedule_sent = False
         self.first_armed: int | None = None
         self.counter: int | None = None
         self.driver_state: int | None = None
@@ -216,7 +216,8 @@ class Conductor:
         self._request_type = ApplyDisturbance.Request
         self.setpoint_pub = self.node.create_publisher(Setpoint, names.SETPOINT, qos.RELIABLE)
         self.disturbance = self.node.create_client(ApplyDisturbance, names.APPLY_DISTURBANCE)
-        self.state_sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
+        # Reliable: the first ARMED sample, which places the schedule, is never missed.
+        self.state_sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.STREAM)
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
         self.driver_lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
@@ -245,28 +246,39 @@ class Conductor:
                 self.fault_since = t if self.fault_since is None else self.fault_since
             else:
                 self.fault_since = None
-            due = []
-            while self.next_item < len(self.schedule) and self.schedule[self.next_item].time_s <= t + 1e-9:
-                due.append(self.schedule[self.next_item])
-                self.next_item += 1
+            due, self.schedule_sent = ([] if self.schedule_sent else self.schedule), True
+        # The whole schedule goes out at the first ARMED sample, each item for its own sample: the rig and
+        # the controller hold it until then, so it lands on its sample however late this process runs.
         for item in due:
-            self._apply(item, msg.sample_counter, t)
+            if item.time_s <= 0.0:
+                self._apply(item, msg.sample_counter, t, None)
+            else:
+                self._apply(item, msg.sample_counter, t, self.first_armed + int(round(item.time_s / self.dt)))
 
-    def _apply(self, item: _Scheduled, counter: int, t: float) -> None:
+    def _apply(self, item: _Scheduled, counter: int, t: float, target: int | None) -> None:
+        """Send `item` now (target None: it applies with the next sample) or for sample `target`."""
         if item.kind == "setpoint":
             sp = self._setpoint_type()
             sp.header.stamp.sec, sp.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
             sp.x_d, sp.y_d = item.xy
+            entry = {"time_s": item.time_s, "x": item.xy[0], "y": item.xy[1]}
+            if target is None:
+                entry["counter"] = counter          # taken with the next state the controller answers
+            else:
+                sp.scheduled, sp.apply_at_sample_counter = True, target & 0xFFFFFFFF
+                entry["from_counter"] = target      # taken with the state of that sample
             self.setpoint_pub.publish(sp)
             with self.lock:
-                self.setpoints.append({"time_s": item.time_s, "counter": counter, "x": item.xy[0], "y": item.xy[1]})
+                self.setpoints.append(entry)
             return
         request = self._request_type()
         request.kind, request.axis, request.magnitude, request.duration_s = (item.kind, item.axis, item.magnitude,
                                                                              item.duration_s)
+        if target is not None:
+            request.scheduled, request.at_sample_counter = True, target & 0xFFFFFFFF
         future = self.disturbance.call_async(request)
         record = {"planned_s": item.time_s, "kind": item.kind, "axis": item.axis, "magnitude": item.magnitude,
-                  "duration_s": item.duration_s, "requested_at_counter": counter}
+                  "duration_s": item.duration_s, "requested_at_counter": counter, "target_counter": target}
         future.add_done_callback(lambda f, record=record: self._done(f, record))
         with self.lock:
             self._pending.append(future)
@@ -281,6 +293,7 @@ class Conductor:
             record["success"], record["message"] = bool(response.success), response.message
             match = _SAMPLE_IN_MESSAGE.search(response.message)
             record["applied_counter"] = int(match.group(1)) if match else record["requested_at_counter"]
+            record["late"] = "late)" in response.message
             if not response.success:
                 record["error"] = response.message
         with self.lock:
@@ -324,15 +337,14 @@ def _check_children(group: ProcessGroup, allowed: tuple[str, ...] = ()) -> None:
 # ---------------------------------------------------------------- the run
 
 def composed_by_default(experiment: Experiment) -> bool:
-    """Whether `experiment` runs composed unless told: in lockstep, with nothing scheduled after t = 0.
+    """Whether `experiment` runs composed unless told: in lockstep.
 
     A lockstep run is a function of the sample counter, so composing it changes only how fast it
-    runs, except where the conductor (this process, not in the loop) applies a setpoint or a
-    disturbance: it lands one reaction of the conductor after its time, and a composed run goes
-    through several times as many samples in that reaction (docs/performance.md, "Experiments:
-    separate or composed"). Real time stays on the separate processes the rig runs. True: composed.
+    runs: the conductor (this process, outside the loop) sends each setpoint and disturbance ahead,
+    for its sample, and the controller and the rig hold it until then (a run in which one came late
+    fails: `late_schedule`). Real time stays on the separate processes the rig runs. True: composed.
     """
-    return experiment.mode == "lockstep" and all(item.time_s <= 0.0 for item in schedule_of(experiment))
+    return experiment.mode == "lockstep"
 
 
 def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | None = None,
@@ -413,12 +425,28 @@ def run_fullstack(experiment: Experiment, out_dir: Path, progress: Progress | No
         raise FullStackError("; ".join(log["errors"]))
     say(f"{label}: reading the bag")
     trace, diagnostics, counts = load_bag(bag, experiment, log)
+    late = late_schedule(log, diagnostics)
+    if late and experiment.mode == "lockstep":
+        raise FullStackError(f"in lockstep every scheduled input must land on its sample, but {late}")
     wall = time.monotonic() - started
     meta = {"experiment": experiment.name, "mode": experiment.mode, "wall_time_s": wall,
             "configuration": "composed" if composed else "separate", **log}
     trace.meta.update(meta)
     (out_dir / "run.json").write_text(json.dumps(meta, indent=2, default=str))
     return FullStackRun(experiment, trace, bag, diagnostics, wall, ended_early, log_dir, counts)
+
+
+def late_schedule(log: dict, diagnostics: dict[str, list[dict[str, str]]]) -> str:
+    """What of the schedule landed after its sample ('' if nothing): the rig's answers, the controller's count."""
+    from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS_NAME
+
+    late = [f"{r['kind']} on {r['axis']} for sample {r['target_counter']} came during sample {r['applied_counter']}"
+            for r in log.get("applied", []) if r.get("late")]
+    controller = diagnostics.get(CONTROLLER_STATUS_NAME, [])
+    setpoints = int(controller[-1].get("late_setpoints", "0")) if controller else 0
+    if setpoints:
+        late.append(f"the controller took {setpoints} setpoint(s) after their sample")
+    return "; ".join(late)
 
 
 def _follow(experiment: Experiment, conductor: Conductor, group: ProcessGroup, say: Progress, label: str,
@@ -532,9 +560,10 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     law[tripped] = LAW_FAULT
     t = (counters - first_armed) * dt
     setpoint = np.zeros((len(counters), 2))
-    for entry in sorted(log.get("setpoints", []), key=lambda e: e["counter"]):
-        # The controller takes a setpoint with the next state it answers.
-        setpoint[counters > entry["counter"]] = (entry["x"], entry["y"])
+    # The controller takes a setpoint with the next state it answers, a scheduled one with its sample's state.
+    for entry in sorted(log.get("setpoints", []), key=lambda e: e.get("from_counter", e.get("counter", 0) + 1)):
+        start = entry["from_counter"] if "from_counter" in entry else entry["counter"] + 1
+        setpoint[counters >= start] = (entry["x"], entry["y"])
     events = []
     for record in log.get("applied", []):
         if record.get("success"):

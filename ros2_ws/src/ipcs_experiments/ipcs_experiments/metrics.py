@@ -324,7 +324,7 @@ def undershoot(trace: Trace, step_time: float, axis: str, window_s: float = 1.0,
     before the next setpoint change or the end)."""
     _check_axis(axis)
     i = AXIS_INDEX[axis]
-    pre = _window(trace, step_time - before_s, step_time, "undershoot (before the step)")
+    pre = _window(trace, max(step_time - before_s, float(trace.t[0])), step_time, "undershoot (before the step)")
     post = _window(trace, step_time, step_time + window_s, "undershoot (after the step)")
     x = trace.measured_state[:, i]
     start = float(np.nanmean(x[pre]))
@@ -350,13 +350,18 @@ def undershoot(trace: Trace, step_time: float, axis: str, window_s: float = 1.0,
                       1e3 * final_error, 1e3 * float(setpoint_step))
 
 
+MIN_BEFORE_STEP_S = 0.25
+
+
 def setpoint_undershoots(trace: Trace) -> list[Undershoot]:
     """The undershoot after every setpoint change in the trace, per axis that changed.
 
     Parameters
     ----------
     trace : Trace
-        The run; changes in its first 0.5 s are left out (no pre-step window).
+        The run; changes in its first `MIN_BEFORE_STEP_S` are left out (too short a window before the step;
+        a shorter one than `undershoot`'s before_s is clipped to the trace's start: the full stack records
+        0.1 s before arming, and the paper's shift comes 0.4 s after).
 
     Returns
     -------
@@ -369,7 +374,7 @@ def setpoint_undershoots(trace: Trace) -> list[Undershoot]:
         t = float(trace.t[c])
         for axis in ("x", "y"):
             i = AXIS_INDEX[axis]
-            if trace.setpoint[c, i] != trace.setpoint[c - 1, i] and t >= trace.t[0] + 0.5:
+            if trace.setpoint[c, i] != trace.setpoint[c - 1, i] and t >= trace.t[0] + MIN_BEFORE_STEP_S:
                 out.append(undershoot(trace, t, axis))
     return out
 

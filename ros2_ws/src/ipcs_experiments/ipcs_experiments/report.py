@@ -26,9 +26,10 @@ SIMULATION_LIMITS = (
     "them. The controller is ipcs_control's implementation of Sections 3-4, designed from the same parameters.",
     "In lockstep the rig advances one sample per answered command, so the timing of the PC does not show; the "
     "real-time run shows it on this machine, which other jobs share.",
-    "Disturbances on the full stack go through the rig's ApplyDisturbance service: they land on the sample the "
-    "rig is handling when the call arrives (a few samples after the planned time; the applied time is measured "
-    "and used).",
+    "Setpoints and disturbances on the full stack are sent ahead, each for its sample (the Setpoint message and "
+    "the rig's ApplyDisturbance service carry the sample counter); the controller and the rig hold them until "
+    "then, so they land on their planned sample. A lockstep run in which one came late fails; in real time the "
+    "applied sample is measured and used.",
 )
 
 

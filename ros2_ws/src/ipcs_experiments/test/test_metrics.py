@@ -199,6 +199,10 @@ def test_setpoint_undershoots_find_every_setpoint_change_per_axis():
     assert [(u.time_s, u.axis) for u in found] == [(pytest.approx(2.0), "x"), (pytest.approx(2.0), "y")]
     assert all(u.undershoot_mm == pytest.approx(1e3 * dip, rel=1e-3) for u in found)
     assert all(u.setpoint_step_mm == pytest.approx(step_mm) for u in found)
-    # A change in the first 0.5 s has no window before it: left out.
-    early = make_trace(seconds=3.0, setpoint=lambda t: np.where(t >= 0.3, 0.01, 0.0))
+    # A change in the first 0.25 s has too short a window before it: left out. One 0.4 s in (the paper's
+    # shift, which the full stack records 0.1 s before arming) is measured against the 0.4 s there are.
+    early = make_trace(seconds=3.0, setpoint=lambda t: np.where(t >= 0.2, 0.01, 0.0))
     assert m.setpoint_undershoots(early) == []
+    later = make_trace(seconds=3.0, setpoint=lambda t: np.where(t >= 0.4, 0.01, 0.0))
+    assert [(u.time_s, u.axis) for u in m.setpoint_undershoots(later)] == [(pytest.approx(0.4), "x"),
+                                                                           (pytest.approx(0.4), "y")]

@@ -40,6 +40,7 @@ from ipcs_common.histogram import Histogram
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, in_range, integer_in, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import run_node
+from ipcs_common.sample_schedule import SampleSchedule, reached
 from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_model.actuator import code_to_volts
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
@@ -147,6 +148,8 @@ class RigNode(Node):
         self.answer_delays = Histogram()          # command frame arrival - the latest tick
         self._diag_ticks, self._diag_last = 0, time.monotonic()
         self._bus_lost = ""
+        self._disturbances: SampleSchedule[tuple[str, tuple[float, float], float]] = SampleSchedule()
+        self._begun_index: int | None = None      # the sample whose frames are out (its state is sent)
 
         # Ground truth is for recordings and tests, not for control: reliable, so a loaded
         # subscriber does not lose samples (KEEP_LAST never blocks the rig's loop).
@@ -229,7 +232,10 @@ class RigNode(Node):
         """One sample: send this tick's frames and publish, then advance the plant (ZOH)."""
         with self._cond:
             self._last_tick_perf = time.perf_counter()
+            for kind, vector, duration in self._disturbances.due(self.card.index):
+                self._disturb(kind, vector, duration, self.card.index)
             frames = self.card.begin_sample()
+            self._begun_index = self.card.index
             index, state, counts = self.card.index, self.plant.state, self.plant.counts
             changes, self.card.output_changes = self.card.output_changes, []
         if self.clock_pub is not None:
@@ -338,14 +344,26 @@ class RigNode(Node):
         vector = (magnitude, 0.0) if axis == "x" else (0.0, magnitude)
         with self._cond:
             index = self.card.index
-            if kind == ApplyDisturbance.Request.KIND_HEAD_IMPULSE:
-                self.plant.apply_head_impulse(vector)
-            else:
-                self.plant.set_cart_force(vector, duration)
+            target = request.at_sample_counter
+            # A request for a later sample, or for this one before its frames are out, waits for it.
+            if request.scheduled and (not reached(index, target) or (index == target and self._begun_index != index)):
+                self._disturbances.add(target, (kind, vector, duration))
+                response.success = True
+                response.message = f"{kind} {magnitude:+g} on {axis} during sample {target} (scheduled)"
+                return response
+            self._disturb(kind, vector, duration, index)
+        late = f" (scheduled for sample {target}: late)" if request.scheduled else ""
         response.success = True
-        response.message = f"{kind} {magnitude:+g} on {axis} during sample {index}"
-        self.get_logger().info(response.message)
+        response.message = f"{kind} {magnitude:+g} on {axis} during sample {index}{late}"
         return response
+
+    def _disturb(self, kind: str, vector: tuple[float, float], duration: float, index: int) -> None:
+        """Apply a checked disturbance now (the caller holds the lock)."""
+        if kind == ApplyDisturbance.Request.KIND_HEAD_IMPULSE:
+            self.plant.apply_head_impulse(vector)
+        else:
+            self.plant.set_cart_force(vector, duration)
+        self.get_logger().info(f"{kind} {vector} during sample {index}")
 
     # ------------------------------------------------------------------ diagnostics
 
