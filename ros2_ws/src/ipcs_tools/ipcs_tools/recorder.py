@@ -45,12 +45,13 @@ NODE_NAME = "ipcs_recorder"
 SUBSCRIBER_NODE_NAME = "ipcs_recorder_take"
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 BAG_VERSION = 9
-# After the stop signal, take what is queued: until a round of takes finds nothing received before the
-# signal + STOP_GRACE_S (what was in flight at the signal; later messages are not written), at most
-# DRAIN_MAX_S (a lagging recorder's backlog of a composed lockstep run: SUBSCRIPTION_DEPTH samples per
-# topic at ~25 us each).
+# After the stop signal, take everything published before the signal + STOP_GRACE_S (the publisher's
+# source timestamp: what a lagging recorder has not yet received of a fast composed lockstep run is still in
+# the reliable writers' histories, and comes), until every topic has shown a message published after that
+# (later messages are not written), or nothing arrived for DRAIN_QUIET_S once it has passed, at most
+# DRAIN_MAX_S.
 STOP_GRACE_S = 0.5
-DRAIN_QUIET_S = 0.02     # ... or until nothing arrived for this long
+DRAIN_QUIET_S = 0.2
 DRAIN_MAX_S = 60.0
 # Executor events (graph, /clock) handled before each round of takes: spin_once handles one, and with
 # --use-sim-time the clock must be current when a message is stamped.
@@ -250,6 +251,7 @@ class Recorder:
         # to a callback, and in batches, faster than a SingleThreadedExecutor's callbacks.
         self.taker = taker if taker is not None else node
         self.takes = []
+        self.past_stop: set[int] = set()      # subscriptions done after the stop (take_round)
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -314,14 +316,15 @@ class Recorder:
               file=sys.stderr, flush=True)
 
 
-    def take_round(self, received_before_ns: int | None = None) -> tuple[int, bool]:
+    def take_round(self, published_before_ns: int | None = None) -> tuple[int, bool]:
         """Take up to TAKE_BATCH messages from each recorded subscription in turn, and write them.
 
         Parameters
         ----------
-        received_before_ns : int, optional
-            Write only messages received (system clock) before this time; a subscription whose next
-            message came later counts as empty.
+        published_before_ns : int, optional
+            Write only messages published (the source timestamp, system clock; the reception time where
+            the middleware gives none) before this time; a subscription whose next message is later is
+            done (`past_stop`) and is not taken from again.
 
         Returns
         -------
@@ -329,21 +332,24 @@ class Recorder:
             How many messages were written, and whether a subscription may hold more (a full batch).
         """
         written, more = 0, False
-        for subscription, on_message in self.takes:
-            batch, after_stop = 0, False
+        for index, (subscription, on_message) in enumerate(self.takes):
+            if index in self.past_stop:
+                continue
+            batch = 0
             with subscription.handle:
                 while batch < TAKE_BATCH:
                     message = subscription.handle.take_message(subscription.msg_type, True)
                     if message is None:
                         break
                     data, info = message
-                    if received_before_ns is not None and int(info.get("received_timestamp") or 0) > received_before_ns:
-                        after_stop = True     # not written, and this subscription is done
+                    published = int(info.get("source_timestamp") or 0) or int(info.get("received_timestamp") or 0)
+                    if published_before_ns is not None and published > published_before_ns:
+                        self.past_stop.add(index)     # not written, and this subscription is done
                         break
                     on_message(data, info)
                     batch += 1
             written += batch
-            more = more or (batch == TAKE_BATCH and not after_stop)
+            more = more or (batch == TAKE_BATCH and index not in self.past_stop)
         return written, more
 
 
@@ -458,17 +464,19 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
             for _ in range(EVENTS_PER_ROUND - 1):
                 executor.spin_once(timeout_sec=0)
             _, busy = recorder.take_round()
-        # Take what had arrived by the stop (and what was in flight, STOP_GRACE_S), then close the bag.
+        # Take what was published by the stop (and in flight, STOP_GRACE_S), then close the bag.
         stopped_ns = time.time_ns() + int(STOP_GRACE_S * 1e9)
         drain_end = quiet_since = time.monotonic()
         drain_end += DRAIN_MAX_S
         while time.monotonic() < drain_end:
             for _ in range(EVENTS_PER_ROUND):
                 executor.spin_once(timeout_sec=0)
-            written, more = recorder.take_round(received_before_ns=stopped_ns)
+            written, more = recorder.take_round(published_before_ns=stopped_ns)
             if written:
                 quiet_since = time.monotonic()
-            if not more and (time.time_ns() > stopped_ns or time.monotonic() - quiet_since > DRAIN_QUIET_S):
+            if len(recorder.past_stop) == len(recorder.takes):
+                break
+            if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S:
                 break
             if not more:
                 time.sleep(0.001)

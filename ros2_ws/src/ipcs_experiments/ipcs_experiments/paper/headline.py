@@ -98,6 +98,8 @@ def run(out_dir: Path, say=quiet, swing_s: float = 6.0, impulse_ns: float = sc.B
         result.check(f"recovers from the battery at {r.time_s:.2f} s", r.recovery_time_s is not None,
                      f"peak {fmt(r.peak_angle_deg)} deg")
     _undershoot_checks(result, undershoots)
+    recorded = trace.completeness()
+    result.check("every sample of the run recorded (rosbag2)", recorded == 1.0, f"{100 * recorded:.2f} %")
     final = check_balanced_at_end(result, trace, experiment.duration_s, enter)
     result.data.update(swing_up=up, before=before, steady=steady, recoveries=recoveries, undershoots=undershoots,
                        balance=final)
