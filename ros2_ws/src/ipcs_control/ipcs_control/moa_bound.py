@@ -8,10 +8,14 @@ controller on the same model and limits travels at least that far (|x| is constr
 `check_every_samples` samples, which only lowers the bound, by well under 1 % at 10 ms). The MOA bound is the largest
 Theta0 whose least travel fits the table (bisection on the angle, one LP each).
 
-With `cart_friction=True` the forces are the net forces on the cart and the DAC must also supply what the
-carts' friction of eq. (2) takes: |F_k + Td v_k| <= F_max - Tc (viscous and Coulomb, the Stribeck bump
-left out; checked every `check_every_samples`, so still a lower bound on travel). Accelerating, the friction
-eats part of the DAC's force; this is the bound the rig's drive allows with the paper's friction.
+With `cart_friction=True` the forces are the net forces on the cart, F = F_dac - Td v - Tc sgn(v) (eq. (2)'s
+viscous and Coulomb terms; the Stribeck bump, which only adds friction near rest, left out): accelerating,
+the friction eats part of the DAC's force, braking, it adds to it. The sign of v is not known to a linear
+programme, so the Coulomb term is relaxed to any value in [-Tc, Tc]: |F_k + Td v_k| <= F_max + Tc, and F_k
+itself is free (checked every `check_every_samples`). Every force sequence the drive can make satisfies
+this, so it is still a lower bound on travel; with the paper's small Coulomb levels it is a tight one.
+(Before 2026-12-17 this used F_max - Tc and |F_k| <= F_max, which forbade the friction's help in braking:
+not a lower bound, and 5 mm too high at 10.5 deg on X.)
 
 As elsewhere in the library, `params` is the rig's `RigParams` and `axis` is "x" or "y".
 """
@@ -26,6 +30,8 @@ from scipy import optimize, signal
 
 from ipcs_model.linear import linear_axis_model
 from ipcs_model.params import RigParams
+
+FREE_FORCE_BOX = 20.0      # x (F_max + Tc): the numerical box on the free net force (cart_friction)
 
 
 @dataclass(frozen=True)
@@ -101,10 +107,14 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
     ones = np.ones((rows.size, 1))
     a_ub = np.vstack([np.hstack([pos, -ones]), np.hstack([-pos, -ones])])
     b_ub = np.concatenate([-drift[rows, 0], drift[rows, 0]])
+    force_bounds = (-limit, limit)
     if cart_friction:
         friction = params.cart[axis].friction
         viscous = params.nominal_viscous(axis)
-        room = limit - max(friction.positive.coulomb_n, friction.negative.coulomb_n)
+        room = limit + max(friction.positive.coulomb_n, friction.negative.coulomb_n)
+        # The net force is bounded by the DAC row below; HiGHS wants finite bounds, so a box far outside
+        # it (checked inactive after the solve: then it is the unboxed programme's optimum, an LP is convex).
+        force_bounds = (-FREE_FORCE_BOX * room, FREE_FORCE_BOX * room)
         sent = np.arange(0, steps - delay_samples, check_every_samples)
         # F_j acts while the cart moves at v_{j + delay}: the DAC gives F_j + Td v_{j + delay}.
         dac = np.eye(n)[sent] + viscous * forced[sent + delay_samples, 1, :]
@@ -114,10 +124,14 @@ def least_travel(params: RigParams, axis: str, angle_deg: float, rate_deg_s: flo
         b_ub = np.concatenate([b_ub, room - viscous * v0, room + viscous * v0])
     a_eq = np.hstack([forced[-1, 1:, :], np.zeros((3, 1))])
     b_eq = -drift[-1, 1:]
-    bounds = [(-limit, limit)] * n + [(0.0, travel_limit_m)]
+    # The last delay_samples commands act after the horizon: held at 0.
+    bounds = [force_bounds] * (n - delay_samples) + [(0.0, 0.0)] * delay_samples + [(0.0, travel_limit_m)]
     result = optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
     if result.status != 0:
         return TravelBound(float(angle_deg), float(rate_deg_s), None)
+    if cart_friction and np.max(np.abs(result.x[:-1])) >= 0.999 * force_bounds[1]:
+        raise ArithmeticError(f"least_travel: the net force reached the {force_bounds[1]:g} N box "
+                              "(widen FREE_FORCE_BOX)")
     return TravelBound(float(angle_deg), float(rate_deg_s), float(result.x[-1]), tuple(float(v) for v in result.x[:-1]))
 
 
