@@ -50,6 +50,28 @@ class SampleSchedule(Generic[Item]):
         self._waiting.append((target % COUNTER_RANGE, self._added, item))
         self._added += 1
 
+    def offer(self, target: int, item: Item, handled: int | None) -> bool:
+        """Keep `item` for sample `target` unless that sample has been handled already.
+
+        Parameters
+        ----------
+        target : int
+            The sample counter it is for.
+        item
+            Anything.
+        handled : int or None
+            The last sample handled (None: none yet).
+
+        Returns
+        -------
+        bool
+            True if kept; False if `target` is `handled` or earlier: late, the caller applies it at once.
+        """
+        if handled is not None and reached(handled, target):
+            return False
+        self.add(target, item)
+        return True
+
     def due(self, counter: int) -> list[Item]:
         """Remove and return every item whose sample `counter` has reached, by target, then by arrival.
 

@@ -37,3 +37,15 @@ def test_items_come_out_oldest_target_first_then_in_their_order_of_arrival():
     s.add(9, "later")
     assert s.due(5) == ["before the wrap", "at 2", "second at 5", "third at 5"]
     assert len(s) == 1 and s.due(9) == ["later"]
+
+
+def test_an_offer_for_a_sample_not_yet_handled_is_kept_and_one_for_a_handled_sample_is_late():
+    s = SampleSchedule()
+    assert s.offer(10, "first", handled=None)        # nothing handled yet
+    assert s.offer(11, "next", handled=10)
+    assert not s.offer(10, "this one", handled=10)   # its sample is done: the caller applies it at once
+    assert len(s) == 2 and s.due(11) == ["first", "next"]
+    wrapping = SampleSchedule()
+    assert not wrapping.offer(COUNTER_RANGE - 1, "before the wrap", handled=2)
+    assert wrapping.offer(3, "after the wrap", handled=COUNTER_RANGE - 1)
+    assert wrapping.due(2) == [] and wrapping.due(3) == ["after the wrap"]

@@ -51,7 +51,7 @@ from ipcs_common.parameters import (
 )
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import fail, run_node
-from ipcs_common.sample_schedule import SampleSchedule, reached
+from ipcs_common.sample_schedule import SampleSchedule
 from ipcs_model.actuator import force_to_volts, volts_to_code
 from ipcs_model.params import RigParamsError, load_rig_params
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
@@ -414,9 +414,7 @@ class ControllerNode(LifecycleNode):
                                       f"+-{limit:g} m (half the table travel)")
             return
         target = (float(msg.x_d), float(msg.y_d))
-        if msg.scheduled and not (self._last_counter is not None
-                                  and reached(self._last_counter, msg.apply_at_sample_counter)):
-            self._scheduled_setpoints.add(msg.apply_at_sample_counter, target)
+        if msg.scheduled and self._scheduled_setpoints.offer(msg.apply_at_sample_counter, target, self._last_counter):
             return
         if msg.scheduled:
             self.counts["late_setpoints"] += 1

@@ -40,7 +40,7 @@ from ipcs_common.histogram import Histogram
 from ipcs_common.parameters import ParameterError, ParamSpec, declare_parameters, in_range, integer_in, one_of
 from ipcs_common.realtime import set_realtime_priority
 from ipcs_common.runner import run_node
-from ipcs_common.sample_schedule import SampleSchedule, reached
+from ipcs_common.sample_schedule import SampleSchedule
 from ipcs_common.stamps import set_stamp as _stamp
 from ipcs_model.actuator import code_to_volts
 from ipcs_msgs.msg import ActuatorCommand, PendulumState
@@ -345,9 +345,8 @@ class RigNode(Node):
         with self._cond:
             index = self.card.index
             target = request.at_sample_counter
-            # A request for a later sample, or for this one before its frames are out, waits for it.
-            if request.scheduled and (not reached(index, target) or (index == target and self._begun_index != index)):
-                self._disturbances.add(target, (kind, vector, duration))
+            # A request for a sample whose frames are not out yet waits for it.
+            if request.scheduled and self._disturbances.offer(target, (kind, vector, duration), self._begun_index):
                 response.success = True
                 response.message = f"{kind} {magnitude:+g} on {axis} during sample {target} (scheduled)"
                 return response
