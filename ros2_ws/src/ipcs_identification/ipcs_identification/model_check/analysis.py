@@ -355,8 +355,12 @@ def parameter_intervals(c: Candidate, ee: EquationError, split: Split, weights: 
     names = judged_parameters(c.cause, c.axis)
     blocks = sorted({int(b) for b in split.block if b >= 0})
     estimates: dict[str, list[float]] = {n: [] for n in names}
+    scaled = weights / norm
     for b in blocks:
-        fit = refit(Fitter(ee, split.block == b, weights / norm), c)
+        inside = split.block == b
+        # The block's own samples only: its window's residual is the whole recording's there.
+        window, span = ee.window(np.flatnonzero(inside))
+        fit = refit(Fitter(window, inside[span], scaled[span]), c)
         for n in names:
             estimates[n].append(fit.values[n])
     cols = [ee.channels.index(ch) for ch in c.channels]

@@ -26,7 +26,7 @@ from scipy.sparse import csr_matrix
 
 from ipcs_model.params import ANGLES, AXES, RigParams, TustinBranch
 
-from .residuals import MAX_DELAY_S, EquationError, drive_side, driver_volts
+from .residuals import MAX_DELAY_S, EquationError, driver_volts
 
 CART_CAUSES = ("stribeck", "coulomb_asymmetry", "viscous", "dac_offset", "dac_deadzone", "servo_gain",
                "cart_mass", "cable_spring", "cogging", "backlash")
@@ -619,7 +619,7 @@ def fit_backlash(f: Fitter, axis: str) -> Candidate:
     i = AXES.index(axis)
     # The encoder reads the motor, half the play ahead of the cart on the side the drive pushes;
     # the measurement at sample k follows the command held over the sample before.
-    side = np.concatenate([[0.0], drive_side(p, axis, ee.rec.volts(axis))[:-1]])
+    side = np.concatenate([[0.0], ee.drive_side(p, axis)[:-1]])
     lead = np.zeros((ee.rec.n, 2))
     lead[:, i] = 0.5 * side
 

@@ -25,7 +25,7 @@ of reversals the quantised positions cannot resolve) do not leak into them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -186,6 +186,37 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
     return actuator.driver_input_volts_array(imp, u)
 
 
+# Extra samples a window keeps on each side of its output samples (see `EquationError.window`), beyond the
+# widest kernel and twice the longest delay: the rate fits' and the stuck test's edges stay outside it.
+WINDOW_MARGIN_SAMPLES = 2 * ANGLE_RATE_WINDOW + 8
+# offset_derivative_terms evaluates every OFFSET_STRIDE samples: a window starts on a multiple of it.
+OFFSET_STRIDE = 4
+
+
+@dataclass(frozen=True)
+class RecordingWindow(Recording):
+    """Consecutive samples of a longer recording, with the whole recording's sample interval.
+
+    Attributes
+    ----------
+    sample_interval_s : float
+        The whole recording's `dt` (the window's own mean interval differs from it in round-off).
+    first : int
+        Index of the window's first sample in the whole recording.
+    whole : Recording or None
+        The whole recording (for what depends on the samples before the window).
+    """
+
+    sample_interval_s: float = 0.0
+    first: int = 0
+    whole: Recording | None = None
+
+    @property
+    def dt(self) -> float:
+        """The whole recording's sample interval, in s."""
+        return self.sample_interval_s
+
+
 @dataclass
 class EquationError:
     """The shared model's equation error on one recording (see the module docstring).
@@ -310,14 +341,91 @@ class EquationError:
         EquationError
             A new analysis.
         """
-        other = replace(self)
+        other = self._sharing_kernels()
         q = self.q.copy()
         q[:, :2] = positions
         qd = self.qd.copy()       # each column's rate is its own fit: only the carts' change
         for i in range(2):
-            qd[:, i] = savgol_filter(positions[:, i], CART_RATE_WINDOW, 2, deriv=1, delta=self.rec.dt, mode="interp")
+            if not np.array_equal(positions[:, i], self.q[:, i]):
+                qd[:, i] = savgol_filter(positions[:, i], CART_RATE_WINDOW, 2, deriv=1, delta=self.rec.dt,
+                                         mode="interp")
         other.__dict__.update(q=q, qd=qd, mass_terms=self.mass_terms)
         return other
+
+    def _sharing_kernels(self, **changes) -> EquationError:
+        """A new analysis of the same kind, without cached results, sharing the (read-only) kernels.
+
+        `changes` replace attributes set by `__post_init__` or the constructor (rec, out, ...).
+        """
+        other = object.__new__(EquationError)
+        other.__dict__.update(rec=self.rec, params=self.params, cart_half_width_s=self.cart_half_width_s,
+                              angle_half_width_s=self.angle_half_width_s, channels=self.channels,
+                              kernels=self.kernels, out=self.out, groups=self.groups)
+        other.__dict__.update(changes)
+        return other
+
+    def window(self, rows: np.ndarray) -> tuple[EquationError, slice]:
+        """The same analysis on the samples around some output samples only (the per-block refits).
+
+        Every per-sample term is local in time (kernels, rate fits, the stuck test, the input delay),
+        so the window's residual at its output samples is the whole analysis's, at a fraction of the
+        work.  The measured side, the nominal residual, the states and the mass terms are cut from this
+        analysis rather than recomputed.
+
+        Parameters
+        ----------
+        rows : numpy.ndarray
+            Indices into the output samples (`out`) the window must hold.
+
+        Returns
+        -------
+        window : EquationError
+            The analysis of the window; its output samples are this one's `out[span]`.
+        span : slice
+            The output samples it covers (index this analysis's (n_out, ...) arrays with it).
+        """
+        lo_row, hi_row = int(np.min(rows)), int(np.max(rows)) + 1
+        dt = self.rec.dt
+        delay_s = max(MAX_DELAY_S, self.params.imperfections.input_delay_s)
+        pad = max(k.n for k in self.kernels.values()) + 2 * int(math.ceil(delay_s / dt)) + WINDOW_MARGIN_SAMPLES
+        first = max(0, int(self.out[lo_row]) - pad)
+        first -= first % OFFSET_STRIDE
+        stop = min(self.rec.n, int(self.out[hi_row - 1]) + pad + 1)
+        cut = slice(first, stop)
+        span = slice(lo_row, hi_row)
+        rec = self.rec
+        whole = rec.whole if isinstance(rec, RecordingWindow) and rec.whole is not None else rec
+        offset = rec.first if isinstance(rec, RecordingWindow) else 0
+        sub = RecordingWindow(rec.t[cut], rec.x[cut], rec.y[cut],
+                              None if rec.theta is None else rec.theta[cut], None if rec.phi is None else rec.phi[cut],
+                              rec.u_x[cut], rec.u_y[cut], rec.source, sample_interval_s=dt, first=offset + first,
+                              whole=whole)
+        a, b = self.mass_terms
+        other = self._sharing_kernels(rec=sub, out=self.out[span] - first)
+        other.__dict__.update(q=self.q[cut], qd=self.qd[cut], stuck=self.stuck[cut], mass_terms=(a[cut], b[cut]),
+                              baseline=self.baseline[span], measured=self.measured[span],
+                              _measured_cache={g: m[span] for g, m in self._measured_groups(self.groups).items()})
+        return other, span
+
+    def drive_side(self, params: RigParams, axis: str) -> np.ndarray:
+        """`drive_side` of this analysis's samples, taken over the whole recording (it holds through zero).
+
+        Parameters
+        ----------
+        params : RigParams
+            The model (its DAC imperfections).
+        axis : str
+            "x" or "y".
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,), +1, -1 or 0.
+        """
+        rec = self.rec
+        if isinstance(rec, RecordingWindow) and rec.whole is not None:
+            return drive_side(params, axis, rec.whole.volts(axis))[rec.first:rec.first + rec.n]
+        return drive_side(params, axis, rec.volts(axis))
 
     def with_params(self, params: RigParams) -> EquationError:
         """The same recording against other parameters (a second check on top of a first cause).
