@@ -63,6 +63,25 @@ class Split:
     held: np.ndarray
     block: np.ndarray          # block index of every output sample (-1 in the guards)
     held_blocks: list[int]
+    _spans: dict[int, slice] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def span(self, b: int) -> slice:
+        """The output samples from the first to the last of block `b` (a block is one run of samples).
+
+        Parameters
+        ----------
+        b : int
+            Block index.
+
+        Returns
+        -------
+        slice
+            Index the (n_out, ...) arrays with it; `block[span] == b` selects the block inside it.
+        """
+        if b not in self._spans:
+            rows = np.flatnonzero(self.block == b)
+            self._spans[b] = slice(int(rows[0]), int(rows[-1]) + 1) if rows.size else slice(0, 0)
+        return self._spans[b]
 
 
 def split_blocks(t: np.ndarray, guard_s: float) -> Split:
@@ -276,9 +295,10 @@ def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, n
     # (an idle axis) do not vote.  A cause needs two improved blocks at least.
     improved, total, count = 0.0, 0.0, 0
     for b in split.held_blocks:
-        inside = split.block == b
-        after = np.sum(weighted_ms(c.residual, weights, inside)[cols])
-        before = np.sum(weighted_ms(ee.baseline, weights, inside)[cols])
+        span = split.span(b)
+        inside, w = split.block[span] == b, weights[span]
+        after = np.sum(weighted_ms(c.residual[span], w, inside)[cols])
+        before = np.sum(weighted_ms(ee.baseline[span], w, inside)[cols])
         if abs(after - before) > 1e-9 * max(before, 1e-300):
             total += before
             if after < before:
