@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import t as student_t
+from scipy.special import stdtrit
 
 from ipcs_model.actuator import volts_per_code
 from ipcs_model.params import AXES, RigParams
@@ -388,7 +388,7 @@ def parameter_intervals(c: Candidate, ee: EquationError, split: Split, weights: 
     correction_rms = float(np.sqrt(np.mean(weighted_ms(correction, weights, split.held)[cols] *
                                            ee.force_scale[cols] ** 2)))
     f_res = force_resolution_n(ee.params, c.channels)
-    t_factor = float(student_t.ppf(0.5 + CONFIDENCE / 2, len(blocks) - 1))
+    t_factor = float(stdtrit(len(blocks) - 1, 0.5 + CONFIDENCE / 2))
     c.intervals, c.moved = {}, False
     for n in names:
         value, p0 = float(c.values[n]), float(nominal[n])
