@@ -94,6 +94,31 @@ def test_nominal_model_explains_clean_closed_loop_data(clean_ee):
     assert np.all(r[2:] < 0.5 * signal[2:]), (r, signal)
 
 
+def test_a_windows_residual_is_the_whole_recordings_on_its_samples(clean_ee):
+    """The intervals' per-block refits run on windows: every term there must equal the whole analysis's."""
+    ee = clean_ee
+    imp = P.imperfections
+    other = P.with_changes(imperfections=replace(
+        imp, input_delay_s=0.004, encoder_offset_rad={"theta": 0.002, "phi": -0.001},
+        x=replace(imp.x, dac_offset_v=0.03, dac_deadzone_v=0.02), y=replace(imp.y, cable_spring_n_per_m=20.0)))
+    lead = np.zeros((ee.rec.n, 2))
+    lead[:, 1] = 0.5 * np.concatenate([[0.0], ee.drive_side(P, "y")[:-1]])
+    whole_other = ee.residual(other)
+    whole_moved = ee.with_cart_positions(ee.q[:, :2] - 2e-5 * lead).residual(P)
+    for rows in (np.arange(0, 300), np.arange(len(ee.out) // 2, len(ee.out) // 2 + 400),
+                 np.arange(len(ee.out) - 250, len(ee.out))):
+        window, span = ee.window(rows)
+        assert span == slice(int(rows[0]), int(rows[-1]) + 1)
+        np.testing.assert_array_equal(window.rec.t[window.out], ee.t[span])
+        np.testing.assert_array_equal(window.residual(other), whole_other[span])
+        np.testing.assert_array_equal(window.drive_side(P, "y"), ee.drive_side(P, "y")[window.rec.first:][
+            :window.rec.n])
+        moved = window.with_cart_positions(window.q[:, :2] - 2e-5 * lead[window.rec.first:][:window.rec.n])
+        np.testing.assert_array_equal(moved.residual(P), whole_moved[span])
+        inner, inner_span = window.window(np.arange(50, 120))
+        np.testing.assert_array_equal(inner.residual(other), whole_other[span][inner_span])
+
+
 class PushBelowStiction:
     """X driven back and forth, Y pushed with 60 % of its breakaway force: Y never moves."""
 
