@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import t as student_t
+from scipy.special import stdtrit
 
 from ipcs_model.actuator import volts_per_code
 from ipcs_model.params import AXES, RigParams
@@ -63,6 +63,25 @@ class Split:
     held: np.ndarray
     block: np.ndarray          # block index of every output sample (-1 in the guards)
     held_blocks: list[int]
+    _spans: dict[int, slice] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def span(self, b: int) -> slice:
+        """The output samples from the first to the last of block `b` (a block is one run of samples).
+
+        Parameters
+        ----------
+        b : int
+            Block index.
+
+        Returns
+        -------
+        slice
+            Index the (n_out, ...) arrays with it; `block[span] == b` selects the block inside it.
+        """
+        if b not in self._spans:
+            rows = np.flatnonzero(self.block == b)
+            self._spans[b] = slice(int(rows[0]), int(rows[-1]) + 1) if rows.size else slice(0, 0)
+        return self._spans[b]
 
 
 def split_blocks(t: np.ndarray, guard_s: float) -> Split:
@@ -276,9 +295,10 @@ def _score(c: Candidate, ee: EquationError, split: Split, weights: np.ndarray, n
     # (an idle axis) do not vote.  A cause needs two improved blocks at least.
     improved, total, count = 0.0, 0.0, 0
     for b in split.held_blocks:
-        inside = split.block == b
-        after = np.sum(weighted_ms(c.residual, weights, inside)[cols])
-        before = np.sum(weighted_ms(ee.baseline, weights, inside)[cols])
+        span = split.span(b)
+        inside, w = split.block[span] == b, weights[span]
+        after = np.sum(weighted_ms(c.residual[span], w, inside)[cols])
+        before = np.sum(weighted_ms(ee.baseline[span], w, inside)[cols])
         if abs(after - before) > 1e-9 * max(before, 1e-300):
             total += before
             if after < before:
@@ -355,8 +375,12 @@ def parameter_intervals(c: Candidate, ee: EquationError, split: Split, weights: 
     names = judged_parameters(c.cause, c.axis)
     blocks = sorted({int(b) for b in split.block if b >= 0})
     estimates: dict[str, list[float]] = {n: [] for n in names}
+    scaled = weights / norm
     for b in blocks:
-        fit = refit(Fitter(ee, split.block == b, weights / norm), c)
+        inside = split.block == b
+        # The block's own samples only: its window's residual is the whole recording's there.
+        window, span = ee.window(np.flatnonzero(inside))
+        fit = refit(Fitter(window, inside[span], scaled[span]), c)
         for n in names:
             estimates[n].append(fit.values[n])
     cols = [ee.channels.index(ch) for ch in c.channels]
@@ -364,7 +388,7 @@ def parameter_intervals(c: Candidate, ee: EquationError, split: Split, weights: 
     correction_rms = float(np.sqrt(np.mean(weighted_ms(correction, weights, split.held)[cols] *
                                            ee.force_scale[cols] ** 2)))
     f_res = force_resolution_n(ee.params, c.channels)
-    t_factor = float(student_t.ppf(0.5 + CONFIDENCE / 2, len(blocks) - 1))
+    t_factor = float(stdtrit(len(blocks) - 1, 0.5 + CONFIDENCE / 2))
     c.intervals, c.moved = {}, False
     for n in names:
         value, p0 = float(c.values[n]), float(nominal[n])
