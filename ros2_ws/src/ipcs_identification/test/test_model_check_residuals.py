@@ -10,6 +10,7 @@ from ipcs_identification.model_check.residuals import (
     EquationError,
     Kernel,
     cart_spring_forces,
+    direction_from_counts,
     drive_side,
     driver_volts,
 )
@@ -30,6 +31,19 @@ def test_kernel_turns_positions_into_exact_accelerations():
         x = c0 + c1 * s + c2 * s ** 2 + c3 * s ** 3          # x'' at s = 0 is 2 c2
         assert np.dot(k.k2, x) == pytest.approx(2 * c2, rel=1e-9, abs=1e-9)
     assert k.k.sum() == pytest.approx(1.0, abs=1e-8)
+
+
+def test_the_joint_sign_follows_the_counts_through_a_stay_and_turns_in_its_middle():
+    step = 0.01
+    assert direction_from_counts(step * np.array([0, 0, 1, 1, 1, 1, 1, 0, 0]), step).tolist() == \
+        [1, 1, 1, 1, 0, -1, -1, -1, -1]
+    assert direction_from_counts(step * np.array([3, 3, 2, 2, 2, 1, 1]), step).tolist() == [-1] * 7
+    # A slow swing (0.03 counts per sample at most): the rate estimate is zero on most samples, the
+    # counts still tell the way the joint moves everywhere but next to the turns.
+    t = np.arange(0.0, 4.0, DT)
+    angle = step * np.round(5.0 * np.sin(np.pi * t))
+    agree = direction_from_counts(angle, step) == np.sign(np.cos(np.pi * t))
+    assert np.mean(agree) > 0.95
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.0007, 0.002, 0.0053])

@@ -7,7 +7,7 @@ excitation, or the suite's HybridController).  Here: its equations agree with th
 balancer gives `none`, and every cause of the catalogue, planted at twice its detection limit
 (docs/model_check.md, section 7), is named with its axis and its main parameter within 25 %.  One
 recording per cause, the axis and sign alternating over the catalogue; the three-seed sweep over
-both axes and signs is bench/model_check_second_plant.py.
+both axes and signs is `bench/model_check_sweeps.py sweep`.
 """
 
 from __future__ import annotations
@@ -110,17 +110,7 @@ def test_a_clean_second_plant_recording_gives_none(kind):
     assert [c.label for c in result.named] == [], [(c.label, c.values, round(c.score, 3)) for c in result.named]
 
 
-JOINT_FRICTION_OVERSHOOT = (
-    "measured 2026-12-17 (seed 102, jc planted 0.468 N = nominal 0.168 x 2.79): named joint_friction/theta "
-    "but jc 0.581 N, a move of +0.413 N against +0.300 N planted (38 % over; interval 0.519-0.644 N). The "
-    "second plant's joint friction is Coulomb tanh(w / 1e-3 rad/s) + viscous, the check's an erf-smoothed "
-    "sign of the estimated rate: the levels differ at the small joint rates of balancing")
-
-
-OVERSHOOT = pytest.mark.xfail(strict=True, reason=JOINT_FRICTION_OVERSHOOT)
-
-
-@pytest.mark.parametrize("cause", [pytest.param(c, marks=OVERSHOOT) if c == "joint_friction" else c for c in CAUSES])
+@pytest.mark.parametrize("cause", CAUSES)
 def test_each_cause_at_twice_its_limit_is_named_on_the_second_plant(cause):
     axis, size = planted_case(cause)
     truth, where, true = simulated_recordings.planted(NOMINAL, cause, axis, size)

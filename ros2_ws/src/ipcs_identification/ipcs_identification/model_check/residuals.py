@@ -31,7 +31,6 @@ from functools import cached_property
 import numpy as np
 from numpy.polynomial import Polynomial
 from scipy.signal import savgol_filter
-from scipy.special import erf
 
 from ipcs_model import actuator, dynamics, friction, sensors
 from ipcs_model.params import ANGLES, AXES, RigParams
@@ -184,6 +183,48 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
     return actuator.driver_input_volts_array(imp, u)
+
+
+def direction_from_counts(angle_rad: np.ndarray, step_rad: float) -> np.ndarray:
+    """The direction a quantised angle moves at each sample, from the count changes around it.
+
+    Between two count changes the angle stays on one count.  If both changes go the same way the
+    joint moved that way throughout; if they go opposite ways it turned inside the count, entering
+    and leaving through the same edge, which for a locally parabolic path is a turn at the middle of
+    the stay: the sign is the first change's before the middle and the second's after it (0 on the
+    middle sample).  Before the first change and after the last, the one known change's direction.
+
+    Parameters
+    ----------
+    angle_rad : numpy.ndarray
+        Measured angle (n,), in rad, in steps of `step_rad`.
+    step_rad : float
+        One encoder count, in rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,): +1 or -1, 0 on the middle sample of a turn; all 0 if the counts never change.
+    """
+    counts = np.rint(np.asarray(angle_rad, float) / step_rad)
+    n = len(counts)
+    change = np.diff(counts)
+    at = np.flatnonzero(change)               # a count change between samples at[i] and at[i] + 1
+    if at.size == 0:
+        return np.zeros(n)
+    way = np.sign(change[at])
+    k = np.arange(n)
+    before = np.searchsorted(at, k, side="left") - 1      # the last change before sample k (at < k)
+    after = before + 1                                    # the next one (at >= k)
+    has_before, has_after = before >= 0, after < at.size
+    last = np.clip(before, 0, at.size - 1)
+    following = np.clip(after, 0, at.size - 1)
+    came = np.where(has_before, way[last], way[following])
+    goes = np.where(has_after, way[following], way[last])
+    # the stay on one count runs from at[before] + 1/2 to at[after] + 1/2 samples
+    middle = 0.5 * (np.where(has_before, at[last], -1) + np.where(has_after, at[following], n) + 1)
+    turned = np.where(k < middle, came, np.where(k > middle, goes, 0.0))
+    return np.where(came == goes, came, turned)
 
 
 @dataclass
@@ -571,18 +612,18 @@ class EquationError:
         return np.where(self.moving(axis), f, 0.0)
 
     @cached_property
-    def angle_rate_noise(self) -> float:
-        """Std of the angle-rate estimate from the encoders' quantisation, in rad/s."""
-        half = ANGLE_RATE_WINDOW // 2
-        i = np.arange(-half, half + 1)
-        coefficients = i / np.sum(i * i)
-        return float(sensors.angle_rad_per_count(self.params) / math.sqrt(12.0)
-                     * np.linalg.norm(coefficients) / self.rec.dt)
+    def joint_signs(self) -> np.ndarray:
+        """sgn(rate) of each joint (n, 2), read from its encoder counts (`direction_from_counts`)."""
+        step = sensors.angle_rad_per_count(self.params)
+        return np.column_stack([direction_from_counts(self.q[:, 2 + i], step) for i in range(len(ANGLES))])
 
     def joint_sign(self, angle: str) -> np.ndarray:
-        """E[sgn(rate)] given the estimate, in [-1, 1]: near zero the quantised angle cannot tell the sign."""
-        rate = self.qd[:, 2 + ANGLES.index(angle)]
-        return erf(rate / (math.sqrt(2.0) * self.angle_rate_noise))
+        """sgn(rate) of one joint, in [-1, 1]: the direction of its last and next count changes.
+
+        Not the sign of the rate estimate: below a count per rate window (most of balancing) that
+        estimate is zero between count changes, while the rod keeps moving the way the counts go.
+        """
+        return self.joint_signs[:, ANGLES.index(angle)]
 
     def joint_torque_samples(self, params: RigParams, angle: str) -> np.ndarray:
         """Eq. (8) with ipcs_model.friction's constants, in N m; its sgn(rate) is `joint_sign`."""
@@ -884,3 +925,4 @@ def _correlate(x: np.ndarray, weights: np.ndarray, out: np.ndarray, n: int) -> n
     res = np.stack([np.convolve(r, weights[::-1], mode="valid")[out - n] if r.any() else np.zeros(len(out))
                     for r in flat])
     return res.reshape(x.shape[:-1] + (len(out),))
+
