@@ -2,7 +2,7 @@
 
     python bench/model_check_sweeps.py limits [--plant suite|second] [--axis x] [--causes dac_offset ...] [--seed 4100]
     python bench/model_check_sweeps.py sweep --clean 20 [--plants suite second]
-    python bench/model_check_sweeps.py sweep --causes all --seeds 3 [--plants second] [--factor 2]
+    python bench/model_check_sweeps.py sweep --causes all --seeds 3 [--plants second] [--factor 2] [--part I N]
 
 `limits`: for each cause the size is bisected (geometrically, `--steps` times) between the bracket of
 BRACKETS.  A probe is one 30 s recording (LQR balancing: the multisine setpoint on the suite's plant,
@@ -16,7 +16,8 @@ limit with three seeds by `sweep`.
 HybridController; each must give `none`.  `sweep --causes`: every cause on both axes and both signs
 where a sign exists, at `--factor` times its detection limit (LIMITS), `--seeds` recordings each; each
 must be named first with its axis and its main parameter within 25 %.  One line per recording, then
-the count per plant; exit code 1 if any recording is judged wrong.
+the count per plant; exit code 1 if any recording is judged wrong.  `--part I N` runs every N-th
+recording from the I-th with the seeds of the whole sweep (N processes on N cores make the whole sweep).
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ CART_ONLY = ("stribeck",)
 # Detection limits in 30 s on X (|size| in simulated_recordings.planted's units): the smallest size named
 # right by `limits` (suite plant, X, seed 4100, 2026-12-17; docs/model_check.md section 7).  Where the
 # bracket's bottom was not reached the true limit is lower (the docs' table says which).
-LIMITS = {"input_delay": 1.59e-4, "encoder_offset": 1.06e-3, "joint_friction": 0.894, "stribeck": 1.414,
+# joint_friction: re-bisected with 4 steps (2026-12-17 17:25, seed 4100): +52 % missed, +68 % right, with
+# the count-direction joint sign and with the earlier erf sign alike (the 2-step figure was +89 %).
+LIMITS = {"input_delay": 1.59e-4, "encoder_offset": 1.06e-3, "joint_friction": 0.680, "stribeck": 1.414,
           "coulomb_asymmetry": 0.0532, "viscous": 0.0278, "dac_offset": 2.78e-3, "dac_deadzone": 5.57e-3,
           "servo_gain": 0.0133, "cart_mass": 0.0243, "cable_spring": 1.02, "cogging": 0.0278,
           "backlash": 2.16e-5}
@@ -208,6 +211,8 @@ def _sweep(args) -> int:
         record = recorder(plant)
         ok = total = 0
         for i in range(args.clean):
+            if i % args.parts != args.part:
+                continue
             kind, seed = ("lqr", "hybrid")[i % 2], args.first_seed + i
             t0 = time.perf_counter()
             result = check(record(nominal, nominal, seed, kind), nominal)
@@ -215,7 +220,9 @@ def _sweep(args) -> int:
             total, ok = total + 1, ok + (not named)
             print(f"{plant} clean {kind} seed {seed}: {', '.join(named) or 'none'} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
-        for cause, axis, size, seed in cases(causes, args.seeds, args.first_seed + 500, args.factor):
+        for n, (cause, axis, size, seed) in enumerate(cases(causes, args.seeds, args.first_seed + 500, args.factor)):
+            if n % args.parts != args.part:
+                continue
             truth, where, true = simulated_recordings.planted(nominal, cause, axis, size)
             t0 = time.perf_counter()
             rec = record(truth, nominal, seed, "cart_only" if cause in CART_ONLY else "lqr")
@@ -259,7 +266,13 @@ def main(argv: list[str] | None = None) -> int:
     swp.add_argument("--seeds", type=int, default=3)
     swp.add_argument("--first-seed", type=int, default=8000)
     swp.add_argument("--factor", type=float, default=2.0)
+    swp.add_argument("--part", type=int, nargs=2, default=(0, 1), metavar=("I", "N"),
+                     help="run every N-th recording from the I-th (0-based; the seeds stay those of the whole sweep)")
     args = ap.parse_args(argv)
+    if args.mode == "sweep":
+        args.part, args.parts = args.part
+        if not 0 <= args.part < args.parts:
+            ap.error("--part I N needs 0 <= I < N")
     return _limits(args) if args.mode == "limits" else _sweep(args)
 
 
