@@ -25,6 +25,8 @@ NOMINAL = load_rig_params()
 # below: every planted cause named on its axis, its main parameter within 11 % of the planted move (the
 # tolerance is 25 %; joint_friction 10.1 %, backlash 6.1 %, the others <= 0.6 %), the held-out residual
 # cut by 0.499 (joint_friction) to 0.98 (MIN_REDUCTION 0.30), and the clean recordings' best score below 0.
+# With the joint sign read from the counts (2026-12-17 17:25): joint_friction jc 0.8815 N for 0.8808 planted
+# (0.1 %, was 0.970), its held-out residual cut by 0.621.
 BALANCING_S = 20.0
 CART_ONLY_CAUSES = {"stribeck"}
 # The parameters each cause is judged by; the ones marked as deviations are compared as the change
