@@ -132,6 +132,48 @@ class Kernel:
         return self.cumulative(m * dt - delay_s) - self.cumulative((m - 1) * dt - delay_s), m0
 
 
+def direction_from_counts(angle_rad: np.ndarray, step_rad: float) -> np.ndarray:
+    """The direction a quantised angle moves at each sample, from the count changes around it.
+
+    Between two count changes the angle stays on one count.  If both changes go the same way the
+    joint moved that way throughout; if they go opposite ways it turned inside the count, entering
+    and leaving through the same edge, which for a locally parabolic path is a turn at the middle of
+    the stay: the sign is the first change's before the middle and the second's after it (0 on the
+    middle sample).  Before the first change and after the last, the one known change's direction.
+
+    Parameters
+    ----------
+    angle_rad : numpy.ndarray
+        Measured angle (n,), in rad, in steps of `step_rad`.
+    step_rad : float
+        One encoder count, in rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,): +1 or -1, 0 on the middle sample of a turn; all 0 if the counts never change.
+    """
+    counts = np.rint(np.asarray(angle_rad, float) / step_rad)
+    n = len(counts)
+    change = np.diff(counts)
+    at = np.flatnonzero(change)               # a count change between samples at[i] and at[i] + 1
+    if at.size == 0:
+        return np.zeros(n)
+    way = np.sign(change[at])
+    k = np.arange(n)
+    before = np.searchsorted(at, k, side="left") - 1      # the last change before sample k (at < k)
+    after = before + 1                                    # the next one (at >= k)
+    has_before, has_after = before >= 0, after < at.size
+    last = np.clip(before, 0, at.size - 1)
+    following = np.clip(after, 0, at.size - 1)
+    came = np.where(has_before, way[last], way[following])
+    goes = np.where(has_after, way[following], way[last])
+    # the stay on one count runs from at[before] + 1/2 to at[after] + 1/2 samples
+    middle = 0.5 * (np.where(has_before, at[last], -1) + np.where(has_after, at[following], n) + 1)
+    turned = np.where(k < middle, came, np.where(k > middle, goes, 0.0))
+    return np.where(came == goes, came, turned)
+
+
 def cart_spring_forces(params: RigParams, axis: str, position: np.ndarray) -> np.ndarray:
     """Cable spring and cogging on one cart: -k x - A sin(2 pi x / P), as ipcs_sim.plant applies them.
 
@@ -183,48 +225,6 @@ def driver_volts(imp, u: np.ndarray) -> np.ndarray:
     if imp.dac_offset_v == 0.0 and imp.dac_deadzone_v == 0.0:
         return u
     return actuator.driver_input_volts_array(imp, u)
-
-
-def direction_from_counts(angle_rad: np.ndarray, step_rad: float) -> np.ndarray:
-    """The direction a quantised angle moves at each sample, from the count changes around it.
-
-    Between two count changes the angle stays on one count.  If both changes go the same way the
-    joint moved that way throughout; if they go opposite ways it turned inside the count, entering
-    and leaving through the same edge, which for a locally parabolic path is a turn at the middle of
-    the stay: the sign is the first change's before the middle and the second's after it (0 on the
-    middle sample).  Before the first change and after the last, the one known change's direction.
-
-    Parameters
-    ----------
-    angle_rad : numpy.ndarray
-        Measured angle (n,), in rad, in steps of `step_rad`.
-    step_rad : float
-        One encoder count, in rad.
-
-    Returns
-    -------
-    numpy.ndarray
-        (n,): +1 or -1, 0 on the middle sample of a turn; all 0 if the counts never change.
-    """
-    counts = np.rint(np.asarray(angle_rad, float) / step_rad)
-    n = len(counts)
-    change = np.diff(counts)
-    at = np.flatnonzero(change)               # a count change between samples at[i] and at[i] + 1
-    if at.size == 0:
-        return np.zeros(n)
-    way = np.sign(change[at])
-    k = np.arange(n)
-    before = np.searchsorted(at, k, side="left") - 1      # the last change before sample k (at < k)
-    after = before + 1                                    # the next one (at >= k)
-    has_before, has_after = before >= 0, after < at.size
-    last = np.clip(before, 0, at.size - 1)
-    following = np.clip(after, 0, at.size - 1)
-    came = np.where(has_before, way[last], way[following])
-    goes = np.where(has_after, way[following], way[last])
-    # the stay on one count runs from at[before] + 1/2 to at[after] + 1/2 samples
-    middle = 0.5 * (np.where(has_before, at[last], -1) + np.where(has_after, at[following], n) + 1)
-    turned = np.where(k < middle, came, np.where(k > middle, goes, 0.0))
-    return np.where(came == goes, came, turned)
 
 
 @dataclass
