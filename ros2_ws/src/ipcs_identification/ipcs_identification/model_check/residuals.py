@@ -613,9 +613,19 @@ class EquationError:
 
     @cached_property
     def joint_signs(self) -> np.ndarray:
-        """sgn(rate) of each joint (n, 2), read from its encoder counts (`direction_from_counts`)."""
+        """sgn(rate) of each joint (n, 2), read from its encoder counts (`direction_from_counts`).
+
+        A stay on one count can last any time, so a recording that is a window of a longer one (it has
+        `whole` and `first`) takes the directions of the whole recording's counts.
+        """
         step = sensors.angle_rad_per_count(self.params)
-        return np.column_stack([direction_from_counts(self.q[:, 2 + i], step) for i in range(len(ANGLES))])
+        rec = self.rec
+        whole = getattr(rec, "whole", None)
+        if whole is None:
+            angles, first = [self.q[:, 2 + i] for i in range(len(ANGLES))], 0
+        else:
+            angles, first = [np.asarray(whole.theta, float), np.asarray(whole.phi, float)], int(getattr(rec, "first", 0))
+        return np.column_stack([direction_from_counts(a, step)[first:first + rec.n] for a in angles])
 
     def joint_sign(self, angle: str) -> np.ndarray:
         """sgn(rate) of one joint, in [-1, 1]: the direction of its last and next count changes.
