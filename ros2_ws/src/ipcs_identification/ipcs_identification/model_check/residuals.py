@@ -624,7 +624,8 @@ class EquationError:
         if whole is None:
             angles, first = [self.q[:, 2 + i] for i in range(len(ANGLES))], 0
         else:
-            angles, first = [np.asarray(whole.theta, float), np.asarray(whole.phi, float)], int(getattr(rec, "first", 0))
+            angles = [np.asarray(whole.theta, float), np.asarray(whole.phi, float)]
+            first = int(getattr(rec, "first", 0))
         return np.column_stack([direction_from_counts(a, step)[first:first + rec.n] for a in angles])
 
     def joint_sign(self, angle: str) -> np.ndarray:
