@@ -165,7 +165,10 @@ DROP_SAMPLES = 5000               # 10 s of simulated balancing
 # In lockstep a dropped command leaves the driver waiting for the controller's answer until this wall-time
 # timeout, then it answers the sample with the held command (what the card does with a lost frame in real
 # time); 20 ms keeps the 250 drops at 5 s of waiting.
-DROP_TIMEOUT_S = 0.02
+# A dropped command's sample is answered at once (DriverCore.on_lost_command): the timeout is only for a
+# late controller. At 0.02 s a busy core made the controller miss 25 samples in a row (fresh clone, load 4):
+# the watchdog tripped.
+DROP_TIMEOUT_S = 2.0
 
 
 def test_five_percent_of_commands_dropped_the_pendulum_stays_balanced(processes, probe):

@@ -231,6 +231,15 @@ class DriverCore:
             return [self._write(wall, answers=None)]
         return self._after_trip(wall)
 
+    def on_lost_command(self, answers: int | None, wall: float) -> list[Written]:
+        """A command that came and was thrown away (fault injection): in lockstep its sample is answered now
+        with the held output, as a timeout would, without waiting for one (the controller did answer)."""
+        self.counters["lost_commands"] += 1
+        if self.lockstep and self._pending is not None and answers is not None \
+                and answers % _U32 == self._pending[0] % _U32:
+            return [self._answer(wall)]
+        return []
+
     def poll(self, wall: float) -> list[Written]:
         """Run the timeouts: the zero frame of a trip (real time), a controller miss (lockstep)."""
         if self.lockstep:

@@ -442,6 +442,12 @@ class DriverNode(LifecycleNode):
     def _on_command(self, msg: ActuatorCommand) -> None:
         if self._drop_fraction and self._drop_random.random() < self._drop_fraction:
             self._dropped_commands += 1      # fault injection: as if the message never came
+            with self._lock:                 # lockstep: its sample gets the held output now, not after a timeout
+                lost = self.core.on_lost_command(msg.state_sample_counter, time.monotonic()) \
+                    if self._bus is not None and self._active else []
+                self._send_frames(lost)
+            if lost:
+                self._publish_written(lost)
             return
         wall = time.monotonic()
         with self._lock:

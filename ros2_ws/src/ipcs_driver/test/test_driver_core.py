@@ -261,6 +261,19 @@ def test_lockstep_timeout_answers_with_the_held_output_and_a_silent_controller_i
     assert rig.t > wall
 
 
+def test_a_lost_command_in_lockstep_answers_its_sample_at_once_with_the_held_output():
+    core, rig = armed(lockstep=True)
+    core.controller_present = True
+    _, _ = rig.sample()
+    rig.command(1.0, 0.0, answers=1)
+    _, _ = rig.sample()
+    assert core.on_lost_command(answers=1, wall=rig.t) == [], "not the sample it waits for"
+    out = core.on_lost_command(answers=2, wall=rig.t)
+    assert len(out) == 1 and out[0].codes == (force_to_code(PARAMS, "x", 1.0), 0) and out[0].answers == 2
+    assert core.next_deadline() is None and core.counters["controller_misses"] == 0
+    assert rig.command(0.5, 0.0, answers=2) == [], "the sample is answered already"
+
+
 def test_lockstep_watchdog_counts_samples_not_wall_time():
     core, rig = armed(lockstep=True, watchdog_s=0.05)
     rig.command(1.0, 0.0, answers=0)
