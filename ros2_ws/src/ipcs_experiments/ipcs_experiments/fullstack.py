@@ -560,10 +560,8 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     law[tripped] = LAW_FAULT
     t = (counters - first_armed) * dt
     setpoint = np.zeros((len(counters), 2))
-    # The controller takes a setpoint with the next state it answers, a scheduled one with its sample's state.
-    for entry in sorted(log.get("setpoints", []), key=lambda e: e.get("from_counter", e.get("counter", 0) + 1)):
-        start = entry["from_counter"] if "from_counter" in entry else entry["counter"] + 1
-        setpoint[counters >= start] = (entry["x"], entry["y"])
+    for entry in sorted(log.get("setpoints", []), key=_setpoint_start):
+        setpoint[counters >= _setpoint_start(entry)] = (entry["x"], entry["y"])
     events = []
     for record in log.get("applied", []):
         if record.get("success"):
@@ -574,6 +572,11 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
                   backend=f"full stack ({experiment.mode})",
                   meta={"bag": str(bag), "first_counter": int(lo), "first_armed_counter": int(first_armed)})
     return trace, diagnostics, counts
+
+
+def _setpoint_start(entry: dict) -> int:
+    """The first sample a logged setpoint applies to: a scheduled one its sample, another the next state answered."""
+    return entry["from_counter"] if "from_counter" in entry else entry["counter"] + 1
 
 
 def run_summary(run: FullStackRun) -> dict:
