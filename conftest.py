@@ -2,15 +2,72 @@
 
 Tests that share a module- or class-scoped fixture (one simulation or one running stack checked by several
 tests) must run in the same worker, or the fixture is built once per worker. Each such set becomes one
-`xdist_group`; every other test is scheduled on its own, so the long integration files spread over both
-workers instead of one file holding a worker for minutes.
+`xdist_group`; every other test is scheduled on its own, so the long files spread over both workers instead of
+one file holding a worker for minutes.
+
+The integration tests (tests/) run on two workers too, but only those in LOCKSTEP_SAFE run beside another
+test: they run in lockstep or in process, where a slower machine changes how long a run takes, not what it
+gives (the answer timeouts they depend on are >= 2 s, or their assertions are physical properties). Every
+other integration test runs real processes in real time (a recorder that must keep up, a watchdog, a graph
+that must settle) and is put in the one REALTIME_GROUP: one worker runs them one after another, as before,
+while the other works through the lockstep runs. Two real-time tests at once on a 2-core machine dropped
+samples, tripped the driver and crossed hub ports (2026-12-17).
 """
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 SHARED_SCOPES = ("module", "class")
+REALTIME_GROUP = "integration-realtime"
+INTEGRATION = "tests/integration/"
+# Node-id prefixes of the integration tests that may run beside another test (see the module docstring).
+LOCKSTEP_SAFE = (
+    "tests/integration/test_experiments.py::",        # composed lockstep (timeouts 2 s) or in process
+    "tests/integration/test_identification.py::",     # lockstep; the sequencer's answer is waited for
+    "tests/integration/test_composed.py::",           # two lockstep runs compared sample by sample, timeouts 2 s
+    "tests/integration/test_rig_driver.py::test_lockstep_runs_are_reproducible_for_a_seed",
+    "tests/integration/test_rig_driver.py::test_stiction_holds_the_cart_still_on_the_stop",
+    "tests/integration/test_rig_driver.py::test_constant_force_moves_the_cart_as_the_plant_model_predicts",
+    "tests/integration/test_faults.py::test_five_percent_of_commands_dropped",
+    # keeps the driver's 0.2 s answer timeout (it paces the samples after the kill); the test reads the zero's
+    # tick from the commands the controller did send, and holds no other sample to a tick
+    "tests/integration/test_faults.py::test_a_killed_controller_leaves_0_v",
+    "tests/integration/test_faults.py::test_a_thousand_fuzzed_frames",
+    "tests/integration/test_faults.py::test_nan_inf_and_huge_commands",
+    "tests/integration/test_faults.py::test_one_stray_sample_frame",
+)
+
+
+# Beside a real-time test, a lockstep one runs at this much lower priority (its processes inherit it): it only
+# takes longer, while the real-time test keeps the CPU it had when the integration tests ran one at a time.
+LOCKSTEP_NICE = 10
+
+
+def runs_in_real_time(nodeid: str) -> bool:
+    """An integration test that must not share the machine with another real-time test."""
+    return nodeid.startswith(INTEGRATION) and not nodeid.startswith(LOCKSTEP_SAFE)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """In an xdist worker, a lockstep integration test runs at nice +LOCKSTEP_NICE from its setup (module
+    fixtures included) to its teardown, with every process it starts."""
+    nodeid = item.nodeid
+    if not (os.environ.get("PYTEST_XDIST_WORKER") and nodeid.startswith(INTEGRATION)
+            and not runs_in_real_time(nodeid)):
+        return (yield)
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, before + LOCKSTEP_NICE)
+    try:
+        return (yield)
+    finally:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, before)   # back for the next test (root may lower it again)
+        except PermissionError:
+            pass
 
 
 def _shared_fixtures(item) -> set[str]:
@@ -54,6 +111,10 @@ def pytest_collection_modifyitems(config, items):
     # Marked before every other implementation runs: xdist's own turns the marks into the node ids'
     # `@group` suffix. In an xdist worker, `--dist loadgroup` shows as option.loadgroup.
     if getattr(config.option, "loadgroup", False):
-        for index, group in _groups(items).items():
-            items[index].add_marker(pytest.mark.xdist_group(name=group))
+        shared = _groups(items)
+        for index, item in enumerate(items):
+            # The real-time group holds the shared-fixture sets of its tests too: one group per test.
+            group = REALTIME_GROUP if runs_in_real_time(item.nodeid) else shared.get(index)
+            if group is not None:
+                item.add_marker(pytest.mark.xdist_group(name=group))
     return (yield)

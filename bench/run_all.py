@@ -11,6 +11,8 @@ Benchmarks, not tests: nothing here fails on a missed target; the summary says w
                   p99 <= 1 ms, deadline misses <= 0.1 %
   lockstep_speed  the full stack in lockstep (bench/lockstep_speed.py)                >= 2x real time
   model_check     60 s of data, and 10 min with --full (bench/model_check_speed.py)   <= 20 s for 60 s
+  realtime_experiment  `experiments realtime`: the recorded full stack in real time (separate processes,
+                  CAN hub), its checks and every sample recorded (was a test; real time is a figure here)
 --soak adds the 10-minute real-time run of the default watchdog (false trips; about 11 minutes,
 results/bench/soak.json); --full adds the model check of 10 min of data (about 2.5 min).
 The summary always shows the latest of both on file, with their dates.
@@ -131,6 +133,25 @@ def model_check(full: bool) -> dict:
     return {"benchmark": "model_check", "runs": rows, "output": out}
 
 
+def realtime_experiment(seconds: float) -> dict:
+    """`ros2 run ipcs_experiments experiments realtime`, in this process: the recorded real-time run."""
+    import tempfile
+
+    from ipcs_experiments import registry
+
+    with tempfile.TemporaryDirectory(prefix="ipcs-bench-realtime-") as out:
+        result = registry.get("realtime")(Path(out), duration_s=seconds)
+        trace = result.traces["run"]
+        stats = result.data["stats"]
+        return {"benchmark": "realtime_experiment", "seconds": seconds, "samples_recorded": result.data["samples"],
+                "recorded_percent": round(100.0 * trace.completeness(), 3),
+                "fault_time_s": result.data["fault_time_s"],
+                "latency_us": {"p50": stats.latency_p50_us, "p99": stats.latency_p99_us,
+                               "max": stats.latency_max_us},
+                "checks": [{"check": c.description, "passed": c.passed, "detail": c.detail} for c in result.checks],
+                "passed": result.passed}
+
+
 # ---------------------------------------------------------------- the summary
 
 def _fmt(value, unit: str = "", digits: int = 1) -> str:
@@ -226,6 +247,12 @@ def summary_markdown(results: dict, started: float) -> str:
                 f"{late:.3f} % of {_fmt(driver['answers_timed'], digits=0)}",
                 *(("p99 <= 1 ms, <= 0.1 %", since_start["p99"] <= 1000.0 and late <= 0.1)
                   if name.endswith("composed") else ("-", None)))
+    rte = results.get("realtime_experiment", {})
+    if rte.get("checks"):
+        failed = [c["check"] for c in rte["checks"] if not c["passed"]]
+        row(f"`experiments realtime`, {rte['seconds']:g} s: samples recorded; its checks",
+            f"{rte['recorded_percent']} %; " + ("all passed" if not failed else "failed: " + "; ".join(failed)),
+            "100 %, all pass", rte["recorded_percent"] == 100.0 and not failed)
     mc = results.get("model_check", {})
     if mc.get("missing"):
         row("model check", mc["missing"], "<= 20 s for 60 s", None)
@@ -254,7 +281,8 @@ def summary_markdown(results: dict, started: float) -> str:
 
 
 STEPS = ("control_step", "rig_alone", "executors", "loop_latency", "loop_latency_composed", "lockstep_speed",
-         "lockstep_speed_composed", "model_check")
+         "lockstep_speed_composed", "model_check",
+         "realtime_experiment")
 
 
 def main(argv=None) -> int:
@@ -297,6 +325,7 @@ def main(argv=None) -> int:
     step("lockstep_speed", lockstep_speed.run, 10.0 if args.quick else 20.0, None)
     step("lockstep_speed_composed", lockstep_speed.run, 10.0 if args.quick else 20.0, None, composed=True)
     step("model_check", model_check, args.full)
+    step("realtime_experiment", realtime_experiment, 15.0 if args.quick else 60.0)
     if args.soak:
         step("soak", loop_latency.soak, 600.0, None)
     elif (RESULTS / "soak.json").exists():

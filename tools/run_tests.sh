@@ -21,19 +21,21 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Two passes. The unit tests (ros2_ws/src: ROS-free, lockstep or time-as-input) on two pytest-xdist workers
-# (IPCS_TEST_WORKERS=0: in this process); the conftest.py at the root keeps tests that share a module fixture in
-# one worker. Then the integration tests (tests/) one at a time: each runs real processes whose recorder, probe
-# or real-time loop must keep up, and in a fresh clone of 2026-12-17 two of them running at once dropped
-# samples (recorder 78.5 %, probe), tripped the driver, or collided (the two-namespace cases). pytest's exit 5
-# ("no tests collected", e.g. a -k that selects nothing in one pass) counts as success unless both passes say it.
+# Two passes, each on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in this process). The unit tests
+# (ros2_ws/src: ROS-free, lockstep or time-as-input) first; the conftest.py at the root keeps tests that share a
+# module fixture in one worker. Then the integration tests (tests/): real processes. There the root conftest.py
+# puts every real-time test into one group that one worker runs one at a time (a recorder, a watchdog or a graph
+# that must keep up: two of them at once on this 2-core machine dropped samples and tripped the driver,
+# 2026-12-17), while the other worker takes the lockstep and in-process runs (conftest.LOCKSTEP_SAFE), whose
+# results do not depend on the load. pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in
+# one pass) counts as success unless both passes say it.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
 python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
 rc_unit=$?
-echo "[tests] integration tests, one at a time" >&2
-python -m pytest tests -p no:cacheprovider --durations=25 "$@"
+echo "[tests] integration tests: the real-time ones one at a time, the lockstep ones beside them" >&2
+python -m pytest tests -p no:cacheprovider --durations=25 "${xdist[@]}" "$@"
 rc_integration=$?
 if [ $rc_unit -eq 5 ] && [ $rc_integration -eq 5 ]; then rc=5
 elif [ $rc_unit -eq 5 ]; then rc=$rc_integration

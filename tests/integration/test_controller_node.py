@@ -113,13 +113,17 @@ class Client(TestNode):
         msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         return msg
 
-    def exchange(self, msg: PendulumState, with_status: bool = True, timeout: float = 5.0):
-        """Publish a state, return (command, status) answering it; republish if a best-effort sample was lost."""
+    def exchange(self, msg: PendulumState, with_status: bool = True, timeout: float = 10.0, resend_s: float = 2.0):
+        """Publish a state, return (command, status) answering it; republish if a best-effort sample was lost.
+
+        A republished state that was not lost is a second control step for the node: on a busy machine
+        (load 8-9) an answer took over 0.5 s, and the status decimation counted one step more. Loopback
+        loses a sample far less often than a busy machine delays one, hence the long resend_s."""
         counter = msg.sample_counter
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.state_pub.publish(msg)
-            resend = time.monotonic() + 0.5
+            resend = time.monotonic() + resend_s
             while time.monotonic() < min(resend, deadline):
                 with self.lock:
                     command = self.commands.get(counter)

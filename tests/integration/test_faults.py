@@ -100,11 +100,14 @@ def start_balancing_lockstep(processes, p: Probe, driver: dict | None = None) ->
     return stack
 
 
-def wait_samples(p: Probe, count: int, stack: Stack | None, what: str) -> None:
-    """Until `count` more driver states have arrived (a hang guard: lockstep runs at about real time)."""
+def wait_samples(p: Probe, count: int, stack: Stack | None, what: str, truth: bool = False) -> None:
+    """Until `count` more driver states (and with `truth`, as many more true states of the rig) have arrived
+    (a hang guard: lockstep runs at about real time). The two streams come on two subscriptions: on a busy
+    machine the probe took the truth 69 samples behind the states (2026-12-17)."""
     with p.lock:
-        first = len(p.states)
-    p.wait_for(lambda: len(p.states) >= first + count, 30 + count * DT * 10, what, stack)
+        first, first_truth = len(p.states), len(p.truth)
+    p.wait_for(lambda: len(p.states) >= first + count and (not truth or len(p.truth) >= first_truth + count),
+               30 + count * DT * 10, what, stack)
 
 
 def test_a_killed_controller_leaves_0_v_at_the_card_from_the_first_tick_past_the_watchdog(processes, probe):
@@ -181,7 +184,7 @@ def test_five_percent_of_commands_dropped_the_pendulum_stays_balanced(processes,
     before = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
         first_state, first_truth = len(p.states), len(p.truth)
-    wait_samples(p, DROP_SAMPLES, stack, f"{DROP_SAMPLES} samples with dropped commands")
+    wait_samples(p, DROP_SAMPLES, stack, f"{DROP_SAMPLES} samples with dropped commands", truth=True)
     after = p.fresh_diag(DRIVER_STATUS)
     controller = p.fresh_diag(CONTROLLER_STATUS)
     with p.lock:
@@ -290,11 +293,12 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
     frames = malformed_frames(1000)
     assert len(frames) == 1000
     p = probe(answer=lambda m: (0.0, 0.0))
-    stack = Stack(group=processes, hub_channel="faults")
+    # Frames are under test, not timing: in lockstep the rig waits for every answer (up to 2 s of a busy
+    # machine), and the intruder's frames come between the samples, however fast they run.
+    stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
-    # Frames are under test, not timing: generous timeouts keep a loaded machine from tripping the driver.
-    stack.start("driver", {"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
+    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     driver_before, rig_before = p.fresh_diag(DRIVER_STATUS), p.fresh_diag(RIG_STATUS)
     intruder = can_clients(stack.channel)
@@ -304,7 +308,7 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
         intruder.bus.send(msg)
         if i % 20 == 19:
             time.sleep(0.01)
-    time.sleep(0.5)
+    wait_samples(p, 600, stack, "600 samples after the fuzzing")
     driver_after, rig_after = p.fresh_diag(DRIVER_STATUS), p.fresh_diag(RIG_STATUS)
     stack.check_alive()
 
@@ -353,7 +357,8 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
     stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")                  # at rest on the 18 deg stop; the clipped forces cannot move it
-    stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5})
+    stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5,
+                           "lockstep_controller_timeout_s": 2.0})
     p.wait_for(p.armed, 60, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
@@ -452,7 +457,7 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
-    stack.start("driver", {"auto_arm": True})
+    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     intruder = can_clients(stack.channel)

@@ -155,14 +155,16 @@ def test_driver_reports_the_rig_state_exactly(processes, probe):
 
 
 def test_stiction_holds_the_cart_still_on_the_stop(processes, probe):
-    """Resting on the 18 deg stop, armed, zero command and then a force below the breakaway: nothing moves.
-    A disturbance above the breakaway then does move it."""
+    """Lockstep: resting on the 18 deg stop, armed, zero command and then a force below the breakaway: nothing
+    moves. A disturbance above the breakaway then does move it."""
     below_x = 0.8 * min(PARAMS.cart["x"].friction.positive.stiction_n, PARAMS.cart["x"].friction.negative.stiction_n)
     below_y = 0.8 * min(PARAMS.cart["y"].friction.positive.stiction_n, PARAMS.cart["y"].friction.negative.stiction_n)
     phase = {"forces": (0.0, 0.0)}
     p = probe(answer=lambda m: phase["forces"], truth=True)
-    # Timing is not under test here: generous timeouts keep a loaded machine from tripping the driver.
-    bench = Bench(processes, driver={"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
+    # Timing is not under test here: in lockstep the rig waits for every answer (up to 2 s of a busy machine).
+    bench = Bench(processes, mode="lockstep", start_driver=False)
+    follow_truth(p, bench)
+    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
     p.wait_for(lambda: any(s.driver_state == PendulumState.DRIVER_ARMED for s in p.states), 20, "armed", bench)
     start = len(p.states)
     wait_states(p, bench, 750)
@@ -197,7 +199,7 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
     p = probe(answer=answer, truth=True)
     bench = Bench(processes, mode="lockstep", start_driver=False)
     follow_truth(p, bench)
-    bench.start_driver({"auto_arm": True})
+    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
     p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
     states, truth, dac = p.snapshot()
     changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for m in dac)

@@ -83,6 +83,9 @@ Progress = Callable[[str], None]
 
 # ---------------------------------------------------------------- parameter files
 
+LOCKSTEP_ANSWER_TIMEOUT_S = 2.0
+
+
 def _write_yaml(path: Path, node: str, values: dict) -> Path:
     path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
     return path
@@ -102,9 +105,12 @@ def overlay_files(experiment: Experiment, run_dir: Path) -> dict[str, tuple[Path
     return {
         "rig": (_write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),),
         # The conductor drives the driver's lifecycle (configure, activate) once everyone is matched; the
-        # driver then arms itself as soon as the controller talks.
+        # driver then arms itself as soon as the controller talks. In lockstep the driver waits up to
+        # LOCKSTEP_ANSWER_TIMEOUT_S for each answer (the package default, 0.2 s, lets a stall of a busy
+        # machine hold one output: the run would then depend on the load, not only on its seed).
         "driver": (_write_yaml(run_dir / "driver_overlay.yaml", "/**",
-                               {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0}),),
+                               {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0,
+                                "lockstep_controller_timeout_s": LOCKSTEP_ANSWER_TIMEOUT_S}),),
         "controller": (_write_yaml(run_dir / "controller_overlay.yaml", "/**", controller_values),),
     }
 
