@@ -3,6 +3,10 @@
     ros2 run ipcs_bringup composed [mode:=lockstep|realtime] [nodes:=rig,driver,controller]
                                    [NODE_params_files:=F,...] [NODE.PARAM:=VALUE ...]
 
+`nodes:=rig,driver,sequencer` is the identification's lockstep run (`ros2 run ipcs_experiments
+identify`): the sequencer (ipcs_experiments.sequencer_node, configured by sequencer.PARAM:=VALUE)
+answers the driver in the controller's place and ends the process when its session is done.
+
 The same nodes as the separate processes (RigNode, DriverNode, ControllerNode: the same names, topics,
 services and parameters, so `ros2 topic echo` and `ros2 param` see everything), built in one process
 and spun by one executor. With the rig among them (simulation) the two CAN ends talk through
@@ -34,6 +38,7 @@ NODE_CLASSES = {
     "rig": ("ipcs_sim.rig_node", "RigNode"),
     "driver": ("ipcs_driver.driver_node", "DriverNode"),
     "controller": ("ipcs_control.controller_node", "ControllerNode"),
+    "sequencer": ("ipcs_experiments.sequencer_node", "SequencerNode"),   # suite.HOSTED_NODES: identify's
 }
 VIRTUAL_INTERFACE = "virtual"
 

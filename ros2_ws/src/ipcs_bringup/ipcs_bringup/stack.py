@@ -151,8 +151,8 @@ class Stack:
         Each node gets the package's file, this stack's further files for it, and `params[node]`."""
         command = [find_executable("ipcs_bringup", "composed"), f"mode:={self.mode}", f"nodes:={','.join(nodes)}"]
         for name in nodes:
-            package, executable = NODES[name]
-            files = [str(f) for f in (package_config(package, executable), *self.params_files.get(name, ())) if f]
+            own = package_config(*NODES[name]) if name in NODES else None   # a hosted node has no file
+            files = [str(f) for f in (own, *self.params_files.get(name, ())) if f]
             if files:
                 command.append(f"{name}_params_files:={','.join(files)}")
             command += [f"{name}.{key}:={render_value(value)}" for key, value in (params or {}).get(name, {}).items()]

@@ -33,6 +33,9 @@ NODES = {
     "driver": ("ipcs_driver", "driver"),
     "controller": ("ipcs_control", "controller"),
 }
+# name -> package: nodes only a composed process hosts (`ros2 run ipcs_bringup composed`), no executable of
+# their own; the sequencer is the identification's stand-in for the controller (ros2 run ipcs_experiments identify).
+HOSTED_NODES = {"sequencer": "ipcs_experiments"}
 CAN_NODES = ("rig", "driver")            # the two ends of the CAN bus
 SIM_TIME_NODES = ("driver", "controller")  # follow the rig's /clock in lockstep
 
@@ -250,7 +253,7 @@ def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[
     Parameters
     ----------
     name : str
-        A key of NODES.
+        A key of NODES (or of HOSTED_NODES: no package file of its own).
     mode : str
         "lockstep" or "realtime": the rig's mode; in lockstep the driver and the controller use sim time.
     hub_url : str | None
@@ -271,9 +274,9 @@ def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[
     NodeSpec
         The node's package, executable, files, parameters, namespace and remaps.
     """
-    package, executable = NODES[name]
+    package, executable = NODES[name] if name in NODES else (HOSTED_NODES[name], "")
     if params_files is None:
-        default = package_config(package, executable, prefixes)
+        default = package_config(package, executable, prefixes) if executable else None
         params_files = (default,) if default else ()
     parameters: dict[str, ParamValue] = {}
     if name in CAN_NODES and hub_url is not None:
@@ -329,7 +332,7 @@ def options_from_arguments(arguments: Mapping[str, str], strict: bool = True) ->
     for key, text in arguments.items():
         if key in known:
             values[key] = text
-        elif "." in key and key.split(".", 1)[0] in NODES and key.split(".", 1)[1]:
+        elif "." in key and key.split(".", 1)[0] in (*NODES, *HOSTED_NODES) and key.split(".", 1)[1]:
             node, param = key.split(".", 1)
             overrides.setdefault(node, {})[param] = parse_value(text)
         elif strict:

@@ -47,3 +47,13 @@ def test_each_composed_node_gets_the_suites_namespace_and_a_lockstep_suite_outsi
     moved = composed_arguments(SuiteOptions(mode="lockstep", namespace="/rig2"), channel="c")
     for args in moved.values():
         assert args[1:5] == ["-r", "__ns:=/rig2", "-r", "/clock:=/rig2/clock"]
+
+
+def test_the_identifications_sequencer_is_hosted_beside_the_rig_and_driver_with_only_its_own_parameters():
+    from ipcs_bringup.launcher import split_arguments
+    from ipcs_bringup.suite import options_from_arguments
+    options = options_from_arguments(split_arguments(["nodes:=rig,driver,sequencer", "sequencer.session:=joints"]))
+    args = composed_arguments(options, channel="c")
+    assert list(args) == ["rig", "driver", "sequencer"]
+    assert _pairs(args["sequencer"]) == ["session:=joints"]
+    assert "--params-file" not in args["sequencer"]

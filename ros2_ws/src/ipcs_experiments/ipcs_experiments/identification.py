@@ -3,9 +3,10 @@
 Two sessions, each a run of the suite without the controller: the rig (simulated here; the card on
 the real rig), the driver (safety and limits on: soft limits, watchdog, over-stop and fall trips) and
 the recorder; in lockstep the rig and the driver are composed in one process (python-can's virtual
-bus), in real time they are separate processes on the CAN hub. The sequencer node in this process takes the
-controller's place: it answers every /ipcs/state with an /ipcs/command, from
-`ipcs_identification.rig_friction.sequence`.
+bus) with the sequencer, the controller's stand-in that answers every /ipcs/state with an
+/ipcs/command from `ipcs_identification.rig_friction.sequence` (ipcs_experiments.sequencer_node), so
+a sample never leaves that process; in real time the rig and the driver are separate processes on
+the CAN hub and the sequencer is a node in this process.
 
 1. carts: the rod rests on both stops (on the real rig: the operator lays it on the stops or removes
    it); velocity-loop sweeps, then breakaway ramps;
@@ -40,10 +41,10 @@ from ipcs_model.params import RigParams, RigParamsError, default_params_path, du
 from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
 from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver, wait_on_graph
+from .sequencer_node import FAULT_MARK, PROGRESS_MARK, REPORT_MARK, SequenceAnswer, write_plan
+from .sequencer_node import NODE_NAME as SEQUENCER_NODE
 
 PROGRAM = "identify"
-ARMED = 2
-FAULT_STATES = (3, 4)
 STALL_TIMEOUT_S = 20.0
 DRIVER_NODE = names.DRIVER_NODE
 RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
@@ -65,50 +66,19 @@ def sessions(params: RigParams) -> list[SessionSpec]:
             SessionSpec("joints", (0.0,) * 8, True, "hang the pendulum below the joint, at rest; carts at the centre")]
 
 
-class Sequencer:
-    """The controller's stand-in: one /ipcs/command per /ipcs/state, from a session object."""
+class StackProbe:
+    """This process's node on the run's graph: waits for the other nodes and starts the driver."""
 
-    def __init__(self, session, params: RigParams, domain_id: int) -> None:
-        from ipcs_common import names, qos
-        from ipcs_common.client import BackgroundNode
-        from ipcs_msgs.msg import ActuatorCommand, PendulumState
-
-        self.session, self.params = session, params
-        self.ros = BackgroundNode("ipcs_identification_sequencer", domain_id)
-        self.node = self.ros.node
-        self.names = names
-        self._command_type = ActuatorCommand
-        self.pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.STREAM)
-        self.sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
+    def __init__(self, domain_id: int, node_name: str = "ipcs_identification_probe") -> None:
         from lifecycle_msgs.srv import ChangeState
+
+        from ipcs_common.client import BackgroundNode
+
+        self.ros = BackgroundNode(node_name, domain_id)
+        self.node = self.ros.node
         self._change_state_type = ChangeState
         self.lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
-        self.gains = (params.cart["x"].servo_gain_n_per_v, params.cart["y"].servo_gain_n_per_v)
-        self.sequence = 0
-        self.armed_samples = 0
-        self.samples = 0
-        self.last_sample_wall = time.monotonic()
-        self.fault: str = ""
         self.errors: list[str] = []
-        self.ros.start("sequencer", self.errors.append)
-
-    def _on_state(self, msg) -> None:
-        self.samples += 1
-        self.last_sample_wall = time.monotonic()
-        volts = (0.0, 0.0)
-        if msg.driver_state == ARMED and not self.session.done:
-            volts = self.session.step((msg.x, msg.y, msg.theta, msg.phi))
-            self.armed_samples += 1
-        elif msg.driver_state in FAULT_STATES and self.armed_samples and not self.fault:
-            self.fault = f"the driver tripped (state {msg.driver_state}) in phase '{self.session.phase}'"
-        cmd = self._command_type()
-        cmd.header.stamp = msg.header.stamp
-        self.sequence += 1
-        cmd.sequence = self.sequence
-        cmd.state_sample_counter = msg.sample_counter
-        cmd.volts_x, cmd.volts_y = float(volts[0]), float(volts[1])
-        cmd.force_x, cmd.force_y = volts[0] * self.gains[0], volts[1] * self.gains[1]
-        self.pub.publish(cmd)
 
     def wait_graph(self, topic: str, node_name: str | None, publishers: bool, group: ProcessGroup, what: str) -> None:
         wait_on_graph(self.node, topic, node_name, publishers, STARTUP_TIMEOUT_S, group, what)
@@ -128,14 +98,115 @@ class Sequencer:
         self.ros.close()
 
 
+class Sequencer(StackProbe):
+    """The controller's stand-in in this process (real time): one /ipcs/command per /ipcs/state."""
+
+    def __init__(self, session, params: RigParams, domain_id: int) -> None:
+        from ipcs_common import qos
+        from ipcs_msgs.msg import ActuatorCommand, PendulumState
+
+        super().__init__(domain_id, "ipcs_identification_sequencer")
+        self.session = session
+        self.answer = SequenceAnswer(session, params)
+        self.sample_time_s = params.sample_time_s
+        self._command_type = ActuatorCommand
+        self.pub = self.node.create_publisher(ActuatorCommand, names.COMMAND, qos.STREAM)
+        self.sub = self.node.create_subscription(PendulumState, names.STATE, self._on_state, qos.SENSOR_DATA)
+        self.last_sample_wall = time.monotonic()
+        self.ros.start("sequencer", self.errors.append)
+
+    @property
+    def fault(self) -> str:
+        return self.answer.fault
+
+    @property
+    def armed_samples(self) -> int:
+        return self.answer.armed_samples
+
+    def _on_state(self, msg) -> None:
+        self.last_sample_wall = time.monotonic()
+        cmd = self._command_type()
+        self.answer.command(msg, cmd)
+        self.pub.publish(cmd)
+
+
 def _overlay(path: Path, values: dict) -> str:
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}, sort_keys=False))
     return str(path)
 
 
-def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: str | None, out_dir: Path,
-                mode: str = "lockstep", seed: int = 0, say=print) -> Path:
-    """One session on the suite without the controller; returns the bag directory."""
+def _sequencer_lines(child, mark: str) -> list[str]:
+    """The composed sequencer's log messages that start with `mark` (without the log prefix)."""
+    if child.log_path is None or not child.log_path.exists():
+        return []
+    tag = f"{names.NAMESPACE.strip('/')}.{SEQUENCER_NODE}]: "
+    lines = child.log_path.read_text(errors="replace").splitlines()
+    return [line.split(tag, 1)[1] for line in lines if tag in line and line.split(tag, 1)[1].startswith(mark)]
+
+
+def _follow_composed(spec: SessionSpec, composed, group: ProcessGroup, say) -> None:
+    """Until the composed rig, driver and sequencer end the session; relays its progress and its fault."""
+    next_report = time.monotonic() + 5.0
+    said = ""
+    log_size, log_changed = -1, time.monotonic()
+    while composed.process.poll() is None:
+        _check_children(group, allowed=("composed",))
+        now = time.monotonic()
+        size = composed.log_path.stat().st_size if composed.log_path is not None and composed.log_path.exists() \
+            else 0
+        if size != log_size:
+            log_size, log_changed = size, now
+        elif now - log_changed > STALL_TIMEOUT_S:
+            raise FullStackError(f"the composed rig, driver and sequencer logged nothing for {STALL_TIMEOUT_S:g} s")
+        if now >= next_report:
+            progress = _sequencer_lines(composed, PROGRESS_MARK)
+            if progress and progress[-1] != said:
+                said = progress[-1]
+                say(f"{spec.name}: {said[len(PROGRESS_MARK):]}")
+            next_report = now + 5.0
+        time.sleep(0.05)
+    code = composed.process.returncode
+    if code != 0:
+        faults = _sequencer_lines(composed, FAULT_MARK)
+        if faults:
+            raise FullStackError(faults[-1][len(FAULT_MARK):])
+        tail = group.log_tail(composed, 8)
+        raise FullStackError(f"the composed rig, driver and sequencer exited with code {code}"
+                             + (f"; its last output:\n{tail}" if tail else ""))
+    for report in _sequencer_lines(composed, REPORT_MARK):
+        say(f"{spec.name}: {report}")
+
+
+def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file: str, rig_params_file: str | None,
+                out_dir: Path, mode: str = "lockstep", seed: int = 0, say=print) -> Path:
+    """One session on the suite without the controller; returns the bag directory.
+
+    Parameters
+    ----------
+    spec : SessionSpec
+        The session (its name selects CartSession or JointSession).
+    plan : CartPlan | JointPlan | None
+        The session's plan (None: the defaults).
+    known_file : str
+        The rig parameter file known before the identification (the sequence's masses and gains).
+    rig_params_file : str | None
+        The simulated rig's true parameter file (None: the rig node's own).
+    out_dir : Path
+        Gets rosbag2, logs/ and the overlay files; must not hold a bag.
+    mode : str
+        "lockstep": the rig, the driver and the sequencer composed in one process (one executor,
+        python-can's virtual bus); "realtime": the rig and the driver as separate processes on the
+        CAN hub, the sequencer in this process.
+    seed : int
+        The rig's noise seed.
+    say : callable
+        Gets the progress lines.
+
+    Returns
+    -------
+    Path
+        The session's bag directory.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     bag = out_dir / "rosbag2"
     if bag.exists():
@@ -147,67 +218,91 @@ def run_session(spec: SessionSpec, session, known: RigParams, rig_params_file: s
     files = {"rig": (_overlay(out_dir / "rig_overlay.yaml", rig_values),),
              "driver": (_overlay(out_dir / "driver_overlay.yaml", {"autostart": False, "auto_arm": True,
                                                                    "lockstep_controller_wait_s": 10.0}),)}
-    # Lockstep: the rig and the driver composed in one process (python-can's virtual bus, no hub); the
-    # driver waits for the sequencer's answer to every sample, so this changes only how fast it runs.
-    # Real time: the separate processes and the hub, as on the rig.
+    # Lockstep: the rig, the driver and the sequencer composed in one process (python-can's virtual bus,
+    # no hub, one executor); the driver waits for the sequencer's answer to every sample, so this changes
+    # only how fast it runs. Real time: the separate processes and the hub, as on the rig.
     composed = mode == "lockstep"
     stack = Stack(mode=mode, log_dir=out_dir / "logs", params_files=files,
                   hub_priority=0 if composed else HUB_PRIORITY)
     group = stack.group
-    sequencer = None
+    probe: StackProbe | None = None
+    sequencer: Sequencer | None = None
+    session_type = CartSession if spec.name == "carts" else JointSession
     with local_ros_domain(stack.domain_id):
         try:
             say(f"{spec.name}: operator: {spec.operator}")
             say(f"{spec.name}: starting rig, recorder and driver ({mode}, "
-                + ("composed" if composed else "separate, CAN hub") + f", ROS domain {stack.domain_id})")
-            if not composed:
+                + ("composed with the sequencer" if composed else "separate, CAN hub")
+                + f", ROS domain {stack.domain_id})")
+            if composed:
+                probe = StackProbe(stack.domain_id)
+                probe.ros.start("probe", probe.errors.append)
+            else:
                 stack.start_hub()
-            sequencer = Sequencer(session, known, stack.domain_id)
-            if not composed:
+                known = load_rig_params(known_file)
+                probe = sequencer = Sequencer(session_type(known, plan), known, stack.domain_id)
                 stack.start("rig")
             recorder = group.start("recorder", [find_executable("ipcs_tools", "record"), "-o", str(bag), *BAG_TOPICS])
-            sequencer.wait_node(RECORDER_NODE, group)
+            probe.wait_node(RECORDER_NODE, group)
             if composed:
-                stack.start_composed(nodes=("rig", "driver"))
+                plan_file = str(write_plan(plan, out_dir / "plan.yaml")) if plan is not None else ""
+                child = stack.start_composed(
+                    params={"sequencer": {"session": spec.name, "rig_params_file": str(known_file),
+                                          "plan_file": plan_file}},
+                    nodes=("rig", "driver", "sequencer"))
             else:
                 stack.start("driver")
-            sequencer.wait_graph(sequencer.names.COMMAND, DRIVER_NODE, False, group, "the driver")
+            probe.wait_graph(names.COMMAND, DRIVER_NODE, False, group, "the driver")
             # the recorder subscribes once the driver publishes: nothing of the session is missed
-            sequencer.wait_graph(sequencer.names.STATE, RECORDER_NODE, False, group,
-                                 "the recorder following the driver")
-            deadline = time.monotonic() + STARTUP_TIMEOUT_S
-            while sequencer.sub.get_publisher_count() == 0:
-                if time.monotonic() > deadline:
-                    raise FullStackError("the driver's state publisher did not match")
-                _check_children(group)
-                time.sleep(0.05)
+            probe.wait_graph(names.STATE, RECORDER_NODE, False, group, "the recorder following the driver")
+            if composed:
+                probe.wait_graph(names.STATE, SEQUENCER_NODE, False, group, "the sequencer")
+            else:
+                assert sequencer is not None
+                deadline = time.monotonic() + STARTUP_TIMEOUT_S
+                while sequencer.sub.get_publisher_count() == 0:
+                    if time.monotonic() > deadline:
+                        raise FullStackError("the driver's state publisher did not match")
+                    _check_children(group)
+                    time.sleep(0.05)
             time.sleep(0.3)
-            sequencer.start_driver(group)
-            next_report = 0.0
-            while not session.done:
-                _check_children(group)
-                if sequencer.errors:
-                    raise FullStackError(sequencer.errors[0])
-                if sequencer.fault:
-                    raise FullStackError(sequencer.fault)
-                if time.monotonic() - sequencer.last_sample_wall > STALL_TIMEOUT_S:
-                    raise FullStackError(f"no sample for {STALL_TIMEOUT_S:g} s (phase '{session.phase}')")
-                if time.monotonic() >= next_report:
-                    say(f"{spec.name}: {session.phase}: t = {sequencer.armed_samples * known.sample_time_s:6.1f} s")
-                    next_report = time.monotonic() + 5.0
-                time.sleep(0.05)
+            probe.start_driver(group)
+            if composed:
+                _follow_composed(spec, child, group, say)
+            else:
+                assert sequencer is not None
+                _follow_sequencer(spec, sequencer, group, STALL_TIMEOUT_S, say)
             time.sleep(0.2)
             group.stop(recorder, timeout=15.0)
             if recorder.process.returncode not in (0, None):
                 raise FullStackError(f"the recorder exited with code {recorder.process.returncode}")
-            failures = getattr(session, "failures", [])
-            if failures:
-                say(f"{spec.name}: the sequence reports: {'; '.join(failures)}")
         finally:
             stack.stop()
-            if sequencer is not None:
-                sequencer.close()
+            if probe is not None:
+                probe.close()
     return bag
+
+
+def _follow_sequencer(spec: SessionSpec, sequencer: Sequencer, group: ProcessGroup, stall_timeout_s: float,
+                      say) -> None:
+    """Until this process's sequencer has run the session (real time); relays its progress."""
+    session = sequencer.session
+    next_report = 0.0
+    while not session.done:
+        _check_children(group)
+        if sequencer.errors:
+            raise FullStackError(sequencer.errors[0])
+        if sequencer.fault:
+            raise FullStackError(sequencer.fault)
+        if time.monotonic() - sequencer.last_sample_wall > stall_timeout_s:
+            raise FullStackError(f"no sample for {stall_timeout_s:g} s (phase '{session.phase}')")
+        if time.monotonic() >= next_report:
+            say(f"{spec.name}: {session.phase}: t = {sequencer.armed_samples * sequencer.sample_time_s:6.1f} s")
+            next_report = time.monotonic() + 5.0
+        time.sleep(0.05)
+    failures = getattr(session, "failures", [])
+    if failures:
+        say(f"{spec.name}: {REPORT_MARK}{'; '.join(failures)}")
 
 
 def run_identification(out_dir: Path, base_file: str | None = None, rig_params_file: str | None = None,
@@ -234,8 +329,8 @@ def run_identification(out_dir: Path, base_file: str | None = None, rig_params_f
     known = load_rig_params(base)
     bags = []
     for spec in sessions(known):
-        session = CartSession(known, cart_plan) if spec.name == "carts" else JointSession(known, joint_plan)
-        bags.append(run_session(spec, session, known, rig_params_file, out_dir / spec.name, mode, seed, say))
+        plan = cart_plan if spec.name == "carts" else joint_plan
+        bags.append(run_session(spec, plan, base, rig_params_file, out_dir / spec.name, mode, seed, say))
     recordings = [validate(load_recording(bag)) for bag in bags]
     result = identify(recordings, known)
     return write_report(result, base, out_dir)
