@@ -345,6 +345,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decay-s", type=float, default=JointPlan().decay_s, help="free oscillation per release")
     args = parser.parse_args(argv)
+    if not (math.isfinite(args.decay_s) and args.decay_s > 0):
+        parser.error(f"--decay-s: must be a positive number of seconds, got {args.decay_s:g}")
+    if not 0 <= args.seed < 2 ** 31:
+        parser.error(f"--seed: must be 0..{2 ** 31 - 1} (the rig's noise seed), got {args.seed}")
     started = time.monotonic()
 
     def stop(_signum, _frame):
