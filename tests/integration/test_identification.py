@@ -2,7 +2,8 @@
 
 The simulated rig (with a perturbed friction file the sequence does not know), the driver with
 its safety on and the sequencer that answers the driver's samples, composed in one process in
-lockstep (ipcs_experiments.sequencer_node), and the recorder in another. Both sessions are recorded to rosbag2, read back and fitted.
+lockstep (ipcs_experiments.sequencer_node), and the recorder in another. Both sessions are recorded
+to rosbag2, read back and fitted.
 One seed here, on a shorter plan than the CLI's (SHORT_CARTS, SHORT_JOINTS: 86 s simulated instead of
 109 s); three seeds of the same sequence code run in process on the default plan in
 ros2_ws/src/ipcs_identification/test/test_rig_friction_recovery.py. On the short plan, in process,

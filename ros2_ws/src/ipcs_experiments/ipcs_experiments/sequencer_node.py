@@ -10,10 +10,10 @@ through `SequenceAnswer`.
 Parameters (read once): `session` (carts | joints), `plan_file` (the session's CartPlan or JointPlan
 as YAML, `write_plan`; empty: the defaults), `rig_params_file` (what is known before the
 identification; empty: the paper's file), `trailing_samples`, `stall_timeout_s`, `progress_period_s`.
-The node ends the process (`finished`) `trailing_samples` samples (0 V) after the session is done
-(exit 0), when the driver trips while the
-session runs or no sample came for `stall_timeout_s` (exit 1, one log line "fault: ..."). Its
-progress is a log line "progress: PHASE: t = ... s" every `progress_period_s` (wall clock).
+The node ends the process (`finished`, `exit_code`): `trailing_samples` samples (0 V) after the
+session is done (exit 0); when the driver trips while the session runs or no sample came for
+`stall_timeout_s` (exit 1, one log line "fault: ..."). Its progress is a log line
+"progress: PHASE: t = ... s" every `progress_period_s` (wall clock).
 """
 
 from __future__ import annotations
