@@ -41,7 +41,7 @@ from ipcs_model.params import RigParams, RigParamsError, default_params_path, du
 from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
 from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver, wait_on_graph
-from .sequencer_node import FAULT_MARK, PROGRESS_MARK, REPORT_MARK, SequenceAnswer, write_plan
+from .sequencer_node import DONE_MARK, FAULT_MARK, PROGRESS_MARK, REPORT_MARK, SequenceAnswer, write_plan
 from .sequencer_node import NODE_NAME as SEQUENCER_NODE
 
 PROGRAM = "identify"
@@ -173,6 +173,8 @@ def _follow_composed(spec: SessionSpec, composed, group: ProcessGroup, say) -> N
         tail = group.log_tail(composed, 8)
         raise FullStackError(f"the composed rig, driver and sequencer exited with code {code}"
                              + (f"; its last output:\n{tail}" if tail else ""))
+    if not _sequencer_lines(composed, DONE_MARK):
+        raise FullStackError("the composed rig, driver and sequencer ended before the session was done")
     for report in _sequencer_lines(composed, REPORT_MARK):
         say(f"{spec.name}: {report}")
 

@@ -13,7 +13,8 @@ identification; empty: the paper's file), `trailing_samples`, `stall_timeout_s`,
 The node ends the process (`finished`, `exit_code`): `trailing_samples` samples (0 V) after the
 session is done (exit 0); when the driver trips while the session runs or no sample came for
 `stall_timeout_s` (exit 1, one log line "fault: ..."). Its progress is a log line
-"progress: PHASE: t = ... s" every `progress_period_s` (wall clock).
+"progress: PHASE: t = ... s" every `progress_period_s` (wall clock), its end "done: SESSION after N
+armed samples".
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ FAULT_STATES = (3, 4)
 SESSIONS = {"carts": (CartPlan, CartSession), "joints": (JointPlan, JointSession)}
 PROGRESS_MARK = "progress: "
 FAULT_MARK = "fault: "
+DONE_MARK = "done: "
 REPORT_MARK = "the sequence reports: "
 
 SPECS = [
@@ -177,7 +179,7 @@ class SequencerNode(Node):
                 if failures:
                     self.get_logger().warning(REPORT_MARK + "; ".join(failures))
             if self.answer.samples - self._done_at >= self.trailing_samples:
-                self._end(0, f"{self.session_name}: done after {self.answer.armed_samples} armed samples")
+                self._end(0, f"{DONE_MARK}{self.session_name} after {self.answer.armed_samples} armed samples")
 
     def _report_progress(self) -> None:
         t = self.answer.armed_samples * self.sample_time_s
