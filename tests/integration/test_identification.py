@@ -64,6 +64,9 @@ def test_both_sessions_were_recorded_through_the_driver_without_a_gap(run):
         log = (directory / session / "logs" / "recorder.log").read_text()
         for topic in ("/ipcs/state", "/ipcs/command", "/ipcs/dac"):
             assert re.search(rf"{topic}: 0 samples dropped \(\w+ gaps\), 0 out of order", log), (session, log)
+        # lockstep: the driver waited for every answer; the sequencer answers all but the state after its end
+        counts = {t: int(n) for t, n in re.findall(r"(/ipcs/\w+) (\d+)", log.split("rosbag2: ", 1)[1].splitlines()[0])}
+        assert counts["/ipcs/command"] == counts["/ipcs/state"] - 1, (session, counts)
     report = json.loads((directory / "report.json").read_text())
     assert report == json.loads(json.dumps(summary))
     assert all(b["breakaways_n"] for b in report["branches"].values())

@@ -41,7 +41,7 @@ from ipcs_model.params import RigParams, RigParamsError, default_params_path, du
 from ipcs_tools.recorder import SUBSCRIBER_NODE_NAME
 
 from .fullstack import STARTUP_TIMEOUT_S, FullStackError, _check_children, start_managed_driver, wait_on_graph
-from .sequencer_node import DONE_MARK, FAULT_MARK, PROGRESS_MARK, REPORT_MARK, SequenceAnswer, write_plan
+from .sequencer_node import DONE_MARK, FAULT_MARK, PROGRESS_MARK, READY_MARK, REPORT_MARK, SequenceAnswer, write_plan
 from .sequencer_node import NODE_NAME as SEQUENCER_NODE
 
 PROGRAM = "identify"
@@ -49,6 +49,7 @@ STALL_TIMEOUT_S = 20.0
 DRIVER_NODE = names.DRIVER_NODE
 RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
 BAG_TOPICS = (names.STATE, names.COMMAND, names.DAC)
+COMMAND_READERS = 2     # of the composed sequencer's command: the driver's and the recorder's subscription
 
 
 @dataclass(frozen=True)
@@ -144,12 +145,32 @@ def _sequencer_lines(child, mark: str) -> list[str]:
     return [line.split(tag, 1)[1] for line in lines if tag in line and line.split(tag, 1)[1].startswith(mark)]
 
 
+def _wait_sequencer_line(composed, mark: str, group: ProcessGroup, what: str) -> None:
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while not _sequencer_lines(composed, mark):
+        if time.monotonic() > deadline:
+            raise FullStackError(f"{what}: not seen after {STARTUP_TIMEOUT_S:g} s")
+        _check_children(group)
+        time.sleep(0.05)
+
+
+def _wait_composed_exit(composed, group: ProcessGroup, timeout_s: float = 10.0) -> None:
+    """The composed process ends itself once the recorder has left (exit 0); the stack's stop ends it else."""
+    deadline = time.monotonic() + timeout_s
+    while composed.process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    code = composed.process.poll()
+    if code not in (0, None):
+        raise FullStackError(f"the composed rig, driver and sequencer exited with code {code} after the session"
+                             f"; its last output:\n{group.log_tail(composed, 8)}")
+
+
 def _follow_composed(spec: SessionSpec, composed, group: ProcessGroup, say) -> None:
     """Until the composed rig, driver and sequencer end the session; relays its progress and its fault."""
     next_report = time.monotonic() + 5.0
     said = ""
     log_size, log_changed = -1, time.monotonic()
-    while composed.process.poll() is None:
+    while composed.process.poll() is None and not _sequencer_lines(composed, DONE_MARK):
         _check_children(group, allowed=("composed",))
         now = time.monotonic()
         size = composed.log_path.stat().st_size if composed.log_path is not None and composed.log_path.exists() \
@@ -165,8 +186,8 @@ def _follow_composed(spec: SessionSpec, composed, group: ProcessGroup, say) -> N
                 say(f"{spec.name}: {said[len(PROGRESS_MARK):]}")
             next_report = now + 5.0
         time.sleep(0.05)
-    code = composed.process.returncode
-    if code != 0:
+    code = composed.process.poll()
+    if code is not None and code != 0:
         faults = _sequencer_lines(composed, FAULT_MARK)
         if faults:
             raise FullStackError(faults[-1][len(FAULT_MARK):])
@@ -219,10 +240,12 @@ def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file
         rig_values["rig_params_file"] = str(rig_params_file)
     files = {"rig": (_overlay(out_dir / "rig_overlay.yaml", rig_values),),
              "driver": (_overlay(out_dir / "driver_overlay.yaml", {"autostart": False, "auto_arm": True,
-                                                                   "lockstep_controller_wait_s": 10.0}),)}
+                                                                   "lockstep_controller_wait_s": 10.0,
+                                                                   "lockstep_controller_timeout_s": 10.0}),)}
     # Lockstep: the rig, the driver and the sequencer composed in one process (python-can's virtual bus,
-    # no hub, one executor); the driver waits for the sequencer's answer to every sample, so this changes
-    # only how fast it runs. Real time: the separate processes and the hub, as on the rig.
+    # no hub, one executor); the driver waits for the sequencer's answer to every sample (up to 10 s: with
+    # the default 0.2 s, at load 10 it went on without three answers and the session ended 3 samples early),
+    # so this changes only how fast it runs. Real time: the separate processes and the hub, as on the rig.
     composed = mode == "lockstep"
     stack = Stack(mode=mode, log_dir=out_dir / "logs", params_files=files,
                   hub_priority=0 if composed else HUB_PRIORITY)
@@ -250,7 +273,7 @@ def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file
                 plan_file = str(write_plan(plan, out_dir / "plan.yaml")) if plan is not None else ""
                 child = stack.start_composed(
                     params={"sequencer": {"session": spec.name, "rig_params_file": str(known_file),
-                                          "plan_file": plan_file}},
+                                          "plan_file": plan_file, "command_readers": COMMAND_READERS}},
                     nodes=("rig", "driver", "sequencer"))
             else:
                 stack.start("driver")
@@ -259,6 +282,7 @@ def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file
             probe.wait_graph(names.STATE, RECORDER_NODE, False, group, "the recorder following the driver")
             if composed:
                 probe.wait_graph(names.STATE, SEQUENCER_NODE, False, group, "the sequencer")
+                _wait_sequencer_line(child, READY_MARK, group, "the composed process matching the recorder")
             else:
                 assert sequencer is not None
                 deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -270,14 +294,16 @@ def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file
             time.sleep(0.3)
             probe.start_driver(group)
             if composed:
-                _follow_composed(spec, child, group, say)
+                _follow_composed(spec, child, group, say)    # the sequencer's "done": the lockstep stopped
             else:
                 assert sequencer is not None
                 _follow_sequencer(spec, sequencer, group, STALL_TIMEOUT_S, say)
-            time.sleep(0.2)
+                time.sleep(0.2)
             group.stop(recorder, timeout=15.0)
             if recorder.process.returncode not in (0, None):
                 raise FullStackError(f"the recorder exited with code {recorder.process.returncode}")
+            if composed:
+                _wait_composed_exit(child, group)
         finally:
             stack.stop()
             if probe is not None:

@@ -9,12 +9,18 @@ through `SequenceAnswer`.
 
 Parameters (read once): `session` (carts | joints), `plan_file` (the session's CartPlan or JointPlan
 as YAML, `write_plan`; empty: the defaults), `rig_params_file` (what is known before the
-identification; empty: the paper's file), `trailing_samples`, `stall_timeout_s`, `progress_period_s`.
-The node ends the process (`finished`, `exit_code`): `trailing_samples` samples (0 V) after the
-session is done (exit 0); when the driver trips while the session runs or no sample came for
-`stall_timeout_s` (exit 1, one log line "fault: ..."). Its progress is a log line
-"progress: PHASE: t = ... s" every `progress_period_s` (wall clock), its end "done: SESSION after N
-armed samples".
+identification; empty: the paper's file), `trailing_samples`, `command_readers`, `stall_timeout_s`,
+`progress_period_s`.
+
+Its log lines, which identify reads: "ready: ..." once `command_readers` subscriptions of its command
+(the driver's, the recorder's) are matched by this process (being on the graph is not being matched:
+identify starts the driver after this line); "progress: PHASE: t = ... s" every `progress_period_s`
+(wall clock); "done: SESSION after N armed samples", `trailing_samples` samples (0 V) after the
+session's end, after which it answers no more (the lockstep stops); "fault: ..." when the driver
+trips while the session runs or no sample came for `stall_timeout_s` (it ends the process, exit 1).
+After "done" it ends the process (`finished`, exit 0) once no reader of its command but the driver
+is left: the recorder, stopped after "done", has taken every sample by then (a writer that ends
+first loses what a lagging reader had not yet taken: the end of a joints session at load 7).
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ SESSIONS = {"carts": (CartPlan, CartSession), "joints": (JointPlan, JointSession
 PROGRESS_MARK = "progress: "
 FAULT_MARK = "fault: "
 DONE_MARK = "done: "
+READY_MARK = "ready: "
 REPORT_MARK = "the sequence reports: "
 
 SPECS = [
@@ -52,6 +59,8 @@ SPECS = [
     ParamSpec("rig_params_file", "", "rig parameters known before the identification; empty: the paper's file"),
     ParamSpec("trailing_samples", 100, "samples answered with 0 V after the session is done, before the node ends "
               "the process (the bag ends at rest)", integer_in(0, 100000)),
+    ParamSpec("command_readers", 0, "subscriptions of /ipcs/command (the driver's, a recorder's) to be matched "
+              "before the node logs 'ready: ...' (0: no such line)", integer_in(0, 100)),
     ParamSpec("stall_timeout_s", 20.0, "wall time without a sample after the first one that ends the session",
               at_least(0.0, strictly=True, unit="s")),
     ParamSpec("progress_period_s", 5.0, "wall time between two progress lines in the log",
@@ -156,17 +165,22 @@ class SequencerNode(Node):
         self.finished = False
         self.exit_code = 0
         self._done_at = -1
+        self.ended = False      # the session and its trailing samples are done: no more answers
         self._last_sample_wall = time.monotonic()
         self._command = ActuatorCommand()
         self.pub = self.create_publisher(ActuatorCommand, names.relative(names.COMMAND), qos.STREAM)
-        self.create_subscription(PendulumState, names.relative(names.STATE), self._on_state, qos.SENSOR_DATA)
+        # reliable: in lockstep every state must reach the session (a best-effort queue drops under load)
+        self.create_subscription(PendulumState, names.relative(names.STATE), self._on_state, qos.STREAM)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(values["progress_period_s"], self._report_progress, clock=steady)
         self.create_timer(0.5, self._check_stall, clock=steady)
+        self.command_readers = values["command_readers"]
+        self._ready_timer = self.create_timer(0.02, self._check_readers, clock=steady) if self.command_readers \
+            else None
 
     def _on_state(self, msg) -> None:
-        if self.finished:
-            return
+        if self.finished or self.ended:
+            return      # ended: no answer, the lockstep stops here until the process ends
         self._last_sample_wall = time.monotonic()
         self.answer.command(msg, self._command)
         self.pub.publish(self._command)
@@ -179,13 +193,29 @@ class SequencerNode(Node):
                 if failures:
                     self.get_logger().warning(REPORT_MARK + "; ".join(failures))
             if self.answer.samples - self._done_at >= self.trailing_samples:
-                self._end(0, f"{DONE_MARK}{self.session_name} after {self.answer.armed_samples} armed samples")
+                self.ended = True
+                self.get_logger().info(f"{DONE_MARK}{self.session_name} after {self.answer.armed_samples} armed "
+                                       "samples")
+
+    def _check_readers(self) -> None:
+        # Matching is per writer and reader: a recorder on the graph may not have been matched by this
+        # process yet, and a state published before that is lost to it.
+        matched = self.pub.get_subscription_count()
+        if matched >= self.command_readers and self._ready_timer is not None:
+            self._ready_timer.cancel()
+            self.get_logger().info(f"{READY_MARK}{matched} subscriptions of the command matched")
 
     def _report_progress(self) -> None:
         t = self.answer.armed_samples * self.sample_time_s
         self.get_logger().info(f"{PROGRESS_MARK}{self.session.phase}: t = {t:6.1f} s")
 
     def _check_stall(self) -> None:
+        if self.ended:
+            # The recorder's subscription outlives the session: a writer that ends before a lagging
+            # reader has taken its samples loses them (the end of a session, at load 7).
+            if not self.finished and self.pub.get_subscription_count() <= 1:
+                self._end(0, f"{self.session_name}: the recorder has left; ending")
+            return
         idle = time.monotonic() - self._last_sample_wall
         if self.answer.samples and not self.finished and idle > self.stall_timeout_s:
             self._end(1, f"{FAULT_MARK}no sample for {self.stall_timeout_s:g} s (phase '{self.session.phase}')")
