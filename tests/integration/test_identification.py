@@ -1,8 +1,9 @@
 """Section 3's identification through the driver (ipcs_experiments.identification), full stack.
 
-The simulated rig (with a perturbed friction file the sequence does not know) and the driver with
-its safety on, composed in one process in lockstep, and the recorder in another; the sequencer in
-this process answers the driver's samples. Both sessions are recorded to rosbag2, read back and fitted.
+The simulated rig (with a perturbed friction file the sequence does not know), the driver with
+its safety on and the sequencer that answers the driver's samples, composed in one process in
+lockstep (ipcs_experiments.sequencer_node), and the recorder in another. Both sessions are recorded
+to rosbag2, read back and fitted.
 One seed here, on a shorter plan than the CLI's (SHORT_CARTS, SHORT_JOINTS: 86 s simulated instead of
 109 s); three seeds of the same sequence code run in process on the default plan in
 ros2_ws/src/ipcs_identification/test/test_rig_friction_recovery.py. On the short plan, in process,
@@ -63,6 +64,9 @@ def test_both_sessions_were_recorded_through_the_driver_without_a_gap(run):
         log = (directory / session / "logs" / "recorder.log").read_text()
         for topic in ("/ipcs/state", "/ipcs/command", "/ipcs/dac"):
             assert re.search(rf"{topic}: 0 samples dropped \(\w+ gaps\), 0 out of order", log), (session, log)
+        # lockstep: the driver waited for every answer; the sequencer answers all but the state after its end
+        counts = {t: int(n) for t, n in re.findall(r"(/ipcs/\w+) (\d+)", log.split("rosbag2: ", 1)[1].splitlines()[0])}
+        assert counts["/ipcs/command"] == counts["/ipcs/state"] - 1, (session, counts)
     report = json.loads((directory / "report.json").read_text())
     assert report == json.loads(json.dumps(summary))
     assert all(b["breakaways_n"] for b in report["branches"].values())
