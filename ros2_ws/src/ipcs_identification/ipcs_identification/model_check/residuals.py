@@ -391,6 +391,8 @@ class EquationError:
                 qd[:, i] = savgol_filter(positions[:, i], CART_RATE_WINDOW, 2, deriv=1, delta=self.rec.dt,
                                          mode="interp")
         other.__dict__.update(q=q, qd=qd, mass_terms=self.mass_terms)
+        if self.rec.has_angles:   # read from the angle counts only, which stay as they are
+            other.__dict__.update(joint_signs=self.joint_signs)
         return other
 
     def _sharing_kernels(self, **changes) -> EquationError:
@@ -446,6 +448,8 @@ class EquationError:
         other.__dict__.update(q=self.q[cut], qd=self.qd[cut], stuck=self.stuck[cut], mass_terms=(a[cut], b[cut]),
                               baseline=self.baseline[span], measured=self.measured[span],
                               _measured_cache={g: m[span] for g, m in self._measured_groups(self.groups).items()})
+        if rec.has_angles:        # the window's directions are the whole recording's, cut like the rest
+            other.__dict__.update(joint_signs=self.joint_signs[cut])
         return other, span
 
     def drive_side(self, params: RigParams, axis: str) -> np.ndarray:
