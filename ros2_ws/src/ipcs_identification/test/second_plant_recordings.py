@@ -187,12 +187,6 @@ class SecondRig:
     def _accelerations(self, s: list[float]) -> tuple[list[float], list[float]]:
         """qdd, and the friction each stuck cart needs to stay stuck (0 for a sliding cart)."""
         m, rhs = self._terms(s)
-        mode = self.mode
-        if mode[0] and mode[1] and not self.rod_on_stops:
-            # Both carts sliding, the rod free (most substeps): the 4 x 4 solve on M itself, the same arithmetic.
-            rhs[0] -= self._sliding_friction(0, mode[0], s[4])
-            rhs[1] -= self._sliding_friction(1, mode[1], s[5])
-            return _cholesky_solve_4(m, rhs), [0.0, 0.0]
         for i in range(2):
             if self.mode[i]:
                 rhs[i] -= self._sliding_friction(i, self.mode[i], s[4 + i])
@@ -210,8 +204,43 @@ class SecondRig:
         return qdd, needed
 
     def _derivative(self, s: list[float]) -> list[float]:
+        if self.mode[0] and self.mode[1] and not self.rod_on_stops:
+            return self._sliding_derivative(s)
         qdd, _ = self._accelerations(s)
         return [s[4], s[5], s[6], s[7], *qdd]
+
+    def _sliding_derivative(self, s: list[float]) -> list[float]:
+        """`_derivative` with both carts sliding and the rod free (most substeps): `_terms`, the sliding
+        friction and the 4 x 4 solve inlined, the same operations in the same order (bit-for-bit the same)."""
+        x, y, th, ph, vx, vy, wt, wp = s
+        ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
+        k1, k2, g = self.k1, self.k2, self.g
+        m02, m03, m13 = k1 * ct * cp, -k1 * st * sp, k1 * cp
+        m = [[self.k0[0], 0.0, m02, m03], [0.0, self.k0[1], 0.0, m13], [m02, 0.0, k2 * cp * cp, 0.0],
+             [m03, m13, 0.0, k2]]
+        imp_x, imp_y = self.axis_imp
+        fx = -imp_x.cable_spring_n_per_m * x
+        if imp_x.cogging_amplitude_n:
+            fx -= imp_x.cogging_amplitude_n * math.sin(2.0 * math.pi * x / imp_x.cogging_period_m)
+        fy = -imp_y.cable_spring_n_per_m * y
+        if imp_y.cogging_amplitude_n:
+            fy -= imp_y.cogging_amplitude_n * math.sin(2.0 * math.pi * y / imp_y.cogging_period_m)
+        fx = self.drive_n[0] + fx
+        fy = self.drive_n[1] + fy
+        jv, jc = self.joint_viscous, self.joint_coulomb
+        tau_t = jv[0] * wt + jc[0] * math.tanh(wt / JOINT_TANH_RATE)
+        tau_p = jv[1] * wp + jc[1] * math.tanh(wp / JOINT_TANH_RATE)
+        dx, dy = self.mode
+        bx, by = self.branches[0][dx], self.branches[1][dy]
+        rx = fx + k1 * (st * cp * wt * wt + 2.0 * ct * sp * wt * wp + st * cp * wp * wp)
+        rx -= dx * (bx.coulomb_n + (bx.stiction_n - bx.coulomb_n) * math.exp(-abs(vx) / bx.stribeck_velocity_m_s)) \
+            + bx.viscous_n_s_per_m * vx
+        ry = fy + k1 * sp * wp * wp
+        ry -= dy * (by.coulomb_n + (by.stiction_n - by.coulomb_n) * math.exp(-abs(vy) / by.stribeck_velocity_m_s)) \
+            + by.viscous_n_s_per_m * vy
+        rhs = [rx, ry, -tau_t + 2.0 * k2 * sp * cp * wt * wp + k1 * g * st * cp,
+               -tau_p - k2 * sp * cp * wt * wt + k1 * g * ct * sp]
+        return [vx, vy, wt, wp, *_cholesky_solve_4(m, rhs)]
 
     def _rk4(self, s: list[float], h: float) -> list[float]:
         k1 = self._derivative(s)
