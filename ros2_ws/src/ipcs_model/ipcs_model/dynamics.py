@@ -280,8 +280,8 @@ def free_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float
     tuple of float
         [xdd, ydd, thetadd, phidd], in m/s^2 and rad/s^2.
     """
-    px, py, pt, pp = rhs_terms(m, s, qx, qy, qtheta, qphi, gravity_xyz)
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
+    px, py, pt, pp = _rhs(m, st, ct, sp, cp, s[6], s[7], qx, qy, qtheta, qphi, gravity_xyz)   # = rhs_terms
     k0x, k0y, k1, k2 = m.k0x, m.k0y, m.k1, m.k2
     k1s = k1 * k1
     stsp = st * sp
@@ -464,8 +464,8 @@ def held_accelerations(m: LumpedMasses, s: Sequence[float], qx: float, qy: float
     lam : list of float
         Generalised holding forces with M qdd = P + lam (N, N m), zero on the free coordinates.
     """
-    p = rhs_terms(m, s, qx, qy, qtheta, qphi, gravity_xyz)
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
+    p = _rhs(m, st, ct, sp, cp, s[6], s[7], qx, qy, qtheta, qphi, gravity_xyz)   # = rhs_terms
     k1, k2 = m.k1, m.k2
     mxt, mxp, myp = k1 * ct * cp, -k1 * st * sp, k1 * cp
     mm = ((m.k0x, 0.0, mxt, mxp), (0.0, m.k0y, 0.0, myp), (mxt, 0.0, k2 * cp * cp, 0.0), (mxp, myp, 0.0, k2))
