@@ -11,12 +11,12 @@ gives (the answer timeouts they depend on are >= 2 s, or their assertions are ph
 other integration test runs real processes in real time (a recorder that must keep up, a watchdog, a graph
 that must settle) and is put in the one REALTIME_GROUP: one worker runs them one after another, as before,
 while the other works through the lockstep runs. Two real-time tests at once on a 2-core machine dropped
-samples, tripped the driver and crossed hub ports (2026-12-17).
+samples, tripped the driver and crossed hub ports (2026-12-17). The lockstep runs keep the normal priority: at
+nice +10 they starved beside a busy core once the real-time group was done (integration 19 min 23 s with one
+core busy), and a conductor that slow sent the rapid shift's first setpoint after its sample.
 """
 
 from __future__ import annotations
-
-import os
 
 import pytest
 
@@ -41,33 +41,9 @@ LOCKSTEP_SAFE = (
 )
 
 
-# Beside a real-time test, a lockstep one runs at this much lower priority (its processes inherit it): it only
-# takes longer, while the real-time test keeps the CPU it had when the integration tests ran one at a time.
-LOCKSTEP_NICE = 10
-
-
 def runs_in_real_time(nodeid: str) -> bool:
     """An integration test that must not share the machine with another real-time test."""
     return nodeid.startswith(INTEGRATION) and not nodeid.startswith(LOCKSTEP_SAFE)
-
-
-@pytest.hookimpl(wrapper=True)
-def pytest_runtest_protocol(item, nextitem):
-    """In an xdist worker, a lockstep integration test runs at nice +LOCKSTEP_NICE from its setup (module
-    fixtures included) to its teardown, with every process it starts."""
-    nodeid = item.nodeid
-    if not (os.environ.get("PYTEST_XDIST_WORKER") and nodeid.startswith(INTEGRATION)
-            and not runs_in_real_time(nodeid)):
-        return (yield)
-    before = os.getpriority(os.PRIO_PROCESS, 0)
-    os.setpriority(os.PRIO_PROCESS, 0, before + LOCKSTEP_NICE)
-    try:
-        return (yield)
-    finally:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, before)   # back for the next test (root may lower it again)
-        except PermissionError:
-            pass
 
 
 def _shared_fixtures(item) -> set[str]:
