@@ -31,6 +31,7 @@ LOCKSTEP_SAFE = (
     "tests/integration/test_rig_driver.py::test_lockstep_runs_are_reproducible_for_a_seed",
     "tests/integration/test_rig_driver.py::test_stiction_holds_the_cart_still_on_the_stop",
     "tests/integration/test_rig_driver.py::test_constant_force_moves_the_cart_as_the_plant_model_predicts",
+    "tests/integration/test_rig_driver.py::test_malformed_frames_are_rejected_counted_and_survived",
     "tests/integration/test_faults.py::test_five_percent_of_commands_dropped",
     # keeps the driver's 0.2 s answer timeout (it paces the samples after the kill); the test reads the zero's
     # tick from the commands the controller did send, and holds no other sample to a tick

@@ -268,11 +268,12 @@ def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
 
 
 def test_malformed_frames_are_rejected_counted_and_survived(processes, probe):
-    """Frames injected by a third client on the bus: every one rejected under its reason, the driver runs on."""
+    """Lockstep: frames injected by a third client on the bus: every one rejected under its reason, the driver
+    runs on. Timing is not under test here: the rig waits for every answer (up to 2 s of a busy machine); in
+    real time, with one core busy and a lockstep test beside it, the driver did not arm within 20 s (2026-12-17)."""
     p = probe(answer=lambda m: (0.0, 0.0), truth=False)
-    # Timing is not under test here: generous timeouts keep a loaded machine from tripping the driver.
-    bench = Bench(processes, driver={"auto_arm": True, "safety.watchdog_s": 0.5, "safety.sample_timeout_s": 0.5})
-    p.wait_for(lambda: p.states and p.states[-1].driver_state == PendulumState.DRIVER_ARMED, 20, "armed", bench)
+    bench = Bench(processes, mode="lockstep", driver={"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    p.wait_for(lambda: p.states and p.states[-1].driver_state == PendulumState.DRIVER_ARMED, 30, "armed", bench)
     before = p.fresh_diag(DRIVER_STATUS)
     injected = {
         "unknown_id": [can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False)] * 5,
