@@ -5,15 +5,14 @@ tests) must run in the same worker, or the fixture is built once per worker. Eac
 `xdist_group`; every other test is scheduled on its own, so the long files spread over both workers instead of
 one file holding a worker for minutes.
 
-The integration tests (tests/) run on two workers too, but only those in LOCKSTEP_SAFE run beside another
-test: they run in lockstep or in process, where a slower machine changes how long a run takes, not what it
-gives (the answer timeouts they depend on are >= 2 s, or their assertions are physical properties). Every
-other integration test runs real processes in real time (a recorder that must keep up, a watchdog, a graph
-that must settle) and is put in the one REALTIME_GROUP: one worker runs them one after another, as before,
-while the other works through the lockstep runs. Two real-time tests at once on a 2-core machine dropped
-samples, tripped the driver and crossed hub ports (2026-12-17). The lockstep runs keep the normal priority: at
-nice +10 they starved beside a busy core once the real-time group was done (integration 19 min 23 s with one
-core busy), and a conductor that slow sent the rapid shift's first setpoint after its sample.
+The integration tests (tests/) that run real processes in real time (a recorder that must keep up, a
+watchdog, a graph that must settle) are marked `realtime`: tools/run_tests.sh runs them one at a time with
+nothing of ours beside them, as they always ran. The others, in LOCKSTEP_SAFE, run in lockstep or in process,
+where a slower machine changes how long a run takes, not what it gives (the answer timeouts they depend on are
+>= 2 s, or their assertions are physical properties); they run afterwards on two workers. Tried and dropped
+on 2026-12-17: the real-time tests in one xdist group beside a worker of lockstep runs. With one core busy each
+fresh-clone run then failed another real-time test (the driver not armed within 20 s, a parameter service not
+answering within 10 s), and at nice +10 the lockstep runs starved beside the busy core (19 min 23 s).
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from __future__ import annotations
 import pytest
 
 SHARED_SCOPES = ("module", "class")
-REALTIME_GROUP = "integration-realtime"
 INTEGRATION = "tests/integration/"
 # Node-id prefixes of the integration tests that may run beside another test (see the module docstring).
 LOCKSTEP_SAFE = (
@@ -87,11 +85,10 @@ def _groups(items) -> dict[int, str]:
 def pytest_collection_modifyitems(config, items):
     # Marked before every other implementation runs: xdist's own turns the marks into the node ids'
     # `@group` suffix. In an xdist worker, `--dist loadgroup` shows as option.loadgroup.
+    for item in items:
+        if runs_in_real_time(item.nodeid):
+            item.add_marker(pytest.mark.realtime)
     if getattr(config.option, "loadgroup", False):
-        shared = _groups(items)
-        for index, item in enumerate(items):
-            # The real-time group holds the shared-fixture sets of its tests too: one group per test.
-            group = REALTIME_GROUP if runs_in_real_time(item.nodeid) else shared.get(index)
-            if group is not None:
-                item.add_marker(pytest.mark.xdist_group(name=group))
+        for index, group in _groups(items).items():
+            items[index].add_marker(pytest.mark.xdist_group(name=group))
     return (yield)

@@ -21,22 +21,33 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Two passes, each on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in this process). The unit tests
-# (ros2_ws/src: ROS-free, lockstep or time-as-input) first; the conftest.py at the root keeps tests that share a
-# module fixture in one worker. Then the integration tests (tests/): real processes. There the root conftest.py
-# puts every real-time test into one group that one worker runs one at a time (a recorder, a watchdog or a graph
-# that must keep up: two of them at once on this 2-core machine dropped samples and tripped the driver,
-# 2026-12-17), while the other worker takes the lockstep and in-process runs (conftest.LOCKSTEP_SAFE), whose
-# results do not depend on the load. pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in
-# one pass) counts as success unless both passes say it.
+# Three passes. The unit tests (ros2_ws/src: ROS-free, lockstep or time-as-input) on two pytest-xdist workers
+# (IPCS_TEST_WORKERS=0: in this process); the conftest.py at the root keeps tests that share a module fixture in
+# one worker. Then the integration tests (tests/) that run in real time (marked `realtime` by the root
+# conftest.py), one at a time with nothing of ours beside them: a recorder, a watchdog or a graph that must keep
+# up (two of them at once on this 2-core machine dropped samples and tripped the driver, and beside a lockstep
+# run with one core busy they failed to arm or to answer a service in time, 2026-12-17). Then the lockstep and
+# in-process integration tests (conftest.LOCKSTEP_SAFE) on two workers: their results depend on the seed, not on
+# the load. pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in a pass) counts as success
+# unless every pass says it.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
 python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
 rc_unit=$?
-echo "[tests] integration tests: the real-time ones one at a time, the lockstep ones beside them" >&2
-python -m pytest tests -p no:cacheprovider --durations=25 "${xdist[@]}" "$@"
-rc_integration=$?
+echo "[tests] integration tests in real time, one at a time" >&2
+python -m pytest tests -m realtime -p no:cacheprovider --durations=15 "$@"
+rc_realtime=$?
+echo "[tests] integration tests in lockstep or in process, on ${workers} workers" >&2
+python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
+rc_lockstep=$?
+# exit 5 of one integration pass alone is a selection that left that pass empty
+if [ $rc_realtime -eq 5 ] && [ $rc_lockstep -eq 5 ]; then rc_integration=5
+elif [ $rc_realtime -eq 5 ]; then rc_integration=$rc_lockstep
+elif [ $rc_lockstep -eq 5 ]; then rc_integration=$rc_realtime
+elif [ $rc_realtime -ne 0 ]; then rc_integration=$rc_realtime
+else rc_integration=$rc_lockstep
+fi
 if [ $rc_unit -eq 5 ] && [ $rc_integration -eq 5 ]; then rc=5
 elif [ $rc_unit -eq 5 ]; then rc=$rc_integration
 elif [ $rc_integration -eq 5 ]; then rc=$rc_unit
