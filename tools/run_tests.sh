@@ -27,19 +27,23 @@ fi
 # conftest.py), one at a time with nothing of ours beside them: a recorder, a watchdog or a graph that must keep
 # up (two of them at once on this 2-core machine dropped samples and tripped the driver, and beside a lockstep
 # run with one core busy they failed to arm or to answer a service in time, 2026-12-17). Then the lockstep and
-# in-process integration tests (conftest.LOCKSTEP_SAFE) on two workers: their results depend on the seed, not on
-# the load. pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in a pass) counts as success
-# unless every pass says it.
+# in-process integration tests (conftest.LOCKSTEP_SAFE), one at a time too unless IPCS_LOCKSTEP_WORKERS says
+# otherwise: on two workers with one core busy the rapid shift's conductor, a process outside the lockstep, sent
+# a setpoint after its sample (2026-12-17 22:30). pytest's exit 5 ("no tests collected", e.g. a -k that selects
+# nothing in a pass) counts as success unless every pass says it.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
+lockstep_workers=${IPCS_LOCKSTEP_WORKERS:-0}
+lockstep_xdist=()
+[ "$lockstep_workers" != 0 ] && lockstep_xdist=(-n "$lockstep_workers" --dist loadgroup)
 python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
 rc_unit=$?
 echo "[tests] integration tests in real time, one at a time" >&2
 python -m pytest tests -m realtime -p no:cacheprovider --durations=15 "$@"
 rc_realtime=$?
-echo "[tests] integration tests in lockstep or in process, on ${workers} workers" >&2
-python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
+echo "[tests] integration tests in lockstep or in process" >&2
+python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${lockstep_xdist[@]}" "$@"
 rc_lockstep=$?
 # exit 5 of one integration pass alone is a selection that left that pass empty
 if [ $rc_realtime -eq 5 ] && [ $rc_lockstep -eq 5 ]; then rc_integration=5
