@@ -45,19 +45,15 @@ rc_realtime=$?
 echo "[tests] integration tests in lockstep or in process" >&2
 python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${lockstep_xdist[@]}" "$@"
 rc_lockstep=$?
-# exit 5 of one integration pass alone is a selection that left that pass empty
-if [ $rc_realtime -eq 5 ] && [ $rc_lockstep -eq 5 ]; then rc_integration=5
-elif [ $rc_realtime -eq 5 ]; then rc_integration=$rc_lockstep
-elif [ $rc_lockstep -eq 5 ]; then rc_integration=$rc_realtime
-elif [ $rc_realtime -ne 0 ]; then rc_integration=$rc_realtime
-else rc_integration=$rc_lockstep
-fi
-if [ $rc_unit -eq 5 ] && [ $rc_integration -eq 5 ]; then rc=5
-elif [ $rc_unit -eq 5 ]; then rc=$rc_integration
-elif [ $rc_integration -eq 5 ]; then rc=$rc_unit
-elif [ $rc_unit -ne 0 ]; then rc=$rc_unit
-else rc=$rc_integration
-fi
+# Two passes' exit codes as one: 5 ("no tests collected") only when both say it, else the first failure.
+combined() {
+  if [ "$1" -eq 5 ] && [ "$2" -eq 5 ]; then echo 5
+  elif [ "$1" -eq 5 ]; then echo "$2"
+  elif [ "$2" -eq 5 ] || [ "$1" -ne 0 ]; then echo "$1"
+  else echo "$2"
+  fi
+}
+rc=$(combined "$rc_unit" "$(combined "$rc_realtime" "$rc_lockstep")")
 
 if [ ${#pids[@]} -gt 0 ]; then
   sleep 1
