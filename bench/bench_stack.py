@@ -150,9 +150,11 @@ def stop_suite(stack: Stack) -> None:
 class BenchNode:
     """Commands, states and diagnostics as they arrive, in a thread of its own."""
 
-    def __init__(self, record_commands: bool = True, record_states: bool = True) -> None:
+    def __init__(self, record_commands: bool = True, record_states: bool = True, record_rig_dac: bool = False) -> None:
         self.record_commands = record_commands
         self.record_states = record_states
+        self.record_rig_dac = record_rig_dac
+        self.rig_dac: list[tuple[float, int, int]] = []                 # (stamp_s, code_x, code_y): the card's output
         self.lock = threading.Lock()
         self.commands: list[tuple[int, float, float, float]] = []    # (state_sample_counter, fx, fy, wall)
         self.states = 0
@@ -187,6 +189,10 @@ class BenchNode:
         self._state_sub = (self.node.create_subscription(PendulumState, names.STATE, self._on_state, deep)
                            if self.record_states else None)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, reliable)
+        if self.record_rig_dac:
+            changes = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.node.create_subscription(ActuatorCommand, names.RIG_DAC, self._on_rig_dac, changes)
         # Normal scheduling: the bench must not take CPU from the suite (its figures come from the hub's
         # timestamps and the nodes' own diagnostics, not from when this process gets to run).
         self.ros.start("bench-ros", executor=EventsExecutor(context=context) if EventsExecutor is not None
@@ -211,6 +217,11 @@ class BenchNode:
                 if self.first_armed_counter is None:
                     self.first_armed_counter = msg.sample_counter
                 self.max_angle_rad = max(self.max_angle_rad, abs(msg.theta), abs(msg.phi))
+
+    def _on_rig_dac(self, msg) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        with self.lock:
+            self.rig_dac.append((stamp, msg.dac_code_x, msg.dac_code_y))
 
     def _on_diagnostics(self, msg) -> None:
         with self.lock:

@@ -212,7 +212,8 @@ def diag_number(values: dict, key: str, default=None):
 # ---------------------------------------------------------------- the run
 
 def start_armed(start, record_commands: bool = True, attempts: int = 5, arm_within_s: float = 5.0,
-                max_angle_deg: float = 2.0, progress=print) -> tuple[Stack, BenchNode, list[str]]:
+                max_angle_deg: float = 2.0, progress=print, record_rig_dac: bool = False
+                ) -> tuple[Stack, BenchNode, list[str]]:
     """A started stack whose driver armed with the pendulum still within `max_angle_deg` of upright.
 
     A start that fails is retried, and the notes say why: on this code base the driver sometimes never
@@ -220,7 +221,7 @@ def start_armed(start, record_commands: bool = True, attempts: int = 5, arm_with
     and a controller that answers late lets the pendulum fall before the driver arms."""
     notes = []
     for attempt in range(1, attempts + 1):
-        bench = BenchNode(record_commands=record_commands)
+        bench = BenchNode(record_commands=record_commands, record_rig_dac=record_rig_dac)
         stack = start(bench)
         try:
             deadline = time.monotonic() + arm_within_s

@@ -13,6 +13,8 @@ Benchmarks, not tests: nothing here fails on a missed target; the summary says w
   model_check     60 s of data, and 10 min with --full (bench/model_check_speed.py)   <= 20 s for 60 s
   realtime_experiment  `experiments realtime`: the recorded full stack in real time (separate processes,
                   CAN hub), its checks and every sample recorded (was a test; real time is a figure here)
+  safety_latency  e-stop, killed controller, killed CAN hub -> 0 V at the card, 3 runs each
+                  (bench/safety_latency.py; the tests check the reactions in samples)  2 T + 5 ms; watchdog + 2 T + 5 ms
 --soak adds the 10-minute real-time run of the default watchdog (false trips; about 11 minutes,
 results/bench/soak.json); --full adds the model check of 10 min of data (about 2.5 min).
 The summary always shows the latest of both on file, with their dates.
@@ -253,6 +255,12 @@ def summary_markdown(results: dict, started: float) -> str:
         row(f"`experiments realtime`, {rte['seconds']:g} s: samples recorded; its checks",
             f"{rte['recorded_percent']} %; " + ("all passed" if not failed else "failed: " + "; ".join(failed)),
             "100 %, all pass", rte["recorded_percent"] == 100.0 and not failed)
+    labels = {"estop": "e-stop called", "controller_killed": "controller killed (the driver's watchdog)",
+              "bus_lost": "CAN hub killed (the card's own watchdog)"}
+    for reaction, entry in results.get("safety_latency", {}).get("reactions", {}).items():
+        missing = f", {entry['missing']} not seen within 3 s" if entry.get("missing") else ""
+        row(f"{labels.get(reaction, reaction)} -> 0 V at the card, {len(entry['runs'])} runs",
+            f"{entry['latency_ms']} ms{missing}", f"<= {entry['target_ms']:g} ms", entry["met"])
     mc = results.get("model_check", {})
     if mc.get("missing"):
         row("model check", mc["missing"], "<= 20 s for 60 s", None)
@@ -282,7 +290,7 @@ def summary_markdown(results: dict, started: float) -> str:
 
 STEPS = ("control_step", "rig_alone", "executors", "loop_latency", "loop_latency_composed", "lockstep_speed",
          "lockstep_speed_composed", "model_check",
-         "realtime_experiment")
+         "realtime_experiment", "safety_latency")
 
 
 def main(argv=None) -> int:
@@ -326,6 +334,8 @@ def main(argv=None) -> int:
     step("lockstep_speed_composed", lockstep_speed.run, 10.0 if args.quick else 20.0, None, composed=True)
     step("model_check", model_check, args.full)
     step("realtime_experiment", realtime_experiment, 15.0 if args.quick else 60.0)
+    import safety_latency
+    step("safety_latency", safety_latency.run, 1 if args.quick else 3, None)
     if args.soak:
         step("soak", loop_latency.soak, 600.0, None)
     elif (RESULTS / "soak.json").exists():
