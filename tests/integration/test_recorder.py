@@ -212,7 +212,9 @@ for i in range(count):
         time.sleep(delay)
 acked = publisher.wait_for_all_acked(Duration(seconds=20))
 print(f"done {'acked' if acked else 'not acked'}", flush=True)
-time.sleep(20.0)
+deadline = time.monotonic() + 20.0          # until the group's SIGINT (rclpy.ok() turns false), at most 20 s
+while rclpy.ok() and time.monotonic() < deadline:
+    time.sleep(0.05)
 """
 
 

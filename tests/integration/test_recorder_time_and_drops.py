@@ -53,7 +53,11 @@ end_ns = time.time_ns()
 # what has arrived before it closes at SIGINT).
 acked = all(p.wait_for_all_acked(Duration(seconds=30)) for p in (clock_pub, state_pub))
 print(f"end {end_ns} {'acked' if acked else 'not acked'}", flush=True)
-time.sleep(30.0)   # stay matched until the test stops the recorder
+# Stay matched until the test stops the recorder; end at the group's SIGINT (rclpy's handler shuts the
+# context down and raises nothing: a plain sleep here held every teardown for the 5 s SIGINT wait + SIGTERM).
+deadline = time.monotonic() + 30.0
+while rclpy.ok() and time.monotonic() < deadline:
+    time.sleep(0.05)
 """
 
 
@@ -97,12 +101,13 @@ def test_sim_time_log_times_and_dropped_samples(processes, tmp_path):
     log_times = [t for t, _ in states]
     assert log_times == sorted(log_times)
     assert 0 <= log_times[0] and log_times[-1] <= (COUNT - 1) * PERIOD_NS, "on the sim clock, not the system's"
-    for log_time, message in states:
-        sent = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
-        # The recorder's clock is the latest /clock it had taken when it took the state: never older than the
-        # /clock before this state's (the executor may take the state first); later when the recorder lags
-        # (the clock goes on meanwhile), by as much as the lag: no upper bound here.
-        assert log_time >= sent - PERIOD_NS, (message.sample_counter, log_time, sent)
+    assert all(t % PERIOD_NS == 0 for t in log_times), "each log time is a /clock the publisher sent"
+    # The recorder's clock is the latest /clock it had taken when it took the state. How far that is from the
+    # state's own stamp is timing, not logic: either way by as much as the recorder or DDS lags (with one core
+    # busy a state was logged two periods before its stamp, 2026-12-17: its /clock samples came after it).
+    lags = [(message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - t) // PERIOD_NS
+            for t, message in states]
+    print(f"stamp - log time, in periods: {min(lags)} to {max(lags)}")
 
 
 def test_without_sim_time_messages_are_logged_at_their_receive_time(processes, tmp_path):

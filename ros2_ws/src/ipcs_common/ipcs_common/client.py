@@ -14,6 +14,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from ipcs_common.realtime import fifo_allowed, set_realtime_priority
+
 
 class BackgroundNode:
     """One rclpy node in its own context, spun in a thread of its own once `start` is called."""
@@ -26,21 +28,28 @@ class BackgroundNode:
         self._running = False
         self._thread: threading.Thread | None = None
         self._on_error: Callable[[str], None] | None = None
+        self._priority = 0
 
-    def start(self, thread_name: str, on_error: Callable[[str], None] | None = None, executor=None) -> None:
+    def start(self, thread_name: str, on_error: Callable[[str], None] | None = None, executor=None,
+              realtime_priority: int = 0) -> None:
         """Spin the node (a SingleThreadedExecutor unless `executor` is given) in a daemon thread.
 
         An exception while spinning stops the thread; `on_error` gets "thread_name: exception"
-        (without it the exception is raised in the thread).
+        (without it the exception is raised in the thread). `realtime_priority` > 0: SCHED_FIFO for
+        the spinning thread and the process's DDS threads where the OS allows it (else normal
+        scheduling, silently), so that a busy machine does not leave this node's callbacks behind.
         """
         self.executor = executor if executor is not None else SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._on_error = on_error
         self._running = True
+        self._priority = realtime_priority if fifo_allowed(realtime_priority) else 0
         self._thread = threading.Thread(target=self._spin, name=thread_name, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
+        if self._priority:
+            set_realtime_priority(self._priority, self.node.get_logger(), with_middleware=True)
         while self._running and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)

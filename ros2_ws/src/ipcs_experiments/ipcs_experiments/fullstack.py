@@ -49,6 +49,17 @@ RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
 DRIVER_NODE = names.DRIVER_NODE
 CONTROLLER_NODE = names.CONTROLLER_NODE
 _SAMPLE_IN_MESSAGE = re.compile(r"during sample (\d+)")
+# SCHED_FIFO of the conductor's thread where allowed: above normal work, below the suite's real-time nodes
+# (rig 20, controller 25, driver 30) and the hub.
+CONDUCTOR_PRIORITY = 10
+
+
+def _events_executor(context):
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # pragma: no cover  (an rclpy without it: the default executor)
+        return None
+    return EventsExecutor(context=context)
 
 
 class FullStackError(RuntimeError):
@@ -227,7 +238,11 @@ class Conductor:
         from lifecycle_msgs.srv import ChangeState
         self._change_state_type = ChangeState
         self.driver_lifecycle = self.node.create_client(ChangeState, names.DRIVER_CHANGE_STATE)
-        self.ros.start("conductor", self.errors.append)
+        # The conductor takes every state (the first ARMED one places the schedule): with a SingleThreadedExecutor
+        # at normal priority it fell behind on a busy machine, and a schedule sent late missed its first
+        # setpoint (2026-12-17: lockstep on two workers, one core busy). Events, and SCHED_FIFO where allowed.
+        self.ros.start("conductor", self.errors.append, executor=_events_executor(self.ros.context),
+                       realtime_priority=CONDUCTOR_PRIORITY)
 
     @property
     def run_time_s(self) -> float | None:
