@@ -60,11 +60,13 @@ def params_file_problem(args: list[str]) -> str | None:
     return None
 
 
-def make_executor(kind: str):
+def make_executor(kind: str, context=None):
+    """An executor of `kind` ("events", or "single"; "events" falls back to single where rclpy lacks it)
+    on `context` (None: rclpy's default context)."""
     if kind == "events" and EventsExecutor is not None:
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     if kind in ("single", "events"):
-        return SingleThreadedExecutor()
+        return SingleThreadedExecutor(context=context)
     raise ValueError(f"unknown executor '{kind}' (events, single)")
 
 

@@ -54,14 +54,6 @@ _SAMPLE_IN_MESSAGE = re.compile(r"during sample (\d+)")
 CONDUCTOR_PRIORITY = 10
 
 
-def _events_executor(context):
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:  # pragma: no cover  (an rclpy without it: the default executor)
-        return None
-    return EventsExecutor(context=context)
-
-
 class FullStackError(RuntimeError):
     """A run that could not be made; the message names the process or the cause."""
 
@@ -208,6 +200,7 @@ class Conductor:
     def __init__(self, experiment: Experiment, domain_id: int) -> None:
         from ipcs_common import names, qos
         from ipcs_common.client import BackgroundNode
+        from ipcs_common.runner import make_executor
         from ipcs_msgs.msg import PendulumState, Setpoint
         from ipcs_msgs.srv import ApplyDisturbance
 
@@ -241,7 +234,7 @@ class Conductor:
         # The conductor takes every state (the first ARMED one places the schedule): with a SingleThreadedExecutor
         # at normal priority it fell behind on a busy machine, and a schedule sent late missed its first
         # setpoint (2026-12-17: lockstep on two workers, one core busy). Events, and SCHED_FIFO where allowed.
-        self.ros.start("conductor", self.errors.append, executor=_events_executor(self.ros.context),
+        self.ros.start("conductor", self.errors.append, executor=make_executor("events", self.ros.context),
                        realtime_priority=CONDUCTOR_PRIORITY)
 
     @property
