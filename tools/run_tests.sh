@@ -21,30 +21,52 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Three passes. The unit tests (ros2_ws/src: ROS-free, lockstep or time-as-input) on two pytest-xdist workers
-# (IPCS_TEST_WORKERS=0: in this process); the conftest.py at the root keeps tests that share a module fixture in
-# one worker. Then the integration tests (tests/) that run in real time (marked `realtime` by the root
-# conftest.py), one at a time with nothing of ours beside them: a recorder, a watchdog or a graph that must keep
-# up (two of them at once on this 2-core machine dropped samples and tripped the driver, and beside a lockstep
-# run with one core busy they failed to arm or to answer a service in time, 2026-12-17). Then the lockstep and
-# in-process integration tests (conftest.LOCKSTEP_SAFE), one at a time too unless IPCS_LOCKSTEP_WORKERS says
-# otherwise: on two workers with one core busy the rapid shift's conductor, a process outside the lockstep, sent
-# a setpoint after its sample (2026-12-17 22:30). pytest's exit 5 ("no tests collected", e.g. a -k that selects
-# nothing in a pass) counts as success unless every pass says it.
+# Three passes, two of them at once. The lockstep and in-process integration tests (conftest.LOCKSTEP_SAFE: the
+# experiments, the identification, the exact-state and frame tests; about one core, the lockstep chain runs one
+# process at a time) start first, in the background at nice 10, and the integration tests that run in real time
+# (marked `realtime` by the root conftest.py: a recorder, a watchdog or a graph that must keep up) run beside
+# them at normal priority, one at a time. Under contention the lockstep pass gets a tenth of the CPU the real-time
+# tests get, and makes no difference to what it checks: every lockstep answer is waited for, so it only runs
+# slower. At equal priority beside a lockstep run with one core busy, real-time tests failed to arm or to answer
+# a service in time (2026-12-17). Once the real-time pass is over, the unit tests (ros2_ws/src: ROS-free,
+# lockstep or time-as-input) run on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in this process; the
+# conftest.py at the root keeps tests that share a module fixture in one worker) at nice 19, so the lockstep pass,
+# the longest, keeps a core. IPCS_TEST_SERIAL=1: the three passes one after another, at normal priority.
+# IPCS_LOCKSTEP_WORKERS=2 puts the lockstep pass on two workers (on two workers with one core busy the rapid
+# shift's conductor, a process outside the lockstep, once sent a setpoint after its sample, 2026-12-17 22:30).
+# pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in a pass) counts as success unless every
+# pass says it. The lockstep pass's output is printed when it ends, whole.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
 lockstep_workers=${IPCS_LOCKSTEP_WORKERS:-0}
 lockstep_xdist=()
 [ "$lockstep_workers" != 0 ] && lockstep_xdist=(-n "$lockstep_workers" --dist loadgroup)
-python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@"
-rc_unit=$?
-echo "[tests] integration tests in real time, one at a time" >&2
-python -m pytest tests -m realtime -p no:cacheprovider --durations=15 "$@"
-rc_realtime=$?
-echo "[tests] integration tests in lockstep or in process" >&2
-python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${lockstep_xdist[@]}" "$@"
-rc_lockstep=$?
+lockstep_cmd=(python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${lockstep_xdist[@]}" "$@")
+unit_cmd=(python -m pytest ros2_ws/src -p no:cacheprovider --durations=15 "${xdist[@]}" "$@")
+realtime_cmd=(python -m pytest tests -m realtime -p no:cacheprovider --durations=15 "$@")
+elapsed() { echo "$(( $(date +%s) - $1 )) s"; }
+if [ "${IPCS_TEST_SERIAL:-0}" = 1 ]; then
+  "${unit_cmd[@]}"; rc_unit=$?
+  echo "[tests] integration tests in real time, one at a time" >&2
+  "${realtime_cmd[@]}"; rc_realtime=$?
+  echo "[tests] integration tests in lockstep or in process" >&2
+  "${lockstep_cmd[@]}"; rc_lockstep=$?
+else
+  lockstep_log="$capture_dir/lockstep.log"
+  started=$(date +%s)
+  echo "[tests] integration tests in lockstep or in process (background, nice 10; printed when they end)" >&2
+  nice -n 10 "${lockstep_cmd[@]}" > "$lockstep_log" 2>&1 &
+  lockstep_pid=$!
+  echo "[tests] integration tests in real time, one at a time" >&2
+  "${realtime_cmd[@]}"; rc_realtime=$?
+  echo "[tests] real-time pass over after $(elapsed "$started"); unit tests (nice 19)" >&2
+  nice -n 19 "${unit_cmd[@]}"; rc_unit=$?
+  echo "[tests] unit pass over after $(elapsed "$started")" >&2
+  wait "$lockstep_pid"; rc_lockstep=$?
+  echo "[tests] lockstep pass over after $(elapsed "$started"):" >&2
+  cat "$lockstep_log"
+fi
 # Two passes' exit codes as one: 5 ("no tests collected") only when both say it, else the first failure.
 combined() {
   if [ "$1" -eq 5 ] && [ "$2" -eq 5 ]; then echo 5

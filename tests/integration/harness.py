@@ -226,8 +226,14 @@ class Probe(TestNode):
             time.sleep(0.02)
         raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
-    def fresh_diag(self, status: str, timeout: float = 3.0) -> dict[str, str]:
-        """The next diagnostics of `status` published after now."""
+    def fresh_diag(self, status: str, timeout: float = 10.0) -> dict[str, str]:
+        """The next diagnostics of `status` published after now.
+
+        The timeout is a hang guard. Diagnostics are reliable and ordered: one lost datagram holds back every
+        later message of that node until Fast DDS repairs it at the writer's next heartbeat (every 3 s), so
+        the next one can come 1 s (the period) + 3 s after the pop. With 3 s here the lockstep fuzz test once
+        missed the rig's (fresh clone, quiet machine, 2026-12-18); its intervals were 1.000-1.001 s otherwise.
+        """
         with self.lock:
             self.diagnostics.pop(status, None)
         return self.wait_for(lambda: self.diagnostics.get(status), timeout, f"diagnostics '{status}'")

@@ -133,7 +133,8 @@ class Client(TestNode):
                 time.sleep(0.0002)
         raise AssertionError(f"no answer to the state with sample_counter {counter} within {timeout:g} s")
 
-    def fresh_diagnostics(self, timeout: float = 5.0) -> dict[str, str]:
+    def fresh_diagnostics(self, timeout: float = 10.0) -> dict[str, str]:
+        """The controller's next diagnostics (a hang guard: harness.Probe.fresh_diag says why 10 s)."""
         with self.lock:
             self.diagnostics.pop(DIAGNOSTIC_NAME, None)
         return self.wait_for(lambda: self.diagnostics.get(DIAGNOSTIC_NAME), timeout, "the controller's diagnostics")

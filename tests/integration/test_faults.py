@@ -422,10 +422,10 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     off_after = stamp_s(p.rig_dac[-1]) - lost_at
     print(f"bus lost: 0 V at the card {off_after * 1e3:.1f} ms after the hub died (the card's own watchdog)")
     rig = p.wait_for(lambda: (d := p.fresh_diag(RIG_STATUS)) and int(d["card_watchdog_trips"]) > trips_before and d,
-                     5, "the card's watchdog trip in the rig's diagnostics")
+                     12, "the card's watchdog trip in the rig's diagnostics")
     assert int(rig["card_watchdog_trips"]) == trips_before + 1, "the card's own watchdog zeroed it, once"
     assert rig["card_state"] == "FAULT", rig
-    diag = p.wait_for(lambda: (d := p.latest_diag(DRIVER_STATUS)).get("state") == "fault" and d, 5,
+    diag = p.wait_for(lambda: (d := p.latest_diag(DRIVER_STATUS)).get("state") == "fault" and d, 12,
                       "the driver in FAULT")
     assert int(diag["can_errors"]) >= 1, diag
 

@@ -120,7 +120,7 @@ def test_driver_reports_the_rig_state_exactly(processes, probe):
     assert p.change_driver_state(Transition.TRANSITION_ACTIVATE)
     wait_states(p, bench, 1200)      # the pendulum falls onto its stops within ~1 s
     assert p.change_driver_state(Transition.TRANSITION_DEACTIVATE)
-    p.wait_for(lambda: p.fresh_diag(RIG_STATUS)["card_state"] == "DISABLED", 5, "the card disabled", bench)
+    p.wait_for(lambda: p.fresh_diag(RIG_STATUS)["card_state"] == "DISABLED", 12, "the card disabled", bench)
     states, truth, _ = p.snapshot()
     offset = realtime_offset(states, truth)
     rig = by_counter(truth)
