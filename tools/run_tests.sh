@@ -21,21 +21,22 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Three passes, two of them at once. The lockstep and in-process integration tests (conftest.LOCKSTEP_SAFE: the
-# experiments, the identification, the exact-state and frame tests; about one core, the lockstep chain runs one
-# process at a time) start first, in the background at nice 10, and the integration tests that run in real time
-# (marked `realtime` by the root conftest.py: a recorder, a watchdog or a graph that must keep up) run beside
-# them at normal priority, one at a time. Under contention the lockstep pass gets a tenth of the CPU the real-time
-# tests get, and makes no difference to what it checks: every lockstep answer is waited for, so it only runs
-# slower. At equal priority beside a lockstep run with one core busy, real-time tests failed to arm or to answer
-# a service in time (2026-12-17). Once the real-time pass is over, the unit tests (ros2_ws/src: ROS-free,
-# lockstep or time-as-input) run on two pytest-xdist workers (IPCS_TEST_WORKERS=0: in this process; the
-# conftest.py at the root keeps tests that share a module fixture in one worker) at nice 19, so the lockstep pass,
-# the longest, keeps a core. IPCS_TEST_SERIAL=1: the three passes one after another, at normal priority.
+# Three passes. First the integration tests that run in real time (marked `realtime` by the root conftest.py: a
+# recorder, a watchdog or a graph that must keep up), one at a time with nothing of ours beside them: beside
+# lockstep runs, even at nice 10, with one core busy, a real-time driver did not arm within 30 s (2026-12-18; and
+# 2026-12-17 at equal priority: not armed within 20 s, a parameter service not answering). Then, at once, the
+# lockstep and in-process integration tests (conftest.LOCKSTEP_SAFE: the experiments, the identification, the
+# exact-state and frame tests) in the background, and the unit tests (ros2_ws/src: ROS-free, lockstep or
+# time-as-input) on two pytest-xdist workers at nice 19 (IPCS_TEST_WORKERS=0: in this process; the conftest.py at
+# the root keeps tests that share a module fixture in one worker). Neither depends on timing: every lockstep answer
+# is waited for, so a busy machine makes them slower, not different. The lockstep pass is the longest and keeps
+# its core (nice 19 gives way); and on this VM a lockstep chain runs faster beside busy cores than on idle ones
+# (the identification: 50-66 s beside other tests, 141-188 s alone; docs/performance.md).
+# IPCS_TEST_SERIAL=1: the three passes one after another at normal priority (unit, real time, lockstep).
 # IPCS_LOCKSTEP_WORKERS=2 puts the lockstep pass on two workers (on two workers with one core busy the rapid
 # shift's conductor, a process outside the lockstep, once sent a setpoint after its sample, 2026-12-17 22:30).
 # pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in a pass) counts as success unless every
-# pass says it. The lockstep pass's output is printed when it ends, whole.
+# pass says it. The lockstep pass's output is printed whole when it ends.
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
@@ -53,14 +54,14 @@ if [ "${IPCS_TEST_SERIAL:-0}" = 1 ]; then
   echo "[tests] integration tests in lockstep or in process" >&2
   "${lockstep_cmd[@]}"; rc_lockstep=$?
 else
-  lockstep_log="$capture_dir/lockstep.log"
-  started=$(date +%s)
-  echo "[tests] integration tests in lockstep or in process (background, nice 10; printed when they end)" >&2
-  nice -n 10 "${lockstep_cmd[@]}" > "$lockstep_log" 2>&1 &
-  lockstep_pid=$!
   echo "[tests] integration tests in real time, one at a time" >&2
   "${realtime_cmd[@]}"; rc_realtime=$?
-  echo "[tests] real-time pass over after $(elapsed "$started"); unit tests (nice 19)" >&2
+  started=$(date +%s)
+  lockstep_log="$capture_dir/lockstep.log"
+  echo "[tests] integration tests in lockstep or in process (in the background; printed when they end)," \
+       "and the unit tests beside them at nice 19" >&2
+  "${lockstep_cmd[@]}" > "$lockstep_log" 2>&1 &
+  lockstep_pid=$!
   nice -n 19 "${unit_cmd[@]}"; rc_unit=$?
   echo "[tests] unit pass over after $(elapsed "$started")" >&2
   wait "$lockstep_pid"; rc_lockstep=$?

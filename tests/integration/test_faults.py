@@ -410,7 +410,13 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     # The driver's own command watchdog is not under test: at 50 ms it tripped 1.7 s after arming in a fresh clone
     # at load 4.5 (the probe's commands late), and the output never reached the card.
     stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
-    p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 30, "the commanded output at the card", stack)
+    try:
+        p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 30, "the commanded output at the card", stack)
+    except AssertionError as exc:     # failed once with one core busy beside lockstep runs (2026-12-18): say why
+        driver = p.latest_diag(DRIVER_STATUS)
+        raise AssertionError(f"{exc}; the driver: {driver.get('state')} ({driver.get('reason')}; arm refused: "
+                             f"{driver.get('last_arm_refusal')}), card "
+                             f"{driver.get('card_state')}, {len(p.states)} states seen") from None
 
     trips_before = int(p.fresh_diag(RIG_STATUS)["card_watchdog_trips"])
     lost_at = time.time()
