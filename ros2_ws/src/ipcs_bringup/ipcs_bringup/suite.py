@@ -38,6 +38,12 @@ NODES = {
 HOSTED_NODES = {"sequencer": "ipcs_experiments"}
 CAN_NODES = ("rig", "driver")            # the two ends of the CAN bus
 SIM_TIME_NODES = ("driver", "controller")  # follow the rig's /clock in lockstep
+# In lockstep the rig waits this long (wall time) for the driver's answer to a sample before it goes on with the
+# held output. It must outlast the driver's own wait for its controller (the suite's runs raise that to 2 s, the
+# identification to 10 s): with the rig's own default of 1 s, a stall of a busy machine let the rig go on while
+# the driver still waited, and that sample stayed unanswered (an identification run missed a DAC frame,
+# 2026-12-18, one core busy).
+LOCKSTEP_RIG_ANSWER_TIMEOUT_S = 30.0
 
 ParamValue = bool | int | float | str | tuple | list     # a list: of numbers (sent as doubles) or of strings
 
@@ -283,6 +289,8 @@ def node_spec(name: str, mode: str, hub_url: str | None, params_files: Sequence[
         parameters["can_channel"] = hub_url
     if name == "rig":
         parameters["mode"] = mode
+        if mode == "lockstep":
+            parameters["lockstep_timeout_s"] = LOCKSTEP_RIG_ANSWER_TIMEOUT_S
     if mode == "lockstep" and name in SIM_TIME_NODES:
         parameters["use_sim_time"] = True
     parameters.update(overrides or {})

@@ -14,7 +14,7 @@ def test_in_simulation_the_rig_and_the_driver_share_one_virtual_bus_and_the_cont
     args = composed_arguments(SuiteOptions(mode="lockstep"), channel="ipcs-composed-test")
     assert list(args) == ["rig", "driver", "controller"]
     bus = ["can_interface:=virtual", "can_channel:=ipcs-composed-test"]
-    assert _pairs(args["rig"]) == ["mode:=lockstep", *bus]
+    assert _pairs(args["rig"]) == ["mode:=lockstep", "lockstep_timeout_s:=30.0", *bus]
     assert _pairs(args["driver"]) == ["use_sim_time:=true", *bus]
     assert _pairs(args["controller"]) == ["use_sim_time:=true"]
 

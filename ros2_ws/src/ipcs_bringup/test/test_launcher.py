@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from ipcs_bringup.launcher import LaunchError, child_specs, find_executable, split_arguments
 from ipcs_bringup.suite import (
     LAUNCH_ARGUMENTS,
+    LOCKSTEP_RIG_ANSWER_TIMEOUT_S,
     SuiteError,
     SuiteOptions,
     build_suite,
@@ -44,7 +45,8 @@ def test_lockstep_suite_wires_the_bus_and_sim_time():
     assert [(n.name, n.package, n.executable) for n in suite.nodes] == [
         ("rig", "ipcs_sim", "rig"), ("driver", "ipcs_driver", "driver"), ("controller", "ipcs_control", "controller")]
     url = "ws://127.0.0.1:41234/"
-    assert params_of(suite.node("rig")) == {"can_channel": url, "mode": "lockstep"}
+    assert params_of(suite.node("rig")) == {"can_channel": url, "mode": "lockstep",
+                                            "lockstep_timeout_s": LOCKSTEP_RIG_ANSWER_TIMEOUT_S}
     assert params_of(suite.node("driver")) == {"can_channel": url, "use_sim_time": True}
     assert params_of(suite.node("controller")) == {"use_sim_time": True}
 
@@ -53,6 +55,7 @@ def test_realtime_suite_runs_on_wall_time():
     suite = build_suite(SuiteOptions(mode="realtime", can_port=5000), prefixes=NO_PREFIXES)
     assert suite.hub.url == "ws://127.0.0.1:5000/"
     assert params_of(suite.node("rig"))["mode"] == "realtime"
+    assert "lockstep_timeout_s" not in params_of(suite.node("rig"))
     assert all("use_sim_time" not in params_of(n) for n in suite.nodes)
 
 

@@ -46,6 +46,9 @@ from .sequencer_node import NODE_NAME as SEQUENCER_NODE
 
 PROGRAM = "identify"
 STALL_TIMEOUT_S = 20.0
+# Lockstep: how long the driver waits for the sequencer's answer to a sample (the rig waits longer:
+# ipcs_bringup.suite.LOCKSTEP_RIG_ANSWER_TIMEOUT_S).
+ANSWER_TIMEOUT_S = 10.0
 DRIVER_NODE = names.DRIVER_NODE
 RECORDER_NODE = SUBSCRIBER_NODE_NAME   # the recorder's node that subscribes
 BAG_TOPICS = (names.STATE, names.COMMAND, names.DAC)
@@ -238,10 +241,10 @@ def run_session(spec: SessionSpec, plan: CartPlan | JointPlan | None, known_file
                   "hold_until_enabled": True, "pendulum_hanging": spec.hanging}
     if rig_params_file:
         rig_values["rig_params_file"] = str(rig_params_file)
+    driver_values = {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": ANSWER_TIMEOUT_S,
+                     "lockstep_controller_timeout_s": ANSWER_TIMEOUT_S}
     files = {"rig": (_overlay(out_dir / "rig_overlay.yaml", rig_values),),
-             "driver": (_overlay(out_dir / "driver_overlay.yaml", {"autostart": False, "auto_arm": True,
-                                                                   "lockstep_controller_wait_s": 10.0,
-                                                                   "lockstep_controller_timeout_s": 10.0}),)}
+             "driver": (_overlay(out_dir / "driver_overlay.yaml", driver_values),)}
     # Lockstep: the rig, the driver and the sequencer composed in one process (python-can's virtual bus,
     # no hub, one executor); the driver waits for the sequencer's answer to every sample (up to 10 s: with
     # the default 0.2 s, at load 10 it went on without three answers and the session ended 3 samples early),
