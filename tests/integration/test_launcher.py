@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from ipcs_bringup.launcher import ChildSpec, supervise
-from ipcs_bringup.suite import render_value
+from ipcs_bringup.suite import LOCKSTEP_RIG_ANSWER_TIMEOUT_S, render_value
 
 pytestmark = pytest.mark.integration
 
@@ -152,7 +152,8 @@ def test_sigint_stops_every_child_and_leaves_no_process_behind(standins, tmp_pat
     infos = {role: json.loads((out / f"{role}.json").read_text()) for role in ("rig", "driver", "controller")}
     err = (tmp_path / "launch.err").read_text()
     url = re.search(r"CAN hub (ws://127\.0\.0\.1:\d+/)", err).group(1)
-    assert infos["rig"]["argv"][-4:] == ["-p", f"can_channel:={url}", "-p", "mode:=lockstep"]
+    assert infos["rig"]["argv"][-6:] == ["-p", f"can_channel:={url}", "-p", "mode:=lockstep",
+                                         "-p", f"lockstep_timeout_s:={LOCKSTEP_RIG_ANSWER_TIMEOUT_S}"]
     assert infos["driver"]["argv"][-4:] == ["-p", f"can_channel:={url}", "-p", "use_sim_time:=true"]
     assert infos["controller"]["argv"][-2:] == ["-p", "use_sim_time:=true"]
     for info in infos.values():
