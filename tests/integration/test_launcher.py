@@ -148,21 +148,25 @@ def test_sigint_stops_every_child_and_leaves_no_process_behind(standins, tmp_pat
     except AssertionError:
         launcher.kill()
         raise AssertionError((tmp_path / "launch.err").read_text() + (tmp_path / "launch.out").read_text()) from None
-    assert (out / "driver.frame").read_text() == "0x181", "the rig's frame crossed the hub to the driver"
-    infos = {role: json.loads((out / f"{role}.json").read_text()) for role in ("rig", "driver", "controller")}
-    err = (tmp_path / "launch.err").read_text()
-    url = re.search(r"CAN hub (ws://127\.0\.0\.1:\d+/)", err).group(1)
-    assert infos["rig"]["argv"][-6:] == ["-p", f"can_channel:={url}", "-p", "mode:=lockstep",
-                                         "-p", f"lockstep_timeout_s:={LOCKSTEP_RIG_ANSWER_TIMEOUT_S}"]
-    assert infos["driver"]["argv"][-4:] == ["-p", f"can_channel:={url}", "-p", "use_sim_time:=true"]
-    assert infos["controller"]["argv"][-2:] == ["-p", "use_sim_time:=true"]
-    for info in infos.values():
-        assert info["env"] == {"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    pids = started_pids(tmp_path)
-    assert set(pids) == {"can_hub", "rig", "driver", "controller"}
-    pids["grandchild"] = int((out / "grandchild.pid").read_text())
-    assert all(alive(pid) for pid in pids.values())
-
+    try:
+        assert (out / "driver.frame").read_text() == "0x181", "the rig's frame crossed the hub to the driver"
+        infos = {role: json.loads((out / f"{role}.json").read_text()) for role in ("rig", "driver", "controller")}
+        err = (tmp_path / "launch.err").read_text()
+        url = re.search(r"CAN hub (ws://127\.0\.0\.1:\d+/)", err).group(1)
+        assert infos["rig"]["argv"][-6:] == ["-p", f"can_channel:={url}", "-p", "mode:=lockstep",
+                                             "-p", f"lockstep_timeout_s:={LOCKSTEP_RIG_ANSWER_TIMEOUT_S}"]
+        assert infos["driver"]["argv"][-4:] == ["-p", f"can_channel:={url}", "-p", "use_sim_time:=true"]
+        assert infos["controller"]["argv"][-2:] == ["-p", "use_sim_time:=true"]
+        for info in infos.values():
+            assert info["env"] == {"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        pids = started_pids(tmp_path)
+        assert set(pids) == {"can_hub", "rig", "driver", "controller"}
+        pids["grandchild"] = int((out / "grandchild.pid").read_text())
+        assert all(alive(pid) for pid in pids.values())
+    except BaseException:      # a failed check must not leave the launcher and its children running
+        launcher.send_signal(signal.SIGINT)
+        finish(launcher)
+        raise
     launcher.send_signal(signal.SIGINT)
     code = finish(launcher)
     err = (tmp_path / "launch.err").read_text()
