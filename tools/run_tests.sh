@@ -31,7 +31,7 @@ fi
 # the root keeps tests that share a module fixture in one worker). Neither depends on timing: every lockstep answer
 # is waited for, so a busy machine makes them slower, not different. The lockstep pass is the longest and keeps
 # its core (nice 19 gives way); and on this VM a lockstep chain runs faster beside busy cores than on idle ones
-# (the identification: 50-66 s beside other tests, 141-188 s alone; docs/performance.md).
+# (the identification, 2026-12-18: 51-83 s beside other tests, 141-189 s alone; docs/performance.md).
 # IPCS_TEST_SERIAL=1: the three passes one after another at normal priority (unit, real time, lockstep).
 # IPCS_LOCKSTEP_WORKERS=2 puts the lockstep pass on two workers (on two workers with one core busy the rapid
 # shift's conductor, a process outside the lockstep, once sent a setpoint after its sample, 2026-12-17 22:30).
