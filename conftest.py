@@ -40,6 +40,7 @@ LOCKSTEP_SAFE = (
     "tests/integration/test_faults.py::test_a_thousand_fuzzed_frames",
     "tests/integration/test_faults.py::test_nan_inf_and_huge_commands",
     "tests/integration/test_faults.py::test_one_stray_sample_frame",
+    "tests/integration/test_run_tests_script.py::",   # tools/run_tests.sh on a tree of its own; no stack
 )
 
 

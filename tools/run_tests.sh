@@ -21,26 +21,28 @@ else
   echo "[netcheck] tcpdump not available (or not root): network capture skipped" >&2
 fi
 
-# Three passes. First the integration tests that run in real time (marked `realtime` by the root conftest.py: a
-# recorder, a watchdog or a graph that must keep up), one at a time with nothing of ours beside them: beside
-# lockstep runs, even at nice 10, with one core busy, a real-time driver did not arm within 30 s (2026-12-18; and
-# 2026-12-17 at equal priority: not armed within 20 s, a parameter service not answering). Then, at once, the
-# lockstep and in-process integration tests (conftest.LOCKSTEP_SAFE: the experiments, the identification, the
-# exact-state and frame tests) in the background, and the unit tests (ros2_ws/src: ROS-free, lockstep or
-# time-as-input) on two pytest-xdist workers at nice 19 (IPCS_TEST_WORKERS=0: in this process; the conftest.py at
-# the root keeps tests that share a module fixture in one worker). Neither depends on timing: every lockstep answer
-# is waited for, so a busy machine makes them slower, not different. The lockstep pass is the longest and keeps
-# its core (nice 19 gives way); and on this VM a lockstep chain runs faster beside busy cores than on idle ones
-# (the identification, 2026-12-18: 51-83 s beside other tests, 141-189 s alone; docs/performance.md).
+# Three passes, in two phases. First the integration tests that run in real time (marked `realtime` by the root
+# conftest.py: a recorder, a watchdog or a graph that must keep up), one at a time, with no stack of ours beside
+# them, and the unit tests (ros2_ws/src: ROS-free, lockstep or time-as-input, no process at SCHED_FIFO) on two
+# pytest-xdist workers at nice 19 in the background: they take the CPU the real-time pass leaves (the real-time
+# nodes run at SCHED_FIFO where allowed, and nice 19 gives way to the rest). Then the lockstep and in-process
+# integration tests (conftest.LOCKSTEP_SAFE: the experiments, the identification, the exact-state and frame
+# tests) on two workers, while the unit pass, if not done, goes on at nice 19. Neither the unit nor the lockstep
+# tests depend on timing: every lockstep answer is waited for, so a busy machine makes them slower, not
+# different. (Dropped on 2026-12-18: lockstep beside the real-time pass, at nice 10. Lockstep stacks of ours beside
+# a real-time stack: with one core busy a real-time driver did not arm within 30 s; docs/performance.md.)
 # IPCS_TEST_SERIAL=1: the three passes one after another at normal priority (unit, real time, lockstep).
-# IPCS_LOCKSTEP_WORKERS=2 puts the lockstep pass on two workers (on two workers with one core busy the rapid
-# shift's conductor, a process outside the lockstep, once sent a setpoint after its sample, 2026-12-17 22:30).
+# IPCS_TEST_WORKERS / IPCS_LOCKSTEP_WORKERS (2 each): xdist workers of the unit / lockstep pass (0: in process;
+# the conftest.py at the root keeps tests that share a module fixture in one worker).
 # pytest's exit 5 ("no tests collected", e.g. a -k that selects nothing in a pass) counts as success unless every
-# pass says it. The lockstep pass's output is printed whole when it ends.
+# pass says it. The unit pass's output is printed whole when it ends.
+# Ctrl-C: a plain `command &` of a non-interactive bash starts with SIGINT ignored, and Python then raises no
+# KeyboardInterrupt (the background pass ran on after Ctrl-C). Started from a subshell (`trap - INT` says it), the
+# background pass gets Ctrl-C too, stops, and runs its teardowns (tests/integration/test_run_tests_script.py).
 workers=${IPCS_TEST_WORKERS:-2}
 xdist=()
 [ "$workers" != 0 ] && xdist=(-n "$workers" --dist loadgroup)
-lockstep_workers=${IPCS_LOCKSTEP_WORKERS:-0}
+lockstep_workers=${IPCS_LOCKSTEP_WORKERS:-2}
 lockstep_xdist=()
 [ "$lockstep_workers" != 0 ] && lockstep_xdist=(-n "$lockstep_workers" --dist loadgroup)
 lockstep_cmd=(python -m pytest tests -m "not realtime" -p no:cacheprovider --durations=15 "${lockstep_xdist[@]}" "$@")
@@ -54,19 +56,19 @@ if [ "${IPCS_TEST_SERIAL:-0}" = 1 ]; then
   echo "[tests] integration tests in lockstep or in process" >&2
   "${lockstep_cmd[@]}"; rc_lockstep=$?
 else
+  started=$(date +%s)
+  unit_log="$capture_dir/unit.log"
+  echo "[tests] unit tests at nice 19 in the background (printed when they end)" >&2
+  ( trap - INT; nice -n 19 "${unit_cmd[@]}"; rc=$?; date +%s > "$capture_dir/unit.end"; exit $rc ) > "$unit_log" 2>&1 &
+  unit_pid=$!
   echo "[tests] integration tests in real time, one at a time" >&2
   "${realtime_cmd[@]}"; rc_realtime=$?
-  started=$(date +%s)
-  lockstep_log="$capture_dir/lockstep.log"
-  echo "[tests] integration tests in lockstep or in process (in the background; printed when they end)," \
-       "and the unit tests beside them at nice 19" >&2
-  "${lockstep_cmd[@]}" > "$lockstep_log" 2>&1 &
-  lockstep_pid=$!
-  nice -n 19 "${unit_cmd[@]}"; rc_unit=$?
-  echo "[tests] unit pass over after $(elapsed "$started")" >&2
-  wait "$lockstep_pid"; rc_lockstep=$?
-  echo "[tests] lockstep pass over after $(elapsed "$started"):" >&2
-  cat "$lockstep_log"
+  echo "[tests] real-time pass over after $(elapsed "$started"); integration tests in lockstep or in process" >&2
+  "${lockstep_cmd[@]}"; rc_lockstep=$?
+  echo "[tests] lockstep pass over after $(elapsed "$started")" >&2
+  wait "$unit_pid"; rc_unit=$?
+  echo "[tests] unit pass over after $(( $(cat "$capture_dir/unit.end" 2>/dev/null || date +%s) - started )) s:" >&2
+  cat "$unit_log"
 fi
 # Two passes' exit codes as one: 5 ("no tests collected") only when both say it, else the first failure.
 combined() {

@@ -18,6 +18,7 @@ from harness import Probe
 
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
 from ipcs_bringup.stack import Stack
+from ipcs_bringup.suite import LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S
 from ipcs_common import names
 from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
 
@@ -30,7 +31,8 @@ PARAMS = {
     # A run is a function of its seed only when the controller answers every sample: at load 20 it once
     # took longer than the 0.2 s the driver waits by default, and the driver went on with the held command.
     # The probe shows itself as the controller once the truth reaches it (harness.Probe): the driver waits.
-    "driver": {"auto_arm": True, "lockstep_controller_timeout_s": 2.0, "lockstep_controller_wait_s": 30.0},
+    "driver": {"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S,
+               "lockstep_controller_wait_s": 30.0},
 }
 
 

@@ -31,7 +31,7 @@ from std_srvs.srv import Trigger
 from ipcs_bringup.can_tap import CanTap
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.stack import Stack
-from ipcs_bringup.suite import NODES
+from ipcs_bringup.suite import LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S, NODES
 from ipcs_card.protocol import CardProtocolConfig
 from ipcs_common import names
 from ipcs_control.controller_node import DIAGNOSTIC_NAME as CONTROLLER_STATUS
@@ -293,12 +293,12 @@ def test_a_thousand_fuzzed_frames_are_rejected_counted_and_survived(processes, p
     frames = malformed_frames(1000)
     assert len(frames) == 1000
     p = probe(answer=lambda m: (0.0, 0.0))
-    # Frames are under test, not timing: in lockstep the rig waits for every answer (up to 2 s of a busy
-    # machine), and the intruder's frames come between the samples, however fast they run.
+    # Frames are under test, not timing: in lockstep the rig waits for every answer (a stall of a busy
+    # machine is waited for), and the intruder's frames come between the samples, however fast they run.
     stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
-    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     driver_before, rig_before = p.fresh_diag(DRIVER_STATUS), p.fresh_diag(RIG_STATUS)
     intruder = can_clients(stack.channel)
@@ -358,7 +358,7 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
     stack.start_hub()
     stack.start("rig")                  # at rest on the 18 deg stop; the clipped forces cannot move it
     stack.start("driver", {"auto_arm": True, "safety.max_output_v": limit_v, "safety.watchdog_s": 0.5,
-                           "lockstep_controller_timeout_s": 2.0})
+                           "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(p.armed, 60, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     with p.lock:
@@ -469,7 +469,7 @@ def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_c
     stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
     stack.start("rig")
-    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     intruder = can_clients(stack.channel)

@@ -187,8 +187,8 @@ def test_an_existing_bag_is_never_overwritten(tmp_path, ros_env):
         2, f"record: error: '{tmp_path / 'bag'}' exists already; a bag is never overwritten")
 
 
-# The suite's state publisher (qos.STREAM), 500 Hz, numbered; prints "sent 250" and, at the end, whether every
-# reliable reader acknowledged every sample.
+# The suite's state publisher (qos.STREAM), 500 Hz, numbered; prints "sent 250", "sent COUNT" after the last
+# sample and then whether every reliable reader acknowledged every sample.
 STREAM_PUBLISHER = """
 import sys, time
 import rclpy
@@ -210,6 +210,7 @@ for i in range(count):
     delay = start + (i + 1) / rate - time.monotonic()
     if delay > 0:
         time.sleep(delay)
+print(f"sent {count}", flush=True)
 acked = publisher.wait_for_all_acked(Duration(seconds=20))
 print(f"done {'acked' if acked else 'not acked'}", flush=True)
 deadline = time.monotonic() + 20.0          # until the group's SIGINT (rclpy.ok() turns false), at most 20 s
@@ -234,3 +235,25 @@ def test_a_recorder_stopped_for_1_5_s_mid_stream_still_records_every_sample(proc
     messages, _, _ = read_bag(bag)
     assert [m.sample_counter for m in messages["/ipcs/state"]] == list(range(1500))
     assert "/ipcs/state: 0 samples dropped" in processes.log_tail(recorder, 5)
+
+
+def test_a_stream_that_ended_while_the_recorder_was_stopped_is_recorded_whole(processes, tmp_path):
+    """The stream ends while the recorder gets no CPU, and the recorder is stopped as soon as it runs again,
+    its writer still there. Samples lost on the way while it was stopped come again only at the writer's next
+    heartbeat (every 3 s): the drain waits for them (recorder.REPAIR_QUIET_S), where a 0.2 s quiet ended it
+    (an identification bag lost its last 368 commands so, 2026-12-18)."""
+    bag = tmp_path / "bag"
+    recorder = start_recorder(processes, bag, "/ipcs/state")
+    publisher = processes.start("publisher", [sys.executable, "-u", "-c", STREAM_PUBLISHER, "1500", "500"],
+                                pipe=True)
+    wait_for_line(publisher.process, "sent 250", 20)
+    recorder.process.send_signal(signal.SIGSTOP)
+    try:
+        wait_for_line(publisher.process, "sent 1500", 40)
+    finally:
+        recorder.process.send_signal(signal.SIGCONT)
+    assert stop(recorder.process, timeout=30) == 0, processes.log_tail(recorder)
+    messages, _, _ = read_bag(bag)
+    counters = [m.sample_counter for m in messages["/ipcs/state"]]
+    assert counters == list(range(1500)), (f"{len(counters)} of 1500 recorded; first missing: "
+                                           f"{sorted(set(range(1500)) - set(counters))[:5]}")

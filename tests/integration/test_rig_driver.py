@@ -18,7 +18,7 @@ from lifecycle_msgs.msg import Transition
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import DomainLease, ProcessGroup, ros_environment
 from ipcs_bringup.stack import Stack
-from ipcs_bringup.suite import NodeSpec
+from ipcs_bringup.suite import LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S, NodeSpec
 from ipcs_common import names
 from ipcs_driver.driver_node import DIAGNOSTIC_NAME as DRIVER_STATUS
 from ipcs_model.actuator import force_to_code
@@ -167,10 +167,11 @@ def test_stiction_holds_the_cart_still_on_the_stop(processes, probe):
     below_y = 0.8 * min(PARAMS.cart["y"].friction.positive.stiction_n, PARAMS.cart["y"].friction.negative.stiction_n)
     phase = {"forces": (0.0, 0.0)}
     p = probe(answer=lambda m: phase["forces"], truth=True)
-    # Timing is not under test here: in lockstep the rig waits for every answer (up to 2 s of a busy machine).
+    # Timing is not under test here: in lockstep the rig waits for every answer (a stall of a busy machine is
+    # waited for).
     bench = Bench(processes, mode="lockstep", start_driver=False)
     follow_truth(p, bench)
-    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(lambda: any(s.driver_state == PendulumState.DRIVER_ARMED for s in p.states), 20, "armed", bench)
     start = len(p.states)
     wait_states(p, bench, 750)
@@ -205,7 +206,7 @@ def test_constant_force_moves_the_cart_as_the_plant_model_predicts(processes, pr
     p = probe(answer=answer, truth=True)
     bench = Bench(processes, mode="lockstep", start_driver=False)
     follow_truth(p, bench)
-    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(lambda: len(p.truth) > start + length + 200, 30, "the run", bench)
     states, truth, dac = p.snapshot()
     changes = sorted((m.state_sample_counter, (m.dac_code_x, m.dac_code_y)) for m in dac)
@@ -275,10 +276,11 @@ def test_watchdog_zeroes_the_dac_at_the_card(processes, probe):
 
 def test_malformed_frames_are_rejected_counted_and_survived(processes, probe):
     """Lockstep: frames injected by a third client on the bus: every one rejected under its reason, the driver
-    runs on. Timing is not under test here: the rig waits for every answer (up to 2 s of a busy machine); in
+    runs on. Timing is not under test here: the rig waits for every answer (a stall of a busy machine is waited for); in
     real time, with one core busy and a lockstep test beside it, the driver did not arm within 20 s (2026-12-17)."""
     p = probe(answer=lambda m: (0.0, 0.0), truth=False)
-    bench = Bench(processes, mode="lockstep", driver={"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+    bench = Bench(processes, mode="lockstep",
+                  driver={"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
     p.wait_for(lambda: p.states and p.states[-1].driver_state == PendulumState.DRIVER_ARMED, 30, "armed", bench)
     before = p.fresh_diag(DRIVER_STATUS)
     injected = {
@@ -329,7 +331,7 @@ def _lockstep_recording(tmp_path, seed):
         follow_truth(p, bench)
         # Every sample answered, however loaded the machine: the driver's default 0.2 s of wall time for an
         # answer ran out 3 and 1 times in the two runs of seed 7 at load 12 (fresh clone, 2026-12-17).
-        bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": 2.0})
+        bench.start_driver({"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
         p.wait_for(lambda: len(p.states) > 1500, 60, "1500 lockstep samples", bench)
         states, truth, _ = p.snapshot()
         misses = int(p.fresh_diag(DRIVER_STATUS)["controller_misses"])

@@ -38,9 +38,14 @@ NODES = {
 HOSTED_NODES = {"sequencer": "ipcs_experiments"}
 CAN_NODES = ("rig", "driver")            # the two ends of the CAN bus
 SIM_TIME_NODES = ("driver", "controller")  # follow the rig's /clock in lockstep
+# In lockstep the driver of the suite's runs (experiments, tests) waits this long (wall time) for its controller's
+# answer to a sample before it goes on with the held command (its package default, 0.2 s, lets a stall of a busy
+# machine hold one output, and the run then depends on the load, not only on its seed). A hang guard: nothing is
+# timed by it. 2 s until 2026-12-18; 10 s since the lockstep tests run on two workers.
+LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S = 10.0
 # In lockstep the rig waits this long (wall time) for the driver's answer to a sample before it goes on with the
-# held output. It must outlast the driver's own wait for its controller (the suite's runs raise that to 2 s, the
-# identification to 10 s): with the rig's own default of 1 s, a stall of a busy machine let the rig go on while
+# held output. It must outlast the driver's own wait for its controller (LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S, the
+# identification's 10 s): with the rig's own default of 1 s, a stall of a busy machine let the rig go on while
 # the driver still waited, and that sample stayed unanswered (an identification run missed a DAC frame,
 # 2026-12-18, one core busy).
 LOCKSTEP_RIG_ANSWER_TIMEOUT_S = 30.0

@@ -31,6 +31,7 @@ import yaml
 from ipcs_bringup.launcher import find_executable
 from ipcs_bringup.processes import ProcessGroup, local_ros_domain
 from ipcs_bringup.stack import HUB_PRIORITY, Stack
+from ipcs_bringup.suite import LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S
 from ipcs_common import names
 from ipcs_model.params import dump_rig_params
 from ipcs_sim.scenario import CartForce, HeadImpulse
@@ -86,7 +87,7 @@ Progress = Callable[[str], None]
 
 # ---------------------------------------------------------------- parameter files
 
-LOCKSTEP_ANSWER_TIMEOUT_S = 2.0
+LOCKSTEP_ANSWER_TIMEOUT_S = LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S
 
 
 def _write_yaml(path: Path, node: str, values: dict) -> Path:
@@ -109,8 +110,7 @@ def overlay_files(experiment: Experiment, run_dir: Path) -> dict[str, tuple[Path
         "rig": (_write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),),
         # The conductor drives the driver's lifecycle (configure, activate) once everyone is matched; the
         # driver then arms itself as soon as the controller talks. In lockstep the driver waits up to
-        # LOCKSTEP_ANSWER_TIMEOUT_S for each answer (the package default, 0.2 s, lets a stall of a busy
-        # machine hold one output: the run would then depend on the load, not only on its seed).
+        # LOCKSTEP_ANSWER_TIMEOUT_S for each answer (ipcs_bringup.suite.LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S).
         "driver": (_write_yaml(run_dir / "driver_overlay.yaml", "/**",
                                {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0,
                                 "lockstep_controller_timeout_s": LOCKSTEP_ANSWER_TIMEOUT_S}),),

@@ -17,7 +17,8 @@ Each topic is subscribed once a publisher for it exists, with a QoS its publishe
 faster than the recorder only makes it lag, the samples wait in the subscription. The subscriptions
 are taken in turn, a bounded batch each, so a busy topic does not starve the others. SIGINT or
 SIGTERM stops the recording, takes what had arrived before the signal (the backlog of a lagging
-recorder too), and closes the bag.
+recorder too, and a reliable stream's samples that its writer still owes: REPAIR_QUIET_S), and closes
+the bag.
 """
 
 from __future__ import annotations
@@ -53,6 +54,13 @@ BAG_VERSION = 9
 STOP_GRACE_S = 0.5
 DRAIN_QUIET_S = 0.2
 DRAIN_MAX_S = 60.0
+# A reliable stream (STREAM_MIN_HZ on average) that stopped before the signal, while its writer is still there,
+# may still owe samples: one lost on the way (a recorder that lagged, with two cores busy) comes again only at
+# the writer's next heartbeat, every 3 s with Fast DDS's defaults. The drain waits REPAIR_QUIET_S for such a
+# stream's next message, not DRAIN_QUIET_S: an identification bag's last 368 commands came after a 0.2 s quiet
+# (2026-12-18, lockstep on two workers), and were lost.
+STREAM_MIN_HZ = 10.0
+REPAIR_QUIET_S = 3.5
 # Executor events (graph, /clock) handled before each round of takes: spin_once handles one, and with
 # --use-sim-time the clock must be current when a message is stamped.
 EVENTS_PER_ROUND = 10
@@ -252,6 +260,7 @@ class Recorder:
         self.taker = taker if taker is not None else node
         self.takes = []
         self.past_stop: set[int] = set()      # subscriptions done after the stop (take_round)
+        self.flows: list[_Flow] = []          # per subscription in `takes`: what it has taken, and when
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -312,6 +321,7 @@ class Recorder:
         subscription = self.taker.create_subscription(cls, topic, on_message, qos, raw=True)
         self.subscriptions.append(subscription)
         self.takes.append((subscription, on_message))
+        self.flows.append(_Flow(reliable))
         print(f"{PROGRAM}: recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'})",
               file=sys.stderr, flush=True)
 
@@ -348,9 +358,52 @@ class Recorder:
                         break
                     on_message(data, info)
                     batch += 1
+            if batch:
+                self.flows[index].took(batch, time.monotonic())
             written += batch
             more = more or (batch == TAKE_BATCH and index not in self.past_stop)
         return written, more
+
+
+    def owed_repair(self, now: float) -> bool:
+        """Whether a reliable stream not yet past the stop went quiet less than REPAIR_QUIET_S ago while its
+        writer is still matched: a lost sample of it may still come at the writer's next heartbeat.
+
+        Parameters
+        ----------
+        now : float
+            time.monotonic().
+
+        Returns
+        -------
+        bool
+            True while the drain should wait for such a stream.
+        """
+        for index, ((subscription, _), flow) in enumerate(zip(self.takes, self.flows)):
+            if index in self.past_stop or not flow.is_reliable_stream():
+                continue
+            if now - flow.last_s < REPAIR_QUIET_S and subscription.get_publisher_count() > 0:
+                return True
+        return False
+
+
+class _Flow:
+    """What one recorded subscription has taken: how many messages, the first and the last time (monotonic)."""
+
+    def __init__(self, reliable: bool) -> None:
+        self.reliable = reliable
+        self.count = 0
+        self.first_s = self.last_s = 0.0
+
+    def took(self, n: int, now: float) -> None:
+        if not self.count:
+            self.first_s = now
+        self.count += n
+        self.last_s = now
+
+    def is_reliable_stream(self) -> bool:
+        span = self.last_s - self.first_s
+        return self.reliable and self.count >= 20 and span > 0.0 and (self.count - 1) / span >= STREAM_MIN_HZ
 
 
 def default_bag_name() -> str:
@@ -476,7 +529,8 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                 quiet_since = time.monotonic()
             if len(recorder.past_stop) == len(recorder.takes):
                 break
-            if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S:
+            if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S \
+                    and not recorder.owed_repair(time.monotonic()):
                 break
             if not more:
                 time.sleep(0.001)
