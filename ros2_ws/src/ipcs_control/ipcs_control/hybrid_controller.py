@@ -272,7 +272,7 @@ class HybridController:
             self.arm(t)
         if not self.armed:
             return self._idle(Law.OFF, started)
-        if not all(math.isfinite(v) for v in s + setpoint):
+        if not (all(map(math.isfinite, s)) and all(map(math.isfinite, setpoint))):
             self.laws = [Law.FAULT, Law.FAULT]
         else:
             self._select_laws(t, s)

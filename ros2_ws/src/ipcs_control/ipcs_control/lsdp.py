@@ -11,6 +11,7 @@ u = Ks y, as in eq. (14)'s (I - Gs Ks)^-1.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 from scipy import linalg, signal
@@ -611,7 +612,10 @@ class DiscreteController:
         self.D = tuple(float(v) for v in sys.D[0])
         self._c_norm2 = sum(c * c for c in self.C)
         self.x = [0.0] * len(self.A)
-        self.rows = tuple(zip(self.A, self.B))
+        # Per step, the state and the input as one list [x..., e...] against these rows: sum(map(mul, ...))
+        # adds the same products in the same order as a loop over A then B, at a third of the time.
+        self._ab = tuple(a + b for a, b in zip(self.A, self.B))
+        self._cd = self.C + self.D
 
     def output(self, e) -> float:
         """The output y = C x + D e for this sample's input.
@@ -626,12 +630,7 @@ class DiscreteController:
         float
             The output.
         """
-        y = 0.0
-        for c, xi in zip(self.C, self.x):
-            y += c * xi
-        for d, ei in zip(self.D, e):
-            y += d * ei
-        return y
+        return sum(map(mul, self._cd, [*self.x, *e]))
 
     def advance(self, e, applied: float | None = None) -> None:
         """Move the state one sample with input `e`.
@@ -644,17 +643,10 @@ class DiscreteController:
             The force the plant got this sample (after clipping), for the anti-windup; None
             (default) or no anti-windup gain: the plain controller update.
         """
-        x = self.x
-        new = []
-        for a_row, b_row in self.rows:
-            v = 0.0
-            for a, xi in zip(a_row, x):
-                v += a * xi
-            for b, ei in zip(b_row, e):
-                v += b * ei
-            new.append(v)
+        xe = [*self.x, *e]
+        new = [sum(map(mul, row, xe)) for row in self._ab]
         if applied is not None and self.L is not None:
-            shortfall = applied - self.output(e)
+            shortfall = applied - sum(map(mul, self._cd, xe))
             if shortfall != 0.0:
                 new = [v + gain * shortfall for v, gain in zip(new, self.L)]
         self.x = new
