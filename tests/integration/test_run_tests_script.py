@@ -40,6 +40,12 @@ def test_waits(marks):
 '''
 
 
+# tools/run_tests.sh as a terminal starts it: SIGINT at its default. Where this test runs (an xdist worker) SIGINT
+# is ignored, and a shell that starts with a signal ignored can never take it back.
+FROM_A_TERMINAL = ("import os, signal; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                   "os.execvp('bash', ['bash', 'tools/run_tests.sh'])")
+
+
 def _tree(root: Path) -> None:
     (root / "tools").mkdir()
     shutil.copy2(ROOT / "tools" / "run_tests.sh", root / "tools" / "run_tests.sh")
@@ -67,7 +73,7 @@ def test_ctrl_c_stops_the_unit_and_the_lockstep_pass_and_runs_their_teardowns(tm
     _tree(tree)
     env = dict(os.environ, RUN_TESTS_MARKS=str(marks), IPCS_TEST_WORKERS="0")
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    script = subprocess.Popen(["bash", "tools/run_tests.sh"], cwd=tree, env=env, start_new_session=True,
+    script = subprocess.Popen([sys.executable, "-c", FROM_A_TERMINAL], cwd=tree, env=env, start_new_session=True,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 60.0
