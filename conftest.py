@@ -6,15 +6,17 @@ tests) must run in the same worker, or the fixture is built once per worker. Eac
 one file holding a worker for minutes.
 
 The integration tests (tests/) that run real processes in real time (a recorder that must keep up, a
-watchdog, a graph that must settle) are marked `realtime`: tools/run_tests.sh runs them one at a time with
-nothing of ours beside them, as they always ran. The others, in LOCKSTEP_SAFE, run in lockstep or in process,
-where a slower machine changes how long a run takes, not what it gives (the answer timeouts they depend on are
->= 2 s, or their assertions are physical properties); they run afterwards, one at a time by default
-(IPCS_LOCKSTEP_WORKERS=2 puts them on two workers: with one core busy the rapid shift's conductor, outside the
-lockstep, then sent a setpoint after its sample). Tried and dropped
-on 2026-12-17: the real-time tests in one xdist group beside a worker of lockstep runs. With one core busy each
-fresh-clone run then failed another real-time test (the driver not armed within 20 s, a parameter service not
-answering within 10 s), and at nice +10 the lockstep runs starved beside the busy core (19 min 23 s).
+watchdog, a graph that must settle) are marked `realtime`: tools/run_tests.sh runs them one at a time with no
+stack of ours beside them (the unit tests, ROS-free, run beside them at nice 19). The others, in LOCKSTEP_SAFE,
+run in lockstep or in process, where a slower machine changes how long a run takes, not what it gives (the
+answer timeouts they depend on are hang guards of 2-30 s, or their assertions are physical properties; the
+killed-controller test keeps 0.2 s, below); they
+run afterwards on two workers (IPCS_LOCKSTEP_WORKERS=0: one at a time). On 2026-12-17, before the experiments'
+conductor ran at SCHED_FIFO with an events executor, two lockstep workers with one core busy once made the rapid
+shift's conductor send a setpoint after its sample. Tried and dropped on 2026-12-17: the real-time tests in one
+xdist group beside a worker of lockstep runs. With one core busy each fresh-clone run then failed another
+real-time test (the driver not armed within 20 s, a parameter service not answering within 10 s), and at nice
++10 the lockstep runs starved beside the busy core (19 min 23 s).
 """
 
 from __future__ import annotations
