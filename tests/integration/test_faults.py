@@ -445,8 +445,15 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
         assert p.change_driver_state(transition), f"transition {transition}"
     with p.lock:
         p.diagnostics.pop(RIG_STATUS, None)
-    p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20,
-               "the driver to enable the new card", stack)
+    try:
+        p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20,
+                   "the driver to enable the new card", stack)
+    except AssertionError as exc:     # twice on a quiet machine (2026-12-17, 2026-12-18), not explained: say more
+        driver = p.latest_diag(DRIVER_STATUS)
+        rig = next(c for c in stack.group.children if c.name == "rig_restarted")
+        raise AssertionError(f"{exc}; the driver: {driver.get('state')} ({driver.get('reason')}), card "
+                             f"{driver.get('card_state')}; nodes the probe sees: {sorted(p.node.get_node_names())}; "
+                             f"the restarted rig's log:\n{stack.group.log_tail(rig, 12)}") from None
     reconnected = len(p.states)
     time.sleep(1.5)                     # commands keep coming all along
     with p.lock:
@@ -460,16 +467,23 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 3, "the output after arming", stack)
 
 
+STRAY_RIG_WAIT_S = 5.0
+STRAY_DRIVER_WAIT_S = 2.0
+
+
 def test_one_stray_sample_frame_costs_one_sample_not_all(processes, probe, can_clients):
     """One extra, well-formed angles half on the bus (a glitch, a second card, a replayed frame): the driver
     loses at most a sample or two and decodes every sample after it (card_protocol.md: a bad frame costs
     one frame, not every frame after it)."""
     p = probe(answer=lambda m: (0.0, 0.0))
-    # Lockstep: what is tested is the decoding, not this shared machine's real-time timing.
+    # Lockstep: what is tested is the decoding, not this shared machine's real-time timing. A sample the driver
+    # loses is never answered, and the rig waits its whole lockstep_timeout_s for it before it goes on: with the
+    # suite's 30 s that outlasted this test's 15 s (a quiet fresh clone, 2026-12-18). Here the rig waits 5 s, the
+    # driver 2 s for the probe (the rig's wait must outlast the driver's: ipcs_bringup.suite).
     stack = Stack(mode="lockstep", group=processes, hub_channel="faults")
     stack.start_hub()
-    stack.start("rig")
-    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S})
+    stack.start("rig", {"lockstep_timeout_s": STRAY_RIG_WAIT_S})
+    stack.start("driver", {"auto_arm": True, "lockstep_controller_timeout_s": STRAY_DRIVER_WAIT_S})
     p.wait_for(p.armed, 30, "the driver to arm", stack)
     before = p.fresh_diag(DRIVER_STATUS)
     intruder = can_clients(stack.channel)
