@@ -219,15 +219,21 @@ while rclpy.ok() and time.monotonic() < deadline:
 """
 
 
-def test_a_recorder_stopped_for_1_5_s_mid_stream_still_records_every_sample(processes, tmp_path):
-    """The suite's 500 Hz streams are published reliable with a 4 s history (qos.STREAM): a recorder that
-    gets no CPU for a while (SIGSTOP here, a loaded machine in practice) has what it missed re-sent."""
+def stream_into_a_stopped_recorder(processes, tmp_path):
+    """A recorder of /ipcs/state and STREAM_PUBLISHER's 1500 samples at 500 Hz; the recorder SIGSTOPped after 250."""
     bag = tmp_path / "bag"
     recorder = start_recorder(processes, bag, "/ipcs/state")
     publisher = processes.start("publisher", [sys.executable, "-u", "-c", STREAM_PUBLISHER, "1500", "500"],
                                 pipe=True)
     wait_for_line(publisher.process, "sent 250", 20)
     recorder.process.send_signal(signal.SIGSTOP)
+    return bag, recorder, publisher
+
+
+def test_a_recorder_stopped_for_1_5_s_mid_stream_still_records_every_sample(processes, tmp_path):
+    """The suite's 500 Hz streams are published reliable with a 4 s history (qos.STREAM): a recorder that
+    gets no CPU for a while (SIGSTOP here, a loaded machine in practice) has what it missed re-sent."""
+    bag, recorder, publisher = stream_into_a_stopped_recorder(processes, tmp_path)
     time.sleep(1.5)
     recorder.process.send_signal(signal.SIGCONT)
     assert wait_for_line(publisher.process, "done", 40) == "done acked"
@@ -242,12 +248,7 @@ def test_a_stream_that_ended_while_the_recorder_was_stopped_is_recorded_whole(pr
     its writer still there. Samples lost on the way while it was stopped come again only at the writer's next
     heartbeat (every 3 s): the drain waits for them (recorder.REPAIR_QUIET_S), where a 0.2 s quiet ended it
     (an identification bag lost its last 368 commands so, 2026-12-18)."""
-    bag = tmp_path / "bag"
-    recorder = start_recorder(processes, bag, "/ipcs/state")
-    publisher = processes.start("publisher", [sys.executable, "-u", "-c", STREAM_PUBLISHER, "1500", "500"],
-                                pipe=True)
-    wait_for_line(publisher.process, "sent 250", 20)
-    recorder.process.send_signal(signal.SIGSTOP)
+    bag, recorder, publisher = stream_into_a_stopped_recorder(processes, tmp_path)
     try:
         wait_for_line(publisher.process, "sent 1500", 40)
     finally:
