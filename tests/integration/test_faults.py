@@ -452,7 +452,9 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
         driver = p.latest_diag(DRIVER_STATUS)
         rig = next(c for c in stack.group.children if c.name == "rig_restarted")
         raise AssertionError(f"{exc}; the driver: {driver.get('state')} ({driver.get('reason')}), card "
-                             f"{driver.get('card_state')}; nodes the probe sees: {sorted(p.node.get_node_names())}; "
+                             f"{driver.get('card_state')}; the restarted rig's diagnostics: "
+                             f"{p.latest_diag(RIG_STATUS) or 'none seen'}; "
+                             f"nodes the probe sees: {sorted(p.node.get_node_names())}; "
                              f"the restarted rig's log:\n{stack.group.log_tail(rig, 12)}") from None
     reconnected = len(p.states)
     time.sleep(1.5)                     # commands keep coming all along
