@@ -87,9 +87,6 @@ Progress = Callable[[str], None]
 
 # ---------------------------------------------------------------- parameter files
 
-LOCKSTEP_ANSWER_TIMEOUT_S = LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S
-
-
 def _write_yaml(path: Path, node: str, values: dict) -> Path:
     path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
     return path
@@ -110,10 +107,10 @@ def overlay_files(experiment: Experiment, run_dir: Path) -> dict[str, tuple[Path
         "rig": (_write_yaml(run_dir / "rig_overlay.yaml", "/**", rig_values),),
         # The conductor drives the driver's lifecycle (configure, activate) once everyone is matched; the
         # driver then arms itself as soon as the controller talks. In lockstep the driver waits up to
-        # LOCKSTEP_ANSWER_TIMEOUT_S for each answer (ipcs_bringup.suite.LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S).
+        # LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S for each answer (a hang guard: ipcs_bringup.suite).
         "driver": (_write_yaml(run_dir / "driver_overlay.yaml", "/**",
                                {"autostart": False, "auto_arm": True, "lockstep_controller_wait_s": 10.0,
-                                "lockstep_controller_timeout_s": LOCKSTEP_ANSWER_TIMEOUT_S}),),
+                                "lockstep_controller_timeout_s": LOCKSTEP_DRIVER_ANSWER_TIMEOUT_S}),),
         "controller": (_write_yaml(run_dir / "controller_overlay.yaml", "/**", controller_values),),
     }
 

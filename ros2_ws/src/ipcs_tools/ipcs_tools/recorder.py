@@ -260,7 +260,6 @@ class Recorder:
         self.taker = taker if taker is not None else node
         self.takes = []
         self.past_stop: set[int] = set()      # subscriptions done after the stop (take_round)
-        self.flows: list[_Flow] = []          # per subscription in `takes`: what it has taken, and when
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -320,8 +319,7 @@ class Recorder:
 
         subscription = self.taker.create_subscription(cls, topic, on_message, qos, raw=True)
         self.subscriptions.append(subscription)
-        self.takes.append((subscription, on_message))
-        self.flows.append(_Flow(reliable))
+        self.takes.append((subscription, on_message, _Flow(reliable)))   # _Flow: what it has taken, and when
         print(f"{PROGRAM}: recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'})",
               file=sys.stderr, flush=True)
 
@@ -342,7 +340,7 @@ class Recorder:
             How many messages were written, and whether a subscription may hold more (a full batch).
         """
         written, more = 0, False
-        for index, (subscription, on_message) in enumerate(self.takes):
+        for index, (subscription, on_message, flow) in enumerate(self.takes):
             if index in self.past_stop:
                 continue
             batch = 0
@@ -359,7 +357,7 @@ class Recorder:
                     on_message(data, info)
                     batch += 1
             if batch:
-                self.flows[index].took(batch, time.monotonic())
+                flow.took(batch, time.monotonic())
             written += batch
             more = more or (batch == TAKE_BATCH and index not in self.past_stop)
         return written, more
@@ -379,7 +377,7 @@ class Recorder:
         bool
             True while the drain should wait for such a stream.
         """
-        for index, ((subscription, _), flow) in enumerate(zip(self.takes, self.flows)):
+        for index, (subscription, _, flow) in enumerate(self.takes):
             if index in self.past_stop or not flow.is_reliable_stream():
                 continue
             if now - flow.last_s < REPAIR_QUIET_S and subscription.get_publisher_count() > 0:
