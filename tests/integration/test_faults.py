@@ -446,27 +446,84 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     with p.lock:
         p.diagnostics.pop(RIG_STATUS, None)
     try:
-        p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20,
-                   "the driver to enable the new card", stack)
-    except AssertionError as exc:     # twice on a quiet machine (2026-12-17, 2026-12-18), not explained: say more
-        driver = p.latest_diag(DRIVER_STATUS)
-        rig = next(c for c in stack.group.children if c.name == "rig_restarted")
-        raise AssertionError(f"{exc}; the driver: {driver.get('state')} ({driver.get('reason')}), card "
-                             f"{driver.get('card_state')}; the restarted rig's diagnostics: "
-                             f"{p.latest_diag(RIG_STATUS) or 'none seen'}; "
-                             f"nodes the probe sees: {sorted(p.node.get_node_names())}; "
-                             f"the restarted rig's log:\n{stack.group.log_tail(rig, 12)}") from None
+        rig = p.wait_for(lambda: (d := p.latest_diag(RIG_STATUS)) and card_was_enabled(d) and d, 20,
+                         "the driver to enable the new card", stack)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; {restart_report(p, stack)}") from None
+    if rig["card_state"] == "FAULT":
+        print("the new card was enabled, then its command watchdog tripped (a real-time stall of >= 50 ms: "
+              "docs/performance.md); arming resets it")
     reconnected = len(p.states)
+    applied_before = int(p.fresh_diag(RIG_STATUS)["dac_frames_applied"])
     time.sleep(1.5)                     # commands keep coming all along
     with p.lock:
         changes, states = list(p.rig_dac), p.states[reconnected:]
+    rig = p.fresh_diag(RIG_STATUS)
     assert len(states) > 500, "samples flow again"
+    assert int(rig["dac_frames_applied"]) - applied_before > 500, "the driver answers the new card's samples"
     assert all(s.driver_state != PendulumState.DRIVER_ARMED for s in states), "not armed by itself"
     assert all(codes_of(m) == (0, 0) for m in changes), "0 V until re-armed"
-    assert p.fresh_diag(RIG_STATUS)[("dac_code_x")] == "0"
+    assert rig["dac_code_x"] == "0"
 
     assert p.call(Trigger, names.ARM).success
     p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 3, "the output after arming", stack)
+
+
+def card_was_enabled(rig: dict[str, str]) -> bool:
+    """The card is ENABLED, or was: its command watchdog runs only while ENABLED (card_emulator), so a FAULT
+    with a watchdog trip means it was enabled and then went 25 samples without a command."""
+    state = rig.get("card_state")
+    return state == "ENABLED" or (state == "FAULT" and int(rig.get("card_watchdog_trips", 0)) >= 1)
+
+
+def restart_report(p, stack) -> str:
+    """What the driver, the restarted rig and the new hub say, for a failed wait after the bus came back."""
+    children = {c.name: c for c in stack.group.children}
+    return (f"the driver's diagnostics: {p.latest_diag(DRIVER_STATUS) or 'none seen'}; the restarted rig's "
+            f"diagnostics: {p.latest_diag(RIG_STATUS) or 'none seen'}; "
+            f"nodes the probe sees: {sorted(p.node.get_node_names())}; "
+            f"the restarted rig's log:\n{stack.group.log_tail(children['rig_restarted'], 12)}\n"
+            f"the driver's log:\n{stack.group.log_tail(children['driver'], 25)}\n"
+            f"the new hub's log:\n{stack.group.log_tail(stack.children['can_hub'], 20)}")
+
+
+DRIVER_STALL_S = 0.3                    # SIGSTOP: six times the card's 25-sample command watchdog
+
+
+def test_arming_resets_a_card_whose_watchdog_tripped_while_disarmed(processes, probe):
+    """The card's command watchdog runs while it is ENABLED, armed or not. A driver that stalls for 25 samples
+    (here SIGSTOP) leaves the card in FAULT with 0 V, and nothing re-arms. Arming resets the card, enables it
+    and the commanded output reaches it. (A real-time stall of 50 ms does the same after the bus came back:
+    test_losing_the_bus_...)"""
+    forces = (0.4, 2.0)                 # below the breakaway: the DAC is live, nothing moves
+    code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
+    p = probe(answer=lambda m: forces)
+    stack = Stack(group=processes, hub_channel="faults")
+    stack.start_hub()
+    stack.start("rig")
+    driver = stack.start("driver", {"safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
+    p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20, "the driver to enable the card",
+               stack)
+    trips_before = int(p.fresh_diag(RIG_STATUS)["card_watchdog_trips"])
+    driver.process.send_signal(signal.SIGSTOP)
+    try:
+        time.sleep(DRIVER_STALL_S)
+    finally:
+        driver.process.send_signal(signal.SIGCONT)
+    rig = p.wait_for(lambda: (d := p.fresh_diag(RIG_STATUS)) and d["card_state"] == "FAULT" and d, 12,
+                     "the card in FAULT after the stall", stack)
+    assert int(rig["card_watchdog_trips"]) == trips_before + 1, rig
+    p.wait_for(lambda: p.fresh_diag(DRIVER_STATUS).get("card_state") == "FAULT", 12, "the driver to hear the FAULT",
+               stack)
+    with p.lock:
+        outputs = list(p.rig_dac)
+    assert all(codes_of(m) == (0, 0) for m in outputs), "0 V all along: the driver was disarmed"
+    assert not p.armed()
+
+    reply = p.call(Trigger, names.ARM)
+    assert reply.success, reply.message
+    p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 5, "the output after arming", stack)
+    assert p.fresh_diag(RIG_STATUS)["card_state"] == "ENABLED"
 
 
 STRAY_RIG_WAIT_S = 5.0
