@@ -410,13 +410,25 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     # The driver's own command watchdog is not under test: at 50 ms it tripped 1.7 s after arming in a fresh clone
     # at load 4.5 (the probe's commands late), and the output never reached the card.
     stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
+
+    def output_at_card() -> bool:
+        return bool(p.rig_dac) and codes_of(p.rig_dac[-1]) == code
+
     try:
-        p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 30, "the commanded output at the card", stack)
-    except AssertionError as exc:     # failed once with one core busy beside lockstep runs (2026-12-18): say why
+        p.wait_for(lambda: output_at_card() or card_tripped(p.latest_diag(RIG_STATUS)), 30,
+                   "the commanded output at the card", stack)
+    except AssertionError as exc:
         driver = p.latest_diag(DRIVER_STATUS)
         raise AssertionError(f"{exc}; the driver: {driver.get('state')} ({driver.get('reason')}; arm refused: "
                              f"{driver.get('last_arm_refusal')}), card "
                              f"{driver.get('card_state')}, {len(p.states)} states seen") from None
+    if not output_at_card():
+        # Busy runs 12 (2026-12-17) and 26 (2026-12-18): the card's watchdog tripped in a stall before auto_arm
+        # (the driver disarmed, the card in FAULT). Arming resets it (the test below).
+        print("the card's watchdog tripped before the output came (a real-time stall); arming resets it")
+        reply = p.call(Trigger, names.ARM)
+        assert reply.success, reply.message
+        p.wait_for(output_at_card, 5, "the commanded output at the card after arming", stack)
 
     trips_before = int(p.fresh_diag(RIG_STATUS)["card_watchdog_trips"])
     lost_at = time.time()
@@ -469,11 +481,15 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 3, "the output after arming", stack)
 
 
+def card_tripped(rig: dict[str, str]) -> bool:
+    """The card is in FAULT from its command watchdog (25 samples without a command frame)."""
+    return rig.get("card_state") == "FAULT" and int(rig.get("card_watchdog_trips", 0)) >= 1
+
+
 def card_was_enabled(rig: dict[str, str]) -> bool:
     """The card is ENABLED, or was: its command watchdog runs only while ENABLED (card_emulator), so a FAULT
     with a watchdog trip means it was enabled and then went 25 samples without a command."""
-    state = rig.get("card_state")
-    return state == "ENABLED" or (state == "FAULT" and int(rig.get("card_watchdog_trips", 0)) >= 1)
+    return rig.get("card_state") == "ENABLED" or card_tripped(rig)
 
 
 def restart_report(p, stack) -> str:

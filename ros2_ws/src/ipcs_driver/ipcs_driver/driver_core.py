@@ -197,8 +197,7 @@ class DriverCore:
         if self.auto_arm and not self._auto_armed and supervisor.state is SafetyState.DISARMED \
                 and self.card_state is CardState.ENABLED and self._steady_samples >= AUTO_ARM_STEADY_SAMPLES \
                 and t - self._command_t <= supervisor.config.watchdog_s:    # a controller is talking
-            if self.arm(wall):
-                self._auto_armed = True
+            self.arm(wall)
         out: list[Written] = []
         if self.lockstep:
             if self._pending is not None:      # a sample was lost before we answered it
@@ -270,6 +269,7 @@ class DriverCore:
         if not self.supervisor.arm(t):
             return False
         self._command_t = t     # the watchdog runs from arming
+        self._auto_armed = True  # auto_arm arms a driver never armed; after that arming is the operator's
         return True
 
     def disarm(self) -> None:

@@ -228,6 +228,20 @@ def test_auto_arm_waits_for_the_card_enabled_a_steady_stream_and_a_controller():
     assert core.safety_state is SafetyState.FAULT, "auto_arm arms once; re-arming is explicit"
 
 
+def test_auto_arm_never_re_arms_a_driver_the_operator_armed_and_disarmed():
+    core = make_core()
+    core.auto_arm = True
+    rig = Rig(core)
+    rig.heartbeat(protocol.CardState.ENABLED)
+    rig.sample()
+    assert core.arm(rig.t), "the arm service, before auto_arm's count of steady samples"
+    core.disarm()
+    for _ in range(2 * AUTO_ARM_STEADY_SAMPLES):
+        rig.command(0.0, 0.0)
+        rig.sample()
+    assert core.safety_state is SafetyState.DISARMED, "disarmed by the operator, it stays disarmed"
+
+
 def test_lockstep_one_frame_per_sample_numbered_with_its_counter():
     core, rig = armed(lockstep=True)
     core.controller_present = True
