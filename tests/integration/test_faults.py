@@ -401,19 +401,8 @@ def test_nan_inf_and_huge_commands_never_reach_the_dac(processes, probe):
 def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes, probe, tmp_path):
     """Kill the CAN hub: the card goes to 0 V, the driver to FAULT. A new hub on the same port (and the card,
     which had lost its bus, restarted): reconnected, the DAC stays at 0 V while commands flow, until arm."""
-    forces = (0.4, 2.0)                 # below the breakaway: the DAC is live, nothing moves
-    code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
-    p = probe(answer=lambda m: forces)
-    stack = Stack(group=processes, hub_channel="faults")
-    hub = stack.start_hub()
-    stack.start("rig")
-    # The driver's own command watchdog is not under test: at 50 ms it tripped 1.7 s after arming in a fresh clone
-    # at load 4.5 (the probe's commands late), and the output never reached the card.
-    stack.start("driver", {"auto_arm": True, "safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
-
-    def output_at_card() -> bool:
-        return bool(p.rig_dac) and codes_of(p.rig_dac[-1]) == code
-
+    p, stack, _, output_at_card = live_output_stack(processes, probe, auto_arm=True)
+    hub = stack.children["can_hub"]
     try:
         p.wait_for(lambda: output_at_card() or card_tripped(p.latest_diag(RIG_STATUS)), 30,
                    "the commanded output at the card", stack)
@@ -478,7 +467,27 @@ def test_losing_the_bus_faults_and_the_dac_stays_at_0_v_until_re_armed(processes
     assert rig["dac_code_x"] == "0"
 
     assert p.call(Trigger, names.ARM).success
-    p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 3, "the output after arming", stack)
+    p.wait_for(output_at_card, 3, "the output after arming", stack)
+
+
+def live_output_stack(processes, probe, auto_arm: bool):
+    """Hub, rig and real-time driver, with a probe that answers every sample with forces below the breakaway
+    (the DAC is live, nothing moves). Returns the probe, the stack, the driver's child and output_at_card()."""
+    forces = (0.4, 2.0)
+    code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
+    p = probe(answer=lambda m: forces)
+    stack = Stack(group=processes, hub_channel="faults")
+    stack.start_hub()
+    stack.start("rig")
+    # The driver's own command watchdog is not under test: at 50 ms it tripped 1.7 s after arming in a fresh clone
+    # at load 4.5 (the probe's commands late), and the output never reached the card.
+    driver = stack.start("driver", {"auto_arm": auto_arm, "safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
+
+    def output_at_card() -> bool:
+        """The card's DAC holds the probe's forces."""
+        return bool(p.rig_dac) and codes_of(p.rig_dac[-1]) == code
+
+    return p, stack, driver, output_at_card
 
 
 def card_tripped(rig: dict[str, str]) -> bool:
@@ -511,13 +520,7 @@ def test_arming_resets_a_card_whose_watchdog_tripped_while_disarmed(processes, p
     (here SIGSTOP) leaves the card in FAULT with 0 V, and nothing re-arms. Arming resets the card, enables it
     and the commanded output reaches it. (A real-time stall of 50 ms does the same after the bus came back:
     test_losing_the_bus_...)"""
-    forces = (0.4, 2.0)                 # below the breakaway: the DAC is live, nothing moves
-    code = (force_to_code(PARAMS, "x", forces[0]), force_to_code(PARAMS, "y", forces[1]))
-    p = probe(answer=lambda m: forces)
-    stack = Stack(group=processes, hub_channel="faults")
-    stack.start_hub()
-    stack.start("rig")
-    driver = stack.start("driver", {"safety.sample_timeout_s": 0.5, "safety.watchdog_s": 0.5})
+    p, stack, driver, output_at_card = live_output_stack(processes, probe, auto_arm=False)
     p.wait_for(lambda: p.latest_diag(RIG_STATUS).get("card_state") == "ENABLED", 20, "the driver to enable the card",
                stack)
     trips_before = int(p.fresh_diag(RIG_STATUS)["card_watchdog_trips"])
@@ -538,7 +541,7 @@ def test_arming_resets_a_card_whose_watchdog_tripped_while_disarmed(processes, p
 
     reply = p.call(Trigger, names.ARM)
     assert reply.success, reply.message
-    p.wait_for(lambda: p.rig_dac and codes_of(p.rig_dac[-1]) == code, 5, "the output after arming", stack)
+    p.wait_for(output_at_card, 5, "the output after arming", stack)
     assert p.fresh_diag(RIG_STATUS)["card_state"] == "ENABLED"
 
 

@@ -108,7 +108,7 @@ class DriverCore:
         self._sent_since_sample = False
         self._pending: tuple[int, float] | None = None   # lockstep: (sample index, wall deadline)
         self._last_output: tuple[tuple[int, int], bool] | None = None
-        self._auto_armed = False
+        self._armed_once = False
         self._silent_misses = 0          # lockstep: controller timeouts in a row
         self._steady_samples = 0         # samples in a row on time (lockstep: all of them)
         self.last_sample_wall: float | None = None
@@ -194,7 +194,7 @@ class DriverCore:
         if trouble and not self._last_status & (SampleStatus.FAULT | SampleStatus.ESTOP):
             supervisor.on_card_fault(t, "(sample status)")
         self._last_status = sample.status
-        if self.auto_arm and not self._auto_armed and supervisor.state is SafetyState.DISARMED \
+        if self.auto_arm and not self._armed_once and supervisor.state is SafetyState.DISARMED \
                 and self.card_state is CardState.ENABLED and self._steady_samples >= AUTO_ARM_STEADY_SAMPLES \
                 and t - self._command_t <= supervisor.config.watchdog_s:    # a controller is talking
             self.arm(wall)
@@ -269,7 +269,7 @@ class DriverCore:
         if not self.supervisor.arm(t):
             return False
         self._command_t = t     # the watchdog runs from arming
-        self._auto_armed = True  # auto_arm arms a driver never armed; after that arming is the operator's
+        self._armed_once = True  # auto_arm arms a driver never armed; after that arming is the operator's
         return True
 
     def disarm(self) -> None:
