@@ -3,7 +3,8 @@
 It records the estimated states of a closed-loop run (swing-up from the 18 deg rest on X at the
 centre, then balancing) with ipcs_sim.simulate, then times `step` on a fresh controller fed the same states
 (the controller is deterministic, so it takes the same laws). Prints p50/p99/max in us, overall
-and per law. Target: p99 <= 50 us.
+and per law. Target: p99 <= 50 us. Beside them, "host reference": a fixed pure-Python loop of about
+the step's median, timed the same number of times, whose spread is the machine's alone.
 
 With --catch-release DEG it also times the MPC catch (catch.law: mpc; ipcs_control.catch_mpc) apart:
 releases at rest at DEG on X, the LP solve per block (it runs once every block_samples, not every step) and
@@ -85,9 +86,49 @@ def main() -> int:
         mask = laws == name
         if mask.any():
             print(line(f"  {name.lower()}", us[mask]))
+    print(line("host reference", _host_reference(float(np.percentile(us, 50)), len(us))))
     if args.catch_release is not None:
         _time_the_mpc_catch(params, args.catch_release, args.repeat, line)
     return 0
+
+
+def _busy_loop(iterations: int) -> float:
+    total = 0.0
+    for k in range(iterations):
+        total += k * 0.5
+    return total
+
+
+def _host_reference(step_median_us: float, count: int) -> np.ndarray:
+    """Times of a fixed pure-Python loop sized to the step's median, timed as the steps were (us).
+
+    The loop does the same work every time, so its spread is the host's (scheduling, steal time,
+    caches), not the code's: its p99 beside the step's tells how much of the step's tail the machine
+    puts there.
+    """
+    clock = time.perf_counter
+
+    def median_us(iterations: int) -> float:
+        times = []
+        for _ in range(51):
+            t0 = clock()
+            _busy_loop(iterations)
+            times.append(clock() - t0)
+        return float(np.median(times)) * 1e6
+
+    iterations = 100
+    for _ in range(4):              # scale the loop to about the step's median
+        iterations = max(1, int(iterations * step_median_us / median_us(iterations)))
+    samples = []
+    gc.disable()
+    try:
+        for _ in range(count):
+            t0 = clock()
+            _busy_loop(iterations)
+            samples.append(clock() - t0)
+    finally:
+        gc.enable()
+    return np.array(samples) * 1e6
 
 
 def _time_the_mpc_catch(params, angle_deg: float, repeat: int, line) -> None:

@@ -178,6 +178,10 @@ def summary_markdown(results: dict, started: float) -> str:
     if step:
         row("control step (hybrid, pure Python) p50 / p99 / max", f"{step['p50_us']} / {step['p99_us']} / "
             f"{step['max_us']} us", "p99 <= 50 us", step["p99_us"] <= 50.0)
+    host = results.get("control_step", {}).get("steps", {}).get("host reference")
+    if host:
+        row("host reference: a fixed pure-Python loop of the step's median, p50 / p99 (the machine's own spread)",
+            f"{host['p50_us']} / {host['p99_us']} us", "-", None)
     loop = results.get("loop_latency", {})
     lat = loop.get("latency_us", {})
     if lat.get("n"):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from ipcs_model.dynamics import LumpedMasses, free_accelerations, level_gravity
+from ipcs_model.dynamics import LumpedMasses, angle_force_response, level_gravity
 from ipcs_model.friction import joint_friction_torque
 from ipcs_model.params import RigParams
 
@@ -44,7 +44,7 @@ class FeedbackLinearization:
         self.k_rate = (float(k_rate[0]), float(k_rate[1]))
 
     def angle_response(self, state8: Sequence[float], joint_torque: tuple[float, float]):
-        """(a0, A) with Theta_dd = a0 + A (F - f): three evaluations of the model (it is exactly affine).
+        """(a0, A) with Theta_dd = a0 + A (F - f): the model is exactly affine in the net forces.
 
         Parameters
         ----------
@@ -60,12 +60,7 @@ class FeedbackLinearization:
         A : tuple of tuple of float
             ((dthetadd/dux, dthetadd/duy), (dphidd/dux, dphidd/duy)), in rad/s^2 per N.
         """
-        m, g = self.masses, self.gravity
-        qt, qp = -joint_torque[0], -joint_torque[1]
-        _, _, t0, p0 = free_accelerations(m, state8, 0.0, 0.0, qt, qp, g)
-        _, _, tx, px = free_accelerations(m, state8, 1.0, 0.0, qt, qp, g)
-        _, _, ty, py = free_accelerations(m, state8, 0.0, 1.0, qt, qp, g)
-        return (t0, p0), ((tx - t0, ty - t0), (px - p0, py - p0))
+        return angle_force_response(self.masses, state8, -joint_torque[0], -joint_torque[1], self.gravity)
 
     def joint_torque(self, state8: Sequence[float]) -> tuple[float, float]:
         """Eq. (8) joint friction at the measured rates, the tau of eq. (11).

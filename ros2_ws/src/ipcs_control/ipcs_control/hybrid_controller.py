@@ -21,11 +21,11 @@ docs/control.md gives the reasons for each choice.
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from enum import IntEnum
+from math import isfinite
+from time import perf_counter
 from typing import Any
 
 import numpy as np
@@ -53,9 +53,11 @@ class Law(IntEnum):
     FAULT = 4
 
 
-@dataclass
 class StepRecord:
     """What the last step did, per axis [x, y]; forces in N.
+
+    The step stores plain pairs of floats; each force attribute builds its array when read, so a
+    step that nobody inspects pays for none (the step's budget is 50 us, docs/control.md section 7).
 
     Attributes
     ----------
@@ -75,13 +77,41 @@ class StepRecord:
         Dither added to the H-inf command (0 outside its angle band), in N.
     """
 
-    law: tuple[Law, Law] = (Law.OFF, Law.OFF)
-    friction_comp: np.ndarray = field(default_factory=lambda: np.zeros(2))   # Tustin term added
-    dob: np.ndarray = field(default_factory=lambda: np.zeros(2))             # DOB term added
-    disturbance_estimate: np.ndarray = field(default_factory=lambda: np.zeros(2))  # DOB's d (always estimated)
-    hinf_force: np.ndarray = field(default_factory=lambda: np.zeros(2))      # H-inf law output (0 if inactive)
-    compute_time_s: float = 0.0
-    dither: np.ndarray = field(default_factory=lambda: np.zeros(2))         # dither added (H-inf, small angles)
+    __slots__ = ("law", "pairs", "compute_time_s")
+
+    def __init__(self, law: tuple[Law, Law] = (Law.OFF, Law.OFF),
+                 friction_comp: Sequence[float] = (0.0, 0.0), dob: Sequence[float] = (0.0, 0.0),
+                 disturbance_estimate: Sequence[float] = (0.0, 0.0), hinf_force: Sequence[float] = (0.0, 0.0),
+                 compute_time_s: float = 0.0, dither: Sequence[float] = (0.0, 0.0)) -> None:
+        self.law = law
+        # friction_comp, dob, disturbance_estimate, hinf_force, dither: pairs of floats, as given.
+        self.pairs = (friction_comp, dob, disturbance_estimate, hinf_force, dither)
+        self.compute_time_s = compute_time_s
+
+    @property
+    def friction_comp(self) -> np.ndarray:
+        """Tustin term added, in N."""
+        return np.array(self.pairs[0], dtype=float)
+
+    @property
+    def dob(self) -> np.ndarray:
+        """DOB term added, in N."""
+        return np.array(self.pairs[1], dtype=float)
+
+    @property
+    def disturbance_estimate(self) -> np.ndarray:
+        """The DOB's d (always estimated), in N."""
+        return np.array(self.pairs[2], dtype=float)
+
+    @property
+    def hinf_force(self) -> np.ndarray:
+        """H-inf law output (0 if inactive), in N."""
+        return np.array(self.pairs[3], dtype=float)
+
+    @property
+    def dither(self) -> np.ndarray:
+        """Dither added to the H-inf command, in N."""
+        return np.array(self.pairs[4], dtype=float)
 
 
 class HybridController:
@@ -113,9 +143,9 @@ class HybridController:
         self.config = cfg = controller_config(config)
         validate_against_rig(cfg, params)
         self.auto_arm = auto_arm
-        started = time.perf_counter()
+        started = perf_counter()
         self.designs = tuple(design_hinf(params, axis, cfg) for axis in AXES)
-        self.design_time_s = time.perf_counter() - started
+        self.design_time_s = perf_counter() - started
         damping = tuple(nominal_damping(params, a, cfg) for a in AXES)   # (DOB's Td, H-inf plant's Td)
         anti_windup = cfg["hinf"]["anti_windup"] == "observer"
         self.hinf = tuple(DiscreteController(d.discrete, observer_anti_windup_gain(d.discrete) if anti_windup
@@ -230,11 +260,12 @@ class HybridController:
     def last_info(self) -> dict[str, float]:
         """The last step as flat numbers (ipcs_sim.simulate records this per sample)."""
         r = self.last
+        tustin, dob, disturbance, hinf, _ = r.pairs
         return {"law_x": float(r.law[0]), "law_y": float(r.law[1]),
-                "friction_comp_x": float(r.friction_comp[0]), "friction_comp_y": float(r.friction_comp[1]),
-                "dob_x": float(r.dob[0]), "dob_y": float(r.dob[1]),
-                "disturbance_x": float(r.disturbance_estimate[0]), "disturbance_y": float(r.disturbance_estimate[1]),
-                "hinf_force_x": float(r.hinf_force[0]), "hinf_force_y": float(r.hinf_force[1]),
+                "friction_comp_x": float(tustin[0]), "friction_comp_y": float(tustin[1]),
+                "dob_x": float(dob[0]), "dob_y": float(dob[1]),
+                "disturbance_x": float(disturbance[0]), "disturbance_y": float(disturbance[1]),
+                "hinf_force_x": float(hinf[0]), "hinf_force_y": float(hinf[1]),
                 "compute_time_s": r.compute_time_s}
 
     # ------------------------------------------------------------------ the step
@@ -261,23 +292,23 @@ class HybridController:
         ValueError
             If the state is not 8 values or the setpoint not 2 (non-finite values fault instead).
         """
-        started = time.perf_counter()
-        s = [float(v) for v in state8]
+        started = perf_counter()
+        s = list(map(float, state8))
         if len(s) != 8:
             raise ValueError(f"controller: expected a state of 8 values [x, y, theta, phi, rates], got {len(s)}")
-        setpoint = [float(v) for v in setpoint_xy]
+        setpoint = list(map(float, setpoint_xy))
         if len(setpoint) != 2:
             raise ValueError(f"controller: expected a setpoint (x_d, y_d), got {len(setpoint)} values")
         if not self.armed and self.auto_arm:
             self.arm(t)
         if not self.armed:
             return self._idle(Law.OFF, started)
-        if not (all(map(math.isfinite, s)) and all(map(math.isfinite, setpoint))):
-            self.laws = [Law.FAULT, Law.FAULT]
-        else:
+        if all(map(isfinite, s)) and all(map(isfinite, setpoint)):
             self._select_laws(t, s)
+        else:
+            self.laws = [Law.FAULT, Law.FAULT]
         laws = self.laws
-        if laws[0] == Law.FAULT:
+        if laws[0] is Law.FAULT:
             return self._idle(Law.FAULT, started)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
@@ -285,48 +316,86 @@ class HybridController:
         dob_out = (self.dobs[0].compensation(), self.dobs[1].compensation())
         use_dob = self.strategy.dob
         entering = self._entering
+        catches = self.catches
+        forces = [0.0, 0.0]
         law_force = [0.0, 0.0]
         hinf_force = [0.0, 0.0]
         errors: list[tuple[float, float] | None] = [None, None]
         tustin = [0.0, 0.0]
         dob_applied = [0.0, 0.0]
         dither = [0.0, 0.0]
+        done = [False, False]       # an axis balancing under H-inf is computed and updated in one go
         for i in (0, 1):
             law = laws[i]
-            if law == Law.HINF:
+            if law is Law.HINF and not entering[i]:
+                forces[i], tustin[i], dob_applied[i], hinf_force[i], dither[i] = self._balance(
+                    i, t, s, setpoint[i], dt, dob_out[i])
+                done[i] = True
+                continue
+            if law is Law.HINF:
                 errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i])
-                if not entering[i]:
-                    law_force[i] = hinf_force[i] = self.hinf[i].output(errors[i])
-                    if self._dither_amplitude[i] and abs(s[2 + i]) < self._dither_max_angle:
-                        dither[i] = self._dither_amplitude[i] * math.sin(self._dither_rad_s * (t - self.t_arm))
                 if use_dob:
                     dob_applied[i] = dob_out[i]
-            elif law == Law.SWING_UP:
+            elif law is Law.SWING_UP:
                 law_force[i] = self.swing_up.force(i, s[2 + i], t - self.t_arm, s[i], s[4 + i])
-            elif law == Law.FEEDBACK_LINEARIZATION and self._catching(i):
-                planned = self.catches[i].force(self._axis_state(s, i), [sent[i] for sent in self._sent])  # type: ignore[index]  # _catching: catches set
+            elif law is Law.FEEDBACK_LINEARIZATION and catches is not None and catches[i].active:
+                planned = catches[i].force(self._axis_state(s, i), [sent[i] for sent in self._sent])
                 if planned is None:
-                    self.catches[i].stop()   # type: ignore[index]  # no plan fits: FL takes the catch
+                    catches[i].stop()   # no plan fits: FL takes the catch
                 else:
                     law_force[i] = planned
-            if self._tustin is not None and law != Law.SWING_UP:
+            if self._tustin is not None and law is not Law.SWING_UP:
                 tustin[i] = self._tustin[i](s[4 + i])
-        mpc = (self._catching(0) or self._handing_over[0], self._catching(1) or self._handing_over[1])
-        fl = ((laws[0] == Law.FEEDBACK_LINEARIZATION and not mpc[0]) or (entering[0] and not mpc[0]),
-              (laws[1] == Law.FEEDBACK_LINEARIZATION and not mpc[1]) or (entering[1] and not mpc[1]))
-        for i in (0, 1):
-            if entering[i] and mpc[i]:
-                # Bumpless from the catch: the H-inf output continues the catch's planned force.
-                self._start_hinf(i, s, errors[i], self._handover_force[i] - dob_applied[i])  # type: ignore[arg-type]  # entering: H-inf set it
-                law_force[i] = hinf_force[i] = self._handover_force[i] - dob_applied[i]
-                self._handing_over[i] = False
+        if not (done[0] and done[1]):
+            self._finish(t, s, laws, forces, law_force, hinf_force, errors, tustin, dob_applied, dither, done)
+        if self._sent:
+            self._sent.popleft()
+            self._sent.append((forces[0], forces[1]))
+        self.last = StepRecord((laws[0], laws[1]), tustin, dob_applied, (-dob_out[0], -dob_out[1]), hinf_force,
+                               perf_counter() - started, dither)
+        return np.array(forces)
+
+    def _balance(self, i: int, t: float, s: list[float], setpoint: float, dt: float,
+                 dob_out: float) -> tuple[float, float, float, float, float]:
+        """One axis balancing under H-inf, start to end; (force, Tustin, DOB, H-inf, dither) in N."""
+        error = (self._reference_for(i, s[i], setpoint, dt) - s[i], -s[2 + i])
+        controller = self.hinf[i]
+        hinf = controller.output(error)
+        dither = 0.0
+        if self._dither_amplitude[i] and abs(s[2 + i]) < self._dither_max_angle:
+            dither = self._dither_amplitude[i] * math.sin(self._dither_rad_s * (t - self.t_arm))
+        dob = dob_out if self.strategy.dob else 0.0
+        tustin = 0.0 if self._tustin is None else self._tustin[i](s[4 + i])
+        total = self._clip(i, hinf + tustin + dob + dither)
+        # The force the H-inf law got once the DAC clipped the sum (anti-windup).
+        controller.advance(error, total - tustin - dob - dither, hinf)
+        self._update_dob(i, s, total - tustin)
+        return total, tustin, dob, hinf, dither
+
+    def _finish(self, t: float, s: list[float], laws: list[Law], forces: list[float], law_force: list[float],
+                hinf_force: list[float], errors: list[tuple[float, float] | None], tustin: list[float],
+                dob_applied: list[float], dither: list[float], done: list[bool]) -> None:
+        """The axes not balancing: the catch's handover, FL with the other axis's net force, the updates."""
+        entering = self._entering
+        if self.catches is None:
+            mpc = (False, False)
+        else:
+            mpc = (self.catches[0].active or self._handing_over[0], self.catches[1].active or self._handing_over[1])
+            for i in (0, 1):
+                if entering[i] and mpc[i]:
+                    # Bumpless from the catch: the H-inf output continues the catch's planned force.
+                    self._start_hinf(i, s, errors[i], self._handover_force[i] - dob_applied[i])  # type: ignore[arg-type]  # entering: H-inf set it
+                    law_force[i] = hinf_force[i] = self._handover_force[i] - dob_applied[i]
+                    self._handing_over[i] = False
+        fl = ((laws[0] is Law.FEEDBACK_LINEARIZATION or entering[0]) and not mpc[0],
+              (laws[1] is Law.FEEDBACK_LINEARIZATION or entering[1]) and not mpc[1])
         if fl[0] or fl[1]:
             # An axis not under FL moves the rod with its net force: its command less the friction.
             net = [0.0, 0.0]
             for i in (0, 1):
                 if not fl[i]:
-                    limit = self.force_limit[i]
-                    command = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i] + dither[i]))
+                    command = forces[i] if done[i] else self._clip(
+                        i, law_force[i] + tustin[i] + dob_applied[i] + dither[i])
                     net[i] = command - self._friction_model[i](s[4 + i])
             fl_forces = self.feedback_linearization.forces(s, fl, (net[0], net[1]))
             for i in (0, 1):
@@ -338,29 +407,29 @@ class HybridController:
                     law_force[i] -= dob_applied[i]
                     self._start_hinf(i, s, errors[i], law_force[i])  # type: ignore[arg-type]  # entering: H-inf set it
                     hinf_force[i] = law_force[i]
-
-        forces = [0.0, 0.0]
         for i in (0, 1):
-            limit = self.force_limit[i]
-            total = min(limit, max(-limit, law_force[i] + tustin[i] + dob_applied[i] + dither[i]))
-            forces[i] = total
-            if laws[i] == Law.HINF:
-                # The force the H-inf law got once the DAC clipped the sum (anti-windup).
+            if done[i]:
+                continue
+            total = forces[i] = self._clip(i, law_force[i] + tustin[i] + dob_applied[i] + dither[i])
+            if laws[i] is Law.HINF:
                 self.hinf[i].advance(errors[i], total - tustin[i] - dob_applied[i] - dither[i])
-            velocity = s[4 + i]
-            if self._dob_from_position:
-                before = self._position_before[i]
-                velocity = 0.0 if before is None else (s[i] - before) * self._sample_rate
-                self._position_before[i] = s[i]
-            # The DOB's nominal plant is driven by everything but the Tustin term (docs/control.md).
-            self.dobs[i].update(total - tustin[i], velocity)
-        if self._sent:
-            self._sent.popleft()
-            self._sent.append((forces[0], forces[1]))
-        self.last = StepRecord((laws[0], laws[1]), np.array(tustin), np.array(dob_applied),
-                               np.array((-dob_out[0], -dob_out[1])), np.array(hinf_force),
-                               time.perf_counter() - started, np.array(dither))
-        return np.array(forces)
+            self._update_dob(i, s, total - tustin[i])
+
+    def _clip(self, i: int, force: float) -> float:
+        """The force within the DAC's range of axis i."""
+        limit = self.force_limit[i]
+        if -limit <= force <= limit:
+            return force
+        return limit if force > limit else -limit
+
+    def _update_dob(self, i: int, s: list[float], force: float) -> None:
+        """Feed the DOB of axis i the nominal plant's input (everything but the Tustin term, docs/control.md)."""
+        velocity = s[4 + i]
+        if self._dob_from_position:
+            before = self._position_before[i]
+            velocity = 0.0 if before is None else (s[i] - before) * self._sample_rate
+            self._position_before[i] = s[i]
+        self.dobs[i].update(force, velocity)
 
     def _start_hinf(self, i: int, s: list[float], error: tuple[float, float], force: float) -> None:
         """Set the H-inf state so that its output continues `force` (bumpless transfer)."""
@@ -381,7 +450,7 @@ class HybridController:
 
     def _idle(self, law: Law, started: float) -> np.ndarray:
         self.laws = [law, law]
-        self.last = StepRecord((law, law), compute_time_s=time.perf_counter() - started)
+        self.last = StepRecord((law, law), compute_time_s=perf_counter() - started)
         return np.zeros(2)
 
     def _reference_for(self, i: int, position: float, setpoint: float, dt: float) -> float:
@@ -411,14 +480,14 @@ class HybridController:
                     law = Law.FEEDBACK_LINEARIZATION
                 else:
                     law = Law.HINF   # from rest: the H-inf state starts at zero
-            elif law == Law.SWING_UP:
+            elif law is Law.SWING_UP:
                 if not hybrid:
                     law = Law.FEEDBACK_LINEARIZATION   # leaves at once below (H-inf or FAULT)
                 elif angle <= self._fl_max:
                     law = Law.FEEDBACK_LINEARIZATION
                 elif t - self.t_arm > self._timeout:
                     law = Law.FAULT
-            if law == Law.FEEDBACK_LINEARIZATION:
+            if law is Law.FEEDBACK_LINEARIZATION:
                 if self.catches is not None and hybrid and self._fresh:
                     self.catches[i].start()   # a release or an H-inf exit: the constraint-aware catch
                 catching = self._catching(i)
@@ -433,7 +502,7 @@ class HybridController:
                     self._handing_over[i] = True
                     self._handover_force[i] = self.catches[i].last_force   # type: ignore[index]  # catching
                     self.catches[i].stop()   # type: ignore[index]  # catching
-            elif law == Law.HINF and not entering[i]:
+            elif law is Law.HINF and not entering[i]:
                 if angle > self._fault:
                     law = Law.FAULT
                 elif hybrid and angle > self._exit:

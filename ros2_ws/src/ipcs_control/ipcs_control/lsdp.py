@@ -616,6 +616,7 @@ class DiscreteController:
         # adds the same products in the same order as a loop over A then B, at a third of the time.
         self._ab = tuple(a + b for a, b in zip(self.A, self.B))
         self._cd = self.C + self.D
+        self._rows_and_gains = None if self.L is None else tuple(zip(self._ab, self.L))
 
     def output(self, e) -> float:
         """The output y = C x + D e for this sample's input.
@@ -632,7 +633,7 @@ class DiscreteController:
         """
         return sum(map(mul, self._cd, [*self.x, *e]))
 
-    def advance(self, e, applied: float | None = None) -> None:
+    def advance(self, e, applied: float | None = None, output: float | None = None) -> None:
         """Move the state one sample with input `e`.
 
         Parameters
@@ -642,14 +643,17 @@ class DiscreteController:
         applied : float, optional
             The force the plant got this sample (after clipping), for the anti-windup; None
             (default) or no anti-windup gain: the plain controller update.
+        output : float, optional
+            This sample's `output(e)` when the caller has it (the state unchanged since), to save
+            computing it again for the anti-windup.
         """
         xe = [*self.x, *e]
-        new = [sum(map(mul, row, xe)) for row in self._ab]
-        if applied is not None and self.L is not None:
-            shortfall = applied - sum(map(mul, self._cd, xe))
+        if applied is not None and self._rows_and_gains is not None:
+            shortfall = applied - (sum(map(mul, self._cd, xe)) if output is None else output)
             if shortfall != 0.0:
-                new = [v + gain * shortfall for v, gain in zip(new, self.L)]
-        self.x = new
+                self.x = [sum(map(mul, row, xe)) + gain * shortfall for row, gain in self._rows_and_gains]
+                return
+        self.x = [sum(map(mul, row, xe)) for row in self._ab]
 
     def match_output(self, e, y: float) -> None:
         """Move the state by the least-norm step that makes output(e) = y.

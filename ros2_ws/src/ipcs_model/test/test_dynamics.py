@@ -229,3 +229,21 @@ def test_the_many_state_forms_give_the_one_state_mass_matrices_and_free_accelera
     for k, s in enumerate(states.tolist()):
         assert np.array_equal(mats[k], dynamics.mass_matrix_of(m, s[2], s[3]))
         assert np.allclose(free[k], dynamics.free_accelerations(m, s, 0.0, 0.0, 0.0, 0.0, g), rtol=1e-11, atol=1e-13)
+
+
+def test_the_angle_force_response_is_the_affine_map_that_free_accelerations_follows(params):
+    """angle_force_response (the FL law's one-pass model) against free_accelerations at zero and unit forces."""
+    rng = np.random.default_rng(11)
+    m = dynamics.LumpedMasses.of(params)
+    for g in (dynamics.level_gravity(params), dynamics.inclined_gravity(9.81, 0.05, -0.03)):
+        for _ in range(50):
+            s = [*rng.uniform(-0.1, 0.1, 2), *rng.uniform(-0.4, 0.4, 2), *rng.uniform(-0.5, 0.5, 2),
+                 *rng.uniform(-3.0, 3.0, 2)]
+            qt, qp = rng.uniform(-1e-3, 1e-3, 2)
+            (t0, p0), ((tx, ty), (px, py)) = dynamics.angle_force_response(m, s, qt, qp, g)
+            base = dynamics.free_accelerations(m, s, 0.0, 0.0, qt, qp, g)
+            assert (t0, p0) == (base[2], base[3])
+            for force, (dt, dp) in (((1.0, 0.0), (tx, px)), ((0.0, 1.0), (ty, py)), ((-7.0, 0.0), (-7 * tx, -7 * px))):
+                pushed = dynamics.free_accelerations(m, s, force[0], force[1], qt, qp, g)
+                assert pushed[2] - base[2] == pytest.approx(dt, rel=1e-9, abs=1e-12)
+                assert pushed[3] - base[3] == pytest.approx(dp, rel=1e-9, abs=1e-12)
