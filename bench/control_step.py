@@ -4,7 +4,7 @@ It records the estimated states of a closed-loop run (swing-up from the 18 deg r
 centre, then balancing) with ipcs_sim.simulate, then times `step` on a fresh controller fed the same states
 (the controller is deterministic, so it takes the same laws). Prints p50/p99/max in us, overall
 and per law. Target: p99 <= 50 us. Beside them, "host reference": a fixed pure-Python loop of about
-the step's median, timed the same number of times, whose spread is the machine's alone.
+the step's median, timed after every step, whose spread is the machine's alone.
 
 With --catch-release DEG it also times the MPC catch (catch.law: mpc; ipcs_control.catch_mpc) apart:
 releases at rest at DEG on X, the LP solve per block (it runs once every block_samples, not every step) and
@@ -58,10 +58,11 @@ def main() -> int:
     times = [float(t) for t in run.t]
     setpoints = [run.scenario.setpoint_at(t) for t in times]
 
-    samples, laws = [], []
     controller = HybridController(params, strategy=args.strategy)
     print(f"H-inf design at start-up: {controller.design_time_s * 1e3:.1f} ms for both axes")
     clock = time.perf_counter
+    reference_loop = _reference_loop(controller, times, states, setpoints)
+    samples, reference, laws = [], [], []
     gc.disable()
     try:
         for _ in range(args.repeat):
@@ -71,6 +72,9 @@ def main() -> int:
                 controller.step(t, s, sp)
                 samples.append(clock() - t0)
                 laws.append(_group(controller.last.law))
+                t0 = clock()                     # the host reference, in the same moments as the steps
+                _busy_loop(reference_loop)
+                reference.append(clock() - t0)
     finally:
         gc.enable()
     us = np.array(samples) * 1e6
@@ -86,7 +90,7 @@ def main() -> int:
         mask = laws == name
         if mask.any():
             print(line(f"  {name.lower()}", us[mask]))
-    print(line("host reference", _host_reference(float(np.percentile(us, 50)), len(us))))
+    print(line("host reference", np.array(reference) * 1e6))
     if args.catch_release is not None:
         _time_the_mpc_catch(params, args.catch_release, args.repeat, line)
     return 0
@@ -99,36 +103,25 @@ def _busy_loop(iterations: int) -> float:
     return total
 
 
-def _host_reference(step_median_us: float, count: int) -> np.ndarray:
-    """Times of a fixed pure-Python loop sized to the step's median, timed as the steps were (us).
+def _reference_loop(controller: HybridController, times, states, setpoints) -> int:
+    """Iterations of `_busy_loop` that take about as long as the median step.
 
-    The loop does the same work every time, so its spread is the host's (scheduling, steal time,
-    caches), not the code's: its p99 beside the step's tells how much of the step's tail the machine
-    puts there.
+    Sized in one pass that times a step and a 100-iteration loop in turn, so that both see the same
+    moments of the host. The loop does the same work every time, so the spread of its times is the
+    host's (scheduling, steal time, caches), not the code's: timed after every step, its p99 beside
+    the step's says how much of the step's tail the machine puts there.
     """
     clock = time.perf_counter
-
-    def median_us(iterations: int) -> float:
-        times = []
-        for _ in range(51):
-            t0 = clock()
-            _busy_loop(iterations)
-            times.append(clock() - t0)
-        return float(np.median(times)) * 1e6
-
-    iterations = 100
-    for _ in range(4):              # scale the loop to about the step's median
-        iterations = max(1, int(iterations * step_median_us / median_us(iterations)))
-    samples = []
-    gc.disable()
-    try:
-        for _ in range(count):
-            t0 = clock()
-            _busy_loop(iterations)
-            samples.append(clock() - t0)
-    finally:
-        gc.enable()
-    return np.array(samples) * 1e6
+    controller.reset()
+    steps, loops = [], []
+    for t, s, sp in zip(times, states, setpoints):
+        t0 = clock()
+        controller.step(t, s, sp)
+        t1 = clock()
+        _busy_loop(100)
+        steps.append(t1 - t0)
+        loops.append(clock() - t1)
+    return max(1, round(100 * float(np.median(steps)) / float(np.median(loops))))
 
 
 def _time_the_mpc_catch(params, angle_deg: float, repeat: int, line) -> None:
