@@ -121,6 +121,8 @@ CONFIG_RANGES: dict[str, Range] = {
        for name in ("w1_gain", "w1_zero_rad_s", "w1_pole_rad_s", "w2_position", "w2_angle")},
     "hinf.gamma_factor": in_range(1.0, 10.0),
     "hinf.setpoint_rate_m_s": at_least(0.0, strictly=True, unit="m/s"),
+    "hinf.angle_trim_s": at_least(0.0, unit="s"),
+    "hinf.angle_trim_limit_deg": in_range(0.0, 3.0, low_open=True, unit="deg"),
     "hinf.reduced_order": integer_in(1, 6),
     "switching.start_cost.position": at_least(0.0),
     "switching.start_cost.angle": at_least(0.0),

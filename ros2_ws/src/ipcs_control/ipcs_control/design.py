@@ -52,7 +52,12 @@ DEFAULT_CONFIG: dict[str, Any] = {
              "anti_windup": "observer",
              # The position reference moves to a new setpoint (or back from where the cart entered
              # the H-inf region) at most this fast.
-             "setpoint_rate_m_s": 0.1},
+             "setpoint_rate_m_s": 0.1,
+             # Upright trim: the angle the H-inf law holds the rod at moves, with this time constant, so
+             # that the cart returns to its setpoint. Without it an angle offset (the encoder's zero, a
+             # tilted table) leaves the cart off its setpoint by about 66 mm per degree (W1 has no
+             # integrator). 0 s: off. The trim stays within angle_trim_limit_deg.
+             "angle_trim_s": 0.0, "angle_trim_limit_deg": 0.5},
     # hinf_start: the H-inf state when it takes over from FL, its force continuing the FL force
     # (ipcs_control.handover): "cost_to_go" (the state that minimises the closed loop's cost to come,
     # weighted by start_cost: per m^2, rad^2, N^2; 1 mm of cart costs as 1 N, 1 deg as 1.6 N) or
@@ -166,6 +171,8 @@ def controller_config(mapping: Mapping[str, Any] | None = None) -> dict:
     _choice("hinf.anti_windup", h["anti_windup"], ("observer", "none"))
     _number("hinf.gamma_factor", h["gamma_factor"], 1.0, high=10.0, low_open=False)
     _number("hinf.setpoint_rate_m_s", h["setpoint_rate_m_s"], 0.0)
+    _number("hinf.angle_trim_s", h["angle_trim_s"], 0.0, low_open=False)
+    _number("hinf.angle_trim_limit_deg", h["angle_trim_limit_deg"], 0.0, high=3.0)
     _number("hinf.reduced_order", h["reduced_order"], 1, high=6, low_open=False, integer=True)
     s = c["switching"]
     _choice("switching.hinf_start", s["hinf_start"], ("cost_to_go", "least_norm"))

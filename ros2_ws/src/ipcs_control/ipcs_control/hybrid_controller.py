@@ -38,7 +38,7 @@ from .dob import DisturbanceObserver
 from .feedback_linearization import FeedbackLinearization
 from .friction_compensation import FrictionCompensator, TustinTerms
 from .handover import cost_to_go_start
-from .lsdp import DiscreteController, observer_anti_windup_gain
+from .lsdp import DiscreteController, observer_anti_windup_gain, position_per_angle_at_dc
 from .strategies import Strategy, get_strategy
 from .swing_up import SwingUp
 
@@ -181,6 +181,12 @@ class HybridController:
         self._fl_max, self._fault = math.radians(sw["fl_max_deg"]), math.radians(sw["fault_deg"])
         self._timeout = su["timeout_s"]
         self._reference_rate = cfg["hinf"]["setpoint_rate_m_s"]
+        # Upright trim (docs/control.md): d trim / dt = (r - x) / (c tau), c the cart offset per rad of angle
+        # offset at DC, so the trim settles at the angle offset with time constant tau.
+        trim_s = cfg["hinf"]["angle_trim_s"]
+        self._trim_gain = tuple(0.0 if trim_s == 0.0 else 1.0 / (position_per_angle_at_dc(d.discrete) * trim_s)
+                                for d in self.designs)
+        self._trim_limit = math.radians(cfg["hinf"]["angle_trim_limit_deg"])
         catch = cfg["catch"]
         self.catches: tuple[CatchMPC, ...] | None = None
         if catch["law"] == "mpc":
@@ -221,6 +227,7 @@ class HybridController:
         self._handing_over = [False, False]
         self._handover_force = [0.0, 0.0]
         self._reference = [0.0, 0.0]
+        self.angle_trim = [0.0, 0.0]      # rad, the angle each axis's H-inf law holds the rod at
         self._sent = deque([(0.0, 0.0)] * self.config["timing"]["command_delay_samples"])
         self._t_last: float | None = None
         self._position_before: list[float | None] = [None, None]
@@ -333,7 +340,7 @@ class HybridController:
                 done[i] = True
                 continue
             if law is Law.HINF:
-                errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], -s[2 + i])
+                errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], self.angle_trim[i] - s[2 + i])
                 if use_dob:
                     dob_applied[i] = dob_out[i]
             elif law is Law.SWING_UP:
@@ -358,7 +365,11 @@ class HybridController:
     def _balance(self, i: int, t: float, s: list[float], setpoint: float, dt: float,
                  dob_out: float) -> tuple[float, float, float, float, float]:
         """One axis balancing under H-inf, start to end; (force, Tustin, DOB, H-inf, dither) in N."""
-        error = (self._reference_for(i, s[i], setpoint, dt) - s[i], -s[2 + i])
+        position_error = self._reference_for(i, s[i], setpoint, dt) - s[i]
+        error = (position_error, self.angle_trim[i] - s[2 + i])
+        if self._trim_gain[i]:
+            trim = self.angle_trim[i] + self._trim_gain[i] * position_error * dt
+            self.angle_trim[i] = max(-self._trim_limit, min(self._trim_limit, trim))
         controller = self.hinf[i]
         hinf = controller.output(error)
         dither = 0.0
@@ -436,7 +447,7 @@ class HybridController:
         if self._starts is None:
             self.hinf[i].match_output(error, force)
         else:
-            plant = (s[i] - self._reference[i], s[4 + i], s[2 + i], s[6 + i])
+            plant = (s[i] - self._reference[i], s[4 + i], s[2 + i] - self.angle_trim[i], s[6 + i])
             pending = [sent[i] for sent in self._sent]
             self.hinf[i].x = self._starts[i].state(plant, pending, error, force)
 

@@ -10,6 +10,7 @@ u = Ks y, as in eq. (14)'s (I - Gs Ks)^-1.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from operator import mul
 
@@ -673,6 +674,35 @@ class DiscreteController:
     def reset(self) -> None:
         """Set the state to zero."""
         self.x = [0.0] * len(self.A)
+
+
+def position_per_angle_at_dc(sys: StateSpace) -> float:
+    """The cart offset per unit of angle offset that an error-form controller settles at.
+
+    At rest the force is zero: K_position(1) x_e + K_angle(1) Theta_e = 0, so an angle offset d leaves
+    the cart K_angle(1) / K_position(1) x d from its reference (m per rad).
+
+    Parameters
+    ----------
+    sys : StateSpace
+        The sampled controller with inputs [x_e, Theta_e] and one output.
+
+    Returns
+    -------
+    float
+        K_angle(1) / K_position(1), in m/rad.
+
+    Raises
+    ------
+    ValueError
+        If the controller has no finite, non-zero DC gain from the position error.
+    """
+    a = np.asarray(sys.A, dtype=float)
+    gain = np.asarray(sys.C) @ np.linalg.solve(np.eye(a.shape[0]) - a, np.asarray(sys.B)) + np.asarray(sys.D)
+    position, angle = float(gain[0, 0]), float(gain[0, 1])
+    if not (math.isfinite(position) and math.isfinite(angle)) or position == 0.0:
+        raise ValueError(f"controller has no usable DC gain from the position error (got {position})")
+    return angle / position
 
 
 def observer_anti_windup_gain(sys: StateSpace) -> np.ndarray:

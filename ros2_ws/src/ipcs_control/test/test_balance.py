@@ -141,11 +141,14 @@ def test_the_default_balances_within_table_vi_on_the_suite_simulator(seed):
 
 
 @pytest.mark.xfail(strict=True, reason="measured (seed 0): 2.11 / 3.20 mm on the smooth-friction RK4 plant against "
-                                       "1.01 / 0.56 mm on the suite's simulator; the defaults were chosen on the "
-                                       "suite's simulator (exact Coulomb switching). On this plant Y's 3.1-3.2 mm "
-                                       "cycle does not answer to the dither or the position weight: no dither "
-                                       "3.22 / 3.08 mm, dither 3 / 3 N 1.36 / 3.14 mm, W2 position 100 3.94 / 3.88 "
-                                       "mm (2026-12-17); no default tried holds both plants")
+                                       "1.01 / 0.56 mm on the suite's simulator. Two causes (2026-12-18): this "
+                                       "plant's encoders floor, a mean angle offset of half a count (0.025 deg), "
+                                       "which the design turns into a cart offset of 66 mm/deg (late means 2.03 / "
+                                       "1.67 mm; docs/control.md 4b); and a 0.5 Hz cycle on Y of about +-1.6 mm, "
+                                       "0.062 deg, from the joint's smooth Coulomb term. With the upright trim "
+                                       "(hinf.angle_trim_s 5) the offsets go (means under 0.1 mm) and the cycle "
+                                       "stays: 0.27 / 1.70, 0.33 / 1.65, 1.60 / 1.60 mm (seeds 0-2); dither on Y "
+                                       "of 4 or 8 N does not remove it")
 def test_the_default_balances_within_table_vi_on_a_smooth_friction_rk4_plant(smooth_runs):
     assert_within_table_vi(smooth_runs)
 

@@ -48,6 +48,8 @@ def test_partial_mapping_is_merged_and_defaults_untouched():
     ({"swing_up": {"timeout_s": 0.0}}, "swing_up.timeout_s"),
     ({"nominal_cart": {"damping": "half"}}, "nominal_cart.damping"),
     ({"hinf": {"anti_windup": "hanus"}}, "hinf.anti_windup"),
+    ({"hinf": {"angle_trim_s": -1.0}}, "hinf.angle_trim_s"),
+    ({"hinf": {"angle_trim_limit_deg": 0.0}}, "hinf.angle_trim_limit_deg"),
     ({"dither": {"amplitude_n": {"x": -1.0}}}, "dither.amplitude_n.x"),
     ({"dither": {"frequency_hz": 0.0}}, "dither.frequency_hz"),
     ({"catch": {"law": "lqr"}}, "catch.law"),
