@@ -38,6 +38,11 @@ NOT_REPRODUCED = {
     "table_vi": "measured (issue-12 defaults, 6 s after 5 s): full compensation 1.09/0.99 mm, 0.05/0.05 deg, but "
                 "H-inf + Tustin without Stribeck reaches 0.47 mm on X and H-inf + DOB 0.71 mm on Y; a 6 s window "
                 "holds about two limit cycles, too few to rank rows 0.5 mm apart (docs/experiments.md)",
+    "compensation": "measured (W2 = diag(400, 360), the default since 2026-12-18; 6 s after 5 s): H-inf alone "
+                    "0.69 / 0.65 mm, full compensation 0.78 / 0.74 mm, both 0.05 / 0.05 deg (one count). With this "
+                    "design the law holds the rod within a count without compensation; over 30 s (3 starts, true "
+                    "state) every row stays within 0.6 mm: H-inf alone max 0.57 / 0.18 mm, full 0.32 / 0.24 mm "
+                    "(docs/control.md section 0)",
     "moa": "measured (issue-12 defaults): hybrid MOA 9.0 deg (X) / 8.5 deg (Y) against 10.0/10.5 deg for H-inf alone; "
            "the FL catch at the DAC limit spends table; the constraint-aware catch (catch.law: mpc) is opt-in, its LP "
            "too slow for the 2 ms step",
@@ -107,6 +112,7 @@ def test_table_vi_report_shows_the_papers_values_beside_the_measured(table_vi_re
         assert row[2] == f"{paper.theta_deg:g} / {paper.phi_deg:g}" and row[4] == f"{paper.x_mm:g} / {paper.y_mm:g}"
 
 
+@pytest.mark.xfail(strict=True, reason=NOT_REPRODUCED["compensation"])
 def test_table_vi_compensation_helps(table_vi):
     full, none = table_vi["hinf_dob_tustin"], table_vi["hinf"]
     assert none.x_mm > full.x_mm and none.y_mm > full.y_mm

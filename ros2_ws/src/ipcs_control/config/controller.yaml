@@ -21,12 +21,12 @@
     #   k_angle: {x: 254.5, y: 145.6}
     #   k_rate: {x: 32.02, y: 24.3}
     # nominal_cart: {damping: none}                                 # or table_iv, table_iv_dob_only (the paper's)
-    # hinf: {w1_gain: 2.4, w1_zero_rad_s: 5.0, w1_pole_rad_s: 12.0, w2_position: 150.0, w2_angle: 90.0,
+    # hinf: {w1_gain: 2.4, w1_zero_rad_s: 5.0, w1_pole_rad_s: 12.0, w2_position: 400.0, w2_angle: 360.0,
     #        w1_scaling: servo_gain, gamma_factor: 1.0, reduced_order: 4, anti_windup: observer,
-    #        setpoint_rate_m_s: 0.1, angle_trim_s: 0.0, angle_trim_limit_deg: 0.5}
+    #        setpoint_rate_m_s: 0.1, angle_trim_s: 5.0, angle_trim_limit_deg: 0.5}
     # (angle_trim_s: 5.0 holds the cart at its setpoint on a tilted table or with an angle encoder zero
     # offset: docs/control.md section 4b.)
-    # dither: {frequency_hz: 50.0, amplitude_n: {x: 3.0, y: 1.5}, max_angle_deg: 1.5}
+    # dither: {frequency_hz: 50.0, amplitude_n: {x: 0.0, y: 0.0}, max_angle_deg: 1.5}
     # The paper's design as printed: nominal_cart.damping table_iv_dob_only, hinf.w2_position 30.0,
     # hinf.anti_windup none, dither.amplitude_n 0.0 on both axes (ipcs_control.design.PAPER_DESIGN).
     # switching: {hinf_enter_deg: 3.0, hinf_exit_deg: 3.5, fl_max_deg: 12.0, fault_deg: 12.5,

@@ -41,7 +41,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "feedback_linearization": {"k_angle": {"x": 254.5, "y": 145.6},
                                "k_rate": {"x": 32.02, "y": 24.3}},
     "hinf": {"w1_gain": 2.4, "w1_zero_rad_s": 5.0, "w1_pole_rad_s": 12.0,
-             "w2_position": 150.0, "w2_angle": 90.0,
+             "w2_position": 400.0, "w2_angle": 360.0,
              # "servo_gain": W1 on each axis is w1_gain * Ka_axis / Ka_x, the paper's one controller
              # in volts for both axes; "none": the same W1 (in N) on both axes.
              "w1_scaling": "servo_gain",
@@ -57,7 +57,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
              # that the cart returns to its setpoint. Without it an angle offset (the encoder's zero, a
              # tilted table) leaves the cart off its setpoint by about 66 mm per degree (W1 has no
              # integrator). 0 s: off. The trim stays within angle_trim_limit_deg.
-             "angle_trim_s": 0.0, "angle_trim_limit_deg": 0.5},
+             "angle_trim_s": 5.0, "angle_trim_limit_deg": 0.5},
     # hinf_start: the H-inf state when it takes over from FL, its force continuing the FL force
     # (ipcs_control.handover): "cost_to_go" (the state that minimises the closed loop's cost to come,
     # weighted by start_cost: per m^2, rad^2, N^2; 1 mm of cart costs as 1 N, 1 deg as 1.6 N) or
@@ -68,7 +68,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     # A small sinusoidal force added to the H-inf command (not to FL or the swing-up), per axis in N, that
     # keeps the joint from sticking in its Coulomb friction (docs/control.md); 0 N turns it off. Only while
     # that axis's |angle| < max_angle_deg: balancing, not catching.
-    "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 3.0, "y": 1.5}, "max_angle_deg": 1.5},
+    "dither": {"frequency_hz": 50.0, "amplitude_n": {"x": 0.0, "y": 0.0}, "max_angle_deg": 1.5},
     "swing_up": {"voltage_v": 6.0, "reference_angle_deg": 18.0, "push_duration_s": 0.5, "timeout_s": 3.0,
                  "first_push": "away_from_head", "travel_margin_m": 0.01},
     # The catch between the H-inf region and fl_max_deg when it starts from a release or an H-inf exit (after
@@ -87,7 +87,8 @@ CATCH_LAWS = ("feedback_linearization", "mpc")
 # The paper's design as printed (Table IV's DOB, eq. (13)'s H-inf plant, W2 = diag(30, 90), no anti-windup,
 # no dither): the defaults depart from it in these keys only (docs/control.md, "Design choices").
 PAPER_DESIGN: dict[str, Any] = {"nominal_cart": {"damping": "table_iv_dob_only"},
-                                "hinf": {"w2_position": 30.0, "anti_windup": "none"},
+                                "hinf": {"w2_position": 30.0, "w2_angle": 90.0, "anti_windup": "none",
+                                         "angle_trim_s": 0.0},
                                 "dither": {"amplitude_n": {"x": 0.0, "y": 0.0}}}
 
 

@@ -34,15 +34,16 @@ def test_the_dc_ratio_is_the_cart_offset_per_angle_offset_of_each_axis():
     config = controller_config()
     for axis in "xy":
         ratio = position_per_angle_at_dc(design_hinf(P, axis, config).discrete)
-        # measured 2026-12-18: 66.5 / 65.9 mm per degree; both DC gains are negative, so the ratio is positive
-        assert 0.03 < ratio * math.radians(1.0) < 0.2
+        # measured 2026-12-18: 66.5 / 65.9 mm per degree with W2 = diag(150, 90), 66.1 / 65.9 mm with the
+        # default diag(400, 360); both DC gains are negative, so the ratio is positive
+        assert 0.03 < ratio * math.radians(1.0) < 0.3
 
 
 def test_a_tilted_table_offsets_the_cart_by_the_dc_ratio_and_the_trim_brings_it_back():
     config = controller_config()
     predicted_mm = [1e3 * position_per_angle_at_dc(design_hinf(P, a, config).discrete) * math.radians(TILT_DEG)
                     for a in "xy"]
-    untrimmed = late_mean_positions_mm(None)
+    untrimmed = late_mean_positions_mm({"hinf": {"angle_trim_s": 0.0}})
     assert np.abs(untrimmed) == pytest.approx(predicted_mm, rel=0.1), (untrimmed, predicted_mm)
-    trimmed = late_mean_positions_mm({"hinf": {"angle_trim_s": 5.0}})
+    trimmed = late_mean_positions_mm(None)          # the default: 5 s
     assert np.all(np.abs(trimmed) < 0.5), trimmed

@@ -37,6 +37,9 @@ SEEDS = (0, 1, 2)
 POSITION_LIMIT_MM, ANGLE_LIMIT_DEG = 1.4, 0.1        # Table VI, this study's row
 MARGIN = 0.85                                        # the default must hold 15 % inside the paper's figures
 BEFORE_ISSUE_12 = PAPER_DESIGN
+# The default of 2026-12-17: W2 = diag(150, 90), dither 3 / 1.5 N, no upright trim.
+DEFAULT_OF_DEC_17 = {"hinf": {"w2_position": 150.0, "w2_angle": 90.0, "angle_trim_s": 0.0},
+                     "dither": {"amplitude_n": {"x": 3.0, "y": 1.5}}}
 
 
 class SmoothFrictionPlant:
@@ -122,12 +125,6 @@ def late_extremes(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 1e3 * np.max(np.abs(late[:, :2]), axis=0), np.degrees(np.max(np.abs(late[:, 2:4]), axis=0))
 
 
-@pytest.fixture(scope="module")
-def smooth_runs():
-    # One seed: the pure-Python RK4 plant costs several times the suite's simulator per run.
-    return {seed: late_extremes(run_smooth_plant(seed)) for seed in SEEDS[:1]}
-
-
 def assert_within_table_vi(runs) -> None:
     for seed, (position_mm, angle_deg) in runs.items():
         assert np.all(position_mm <= MARGIN * POSITION_LIMIT_MM), f"seed {seed}: max |x|, |y| {position_mm} mm"
@@ -140,17 +137,18 @@ def test_the_default_balances_within_table_vi_on_the_suite_simulator(seed):
     assert_within_table_vi({seed: late_extremes(run_suite_simulator(seed))})
 
 
-@pytest.mark.xfail(strict=True, reason="measured (seed 0): 2.11 / 3.20 mm on the smooth-friction RK4 plant against "
-                                       "1.01 / 0.56 mm on the suite's simulator. Two causes (2026-12-18): this "
-                                       "plant's encoders floor, a mean angle offset of half a count (0.025 deg), "
-                                       "which the design turns into a cart offset of 66 mm/deg (late means 2.03 / "
-                                       "1.67 mm; docs/control.md 4b); and a 0.5 Hz cycle on Y of about +-1.6 mm, "
-                                       "0.062 deg, from the joint's smooth Coulomb term. With the upright trim "
-                                       "(hinf.angle_trim_s 5) the offsets go (means under 0.1 mm) and the cycle "
-                                       "stays: 0.27 / 1.70, 0.33 / 1.65, 1.60 / 1.60 mm (seeds 0-2); dither on Y "
-                                       "of 4 or 8 N does not remove it")
-def test_the_default_balances_within_table_vi_on_a_smooth_friction_rk4_plant(smooth_runs):
-    assert_within_table_vi(smooth_runs)
+# Measured 2026-12-18 (seeds 0-2): 0.26 / 0.53, 0.31 / 0.45, 0.21 / 0.51 mm and at most 0.010 deg. Before the
+# angle weight went to 360 with the upright trim, this plant missed (2.11 / 3.20 mm at seed 0): its encoders
+# floor, half a count of angle offset that the law turned into 2 mm of cart, and the joint's smooth Coulomb term
+# drove a 0.5 Hz cycle on Y (docs/control.md section 0).
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_default_balances_within_table_vi_on_a_smooth_friction_rk4_plant(seed):
+    assert_within_table_vi({seed: late_extremes(run_smooth_plant(seed))})
+
+
+def test_the_default_of_december_17_misses_table_vi_on_the_smooth_friction_plant():
+    position_mm, _ = late_extremes(run_smooth_plant(SEEDS[0], DEFAULT_OF_DEC_17))
+    assert np.any(position_mm > POSITION_LIMIT_MM), position_mm       # measured 2.11 / 3.20 mm
 
 
 def test_the_design_before_issue_12_misses_table_vi_on_the_suite_simulator():

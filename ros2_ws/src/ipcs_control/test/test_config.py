@@ -10,7 +10,8 @@ from ipcs_model.params import load_rig_params
 def test_the_defaults_depart_from_the_paper_only_where_issue_12_says():
     c = controller_config()
     assert c["nominal_cart"]["damping"] == "none" and c["hinf"]["anti_windup"] == "observer"
-    assert c["hinf"]["w2_position"] == 150.0 and c["dither"]["amplitude_n"] == {"x": 3.0, "y": 1.5}
+    assert (c["hinf"]["w2_position"], c["hinf"]["w2_angle"]) == (400.0, 360.0)
+    assert c["dither"]["amplitude_n"] == {"x": 0.0, "y": 0.0} and c["hinf"]["angle_trim_s"] == 5.0
 
 
 def test_the_paper_design_preset_has_the_paper_values():
@@ -19,6 +20,7 @@ def test_the_paper_design_preset_has_the_paper_values():
     assert c["feedback_linearization"]["k_rate"] == {"x": 32.02, "y": 24.3}
     assert (c["hinf"]["w1_gain"], c["hinf"]["w1_zero_rad_s"], c["hinf"]["w1_pole_rad_s"]) == (2.4, 5.0, 12.0)
     assert (c["hinf"]["w2_position"], c["hinf"]["w2_angle"]) == (30.0, 90.0)
+    assert c["hinf"]["angle_trim_s"] == 0.0 and c["dither"]["amplitude_n"] == {"x": 0.0, "y": 0.0}
     assert c["hinf"]["reduced_order"] == 4 and c["dob"]["cutoff_hz"] == 100.0
     assert c["switching"]["hinf_enter_deg"] == 3.0 and c["switching"]["fl_max_deg"] == 12.0
     assert c["swing_up"]["voltage_v"] == 6.0 and c["swing_up"]["push_duration_s"] == 0.5
@@ -26,7 +28,7 @@ def test_the_paper_design_preset_has_the_paper_values():
 
 def test_partial_mapping_is_merged_and_defaults_untouched():
     c = controller_config({"hinf": {"gamma_factor": 1.1}, "feedback_linearization": {"k_angle": {"y": 100.0}}})
-    assert c["hinf"]["gamma_factor"] == 1.1 and c["hinf"]["w2_angle"] == 90.0
+    assert c["hinf"]["gamma_factor"] == 1.1 and c["hinf"]["w2_angle"] == 360.0
     assert c["feedback_linearization"]["k_angle"] == {"x": 254.5, "y": 100.0}
     assert DEFAULT_CONFIG["feedback_linearization"]["k_angle"]["y"] == 145.6
 

@@ -184,15 +184,15 @@ def test_swing_up_force_stays_within_the_y_limit_and_is_not_cut_to_the_x_one(con
     assert abs(forces[1]) > LIMITS_N[0]
 
 
-def test_the_force_is_the_clamped_sum_of_law_tustin_dob_and_dither_terms(controller):
+def test_the_force_is_the_clamped_sum_of_law_tustin_dob_and_dither_terms():
     """Force = law + Tustin compensation + DOB compensation + dither (H-inf), saturated: each term with its own
-    sign (the dither is on here: both angles are inside its band)."""
+    sign (the dither, off by default, is on here: both angles are inside its band)."""
+    controller = HybridController(P, {"dither": {"amplitude_n": {"x": 1.5, "y": 1.5}}})
     controller.set_strategy("hinf_dob_tustin")
     controller.arm(0.0)
     moving = state(0.05, 0, -0.05, vx=0.01, vy=-0.01)
     for k in range(5):
         forces = controller.step(k * DT, moving)
-    controller.set_strategy("hybrid")
     last = controller.last
     assert last.law == (H, H)
     assert np.all(last.friction_comp != 0.0) and np.all(last.dob != 0.0) and np.all(last.hinf_force != 0.0)
