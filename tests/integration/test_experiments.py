@@ -35,17 +35,19 @@ SWITCHING = controller_config()["switching"]
 PAPER = load_paper_results()
 
 NOT_REPRODUCED = {
-    "table_vi": "measured (issue-12 defaults, 6 s after 5 s): full compensation 1.09/0.99 mm, 0.05/0.05 deg, but "
-                "H-inf + Tustin without Stribeck reaches 0.47 mm on X and H-inf + DOB 0.71 mm on Y; a 6 s window "
-                "holds about two limit cycles, too few to rank rows 0.5 mm apart (docs/experiments.md)",
+    "table_vi": "measured (the defaults of 2026-12-18, 6 s after 5 s): full compensation 0.78 / 0.74 mm, H-inf "
+                "alone 0.69 / 0.65 mm, both 0.05 / 0.05 deg; with 8 s then 10 s (experiments table_vi) H-inf + "
+                "Tustin 0.03 / 0.14 mm against full 0.40 / 0.43 mm: every row within a count and half a "
+                "millimetre, too close to rank (docs/experiments.md)",
     "compensation": "measured (W2 = diag(400, 360), the default since 2026-12-18; 6 s after 5 s): H-inf alone "
                     "0.69 / 0.65 mm, full compensation 0.78 / 0.74 mm, both 0.05 / 0.05 deg (one count). With this "
                     "design the law holds the rod within a count without compensation; over 30 s (3 starts, true "
                     "state) every row stays within 0.6 mm: H-inf alone max 0.57 / 0.18 mm, full 0.32 / 0.24 mm "
                     "(docs/control.md section 0)",
-    "moa": "measured (issue-12 defaults): hybrid MOA 9.0 deg (X) / 8.5 deg (Y) against 10.0/10.5 deg for H-inf alone; "
-           "the FL catch at the DAC limit spends table; the constraint-aware catch (catch.law: mpc) is opt-in, its LP "
-           "too slow for the 2 ms step",
+    "moa": "measured (the defaults of 2026-12-18, experiments moa: 1 deg steps, then 0.25 deg): hybrid 9.25 / 8.75 "
+           "deg against 10.50 / 10.75 deg for H-inf alone; from rest the FL catch at the DAC limit spends table, "
+           "and the larger angle weight made H-inf the better catch; the constraint-aware catch (catch.law: mpc) is "
+           "opt-in, its LP too slow for the 2 ms step",
 }
 
 
