@@ -88,30 +88,13 @@ class StepRecord:
         self.pairs = (friction_comp, dob, disturbance_estimate, hinf_force, dither)
         self.compute_time_s = compute_time_s
 
-    @property
-    def friction_comp(self) -> np.ndarray:
-        """Tustin term added, in N."""
-        return np.array(self.pairs[0], dtype=float)
-
-    @property
-    def dob(self) -> np.ndarray:
-        """DOB term added, in N."""
-        return np.array(self.pairs[1], dtype=float)
-
-    @property
-    def disturbance_estimate(self) -> np.ndarray:
-        """The DOB's d (always estimated), in N."""
-        return np.array(self.pairs[2], dtype=float)
-
-    @property
-    def hinf_force(self) -> np.ndarray:
-        """H-inf law output (0 if inactive), in N."""
-        return np.array(self.pairs[3], dtype=float)
-
-    @property
-    def dither(self) -> np.ndarray:
-        """Dither added to the H-inf command, in N."""
-        return np.array(self.pairs[4], dtype=float)
+    friction_comp = property(lambda self: np.array(self.pairs[0], dtype=float), doc="Tustin term added, in N.")
+    dob = property(lambda self: np.array(self.pairs[1], dtype=float), doc="DOB term added, in N.")
+    disturbance_estimate = property(lambda self: np.array(self.pairs[2], dtype=float),
+                                    doc="The DOB's d (always estimated), in N.")
+    hinf_force = property(lambda self: np.array(self.pairs[3], dtype=float),
+                          doc="H-inf law output (0 if inactive), in N.")
+    dither = property(lambda self: np.array(self.pairs[4], dtype=float), doc="Dither added to the H-inf command, in N.")
 
 
 class HybridController:

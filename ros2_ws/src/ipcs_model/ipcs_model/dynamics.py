@@ -304,19 +304,12 @@ def angle_force_response(m: LumpedMasses, s: Sequence[float], qtheta: float, qph
     """The angle accelerations as an affine function of the net cart forces, in one evaluation.
 
     `free_accelerations` is exactly affine in (qx, qy); this returns its angle rows at zero net force
-    and their derivatives, from the same elimination (the feedback-linearization law solves them for
-    the forces).
+    and their derivatives (the feedback-linearization law solves them for the forces).
 
     Parameters
     ----------
-    m : LumpedMasses
-        The inertia constants.
-    s : Sequence[float]
-        [x, y, theta, phi, x_dot, y_dot, theta_dot, phi_dot], in m, rad, m/s, rad/s.
-    qtheta, qphi : float
-        Generalised torques on the angles, in N m.
-    gravity_xyz : Sequence[float]
-        Gravity in table coordinates, in m/s^2.
+    m, s, qtheta, qphi, gravity_xyz
+        As for `free_accelerations` (the masses, the state, the torques on the angles, gravity).
 
     Returns
     -------
@@ -325,26 +318,15 @@ def angle_force_response(m: LumpedMasses, s: Sequence[float], qtheta: float, qph
     A : tuple of tuple of float
         ((dthetadd/dqx, dthetadd/dqy), (dphidd/dqx, dphidd/dqy)), in rad/s^2 per N.
     """
+    _, _, t0, p0 = free_accelerations(m, s, 0.0, 0.0, qtheta, qphi, gravity_xyz)
+    # A net force on the carts enters only the (xdd, ydd) rows of the elimination in free_accelerations,
+    # each scaled by k2: the columns are k2 times the inverse of its symmetric 2x2 [[a, b], [b, d]].
     st, ct, sp, cp = math.sin(s[2]), math.cos(s[2]), math.sin(s[3]), math.cos(s[3])
-    px, py, pt, pp = _rhs(m, st, ct, sp, cp, s[6], s[7], 0.0, 0.0, qtheta, qphi, gravity_xyz)
-    k0x, k0y, k1, k2 = m.k0x, m.k0y, m.k1, m.k2
-    k1s = k1 * k1
-    stsp = st * sp
-    a = k0x * k2 - k1s * (ct * ct + stsp * stsp)
-    b = k1s * stsp * cp
-    d = k0y * k2 - k1s * cp * cp
-    r1 = k2 * px - k1 * ct * pt / cp + k1 * stsp * pp
-    r2 = k2 * py - k1 * cp * pp
-    det = a * d - b * b
-    xdd = (d * r1 - b * r2) / det
-    ydd = (a * r2 - b * r1) / det
-    theta_row = k1 * ct * cp
-    theta_mass = k2 * cp * cp
-    t0 = (pt - theta_row * xdd) / theta_mass                  # as free_accelerations at qx = qy = 0
-    p0 = (pp + k1 * stsp * xdd - k1 * cp * ydd) / k2
-    # A unit qx adds k2 to r1, a unit qy k2 to r2: the (xdd, ydd) columns of the inverse, times k2.
-    xdd_x, ydd_x = d * k2 / det, -b * k2 / det
-    xdd_y, ydd_y = -b * k2 / det, a * k2 / det
+    k1, k2, stsp = m.k1, m.k2, st * sp
+    a, b, d = m.k0x * k2 - k1 * k1 * (ct * ct + stsp * stsp), k1 * k1 * stsp * cp, m.k0y * k2 - k1 * k1 * cp * cp
+    scale = k2 / (a * d - b * b)
+    xdd_x, ydd_x, xdd_y, ydd_y = d * scale, -b * scale, -b * scale, a * scale   # per unit qx, per unit qy
+    theta_row, theta_mass = k1 * ct * cp, k2 * cp * cp
     return ((t0, p0), ((-theta_row * xdd_x / theta_mass, -theta_row * xdd_y / theta_mass),
                        ((k1 * stsp * xdd_x - k1 * cp * ydd_x) / k2, (k1 * stsp * xdd_y - k1 * cp * ydd_y) / k2)))
 
