@@ -48,7 +48,7 @@ def test_after_a_long_saturation_the_law_leaves_the_limit_sooner_with_anti_windu
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_the_default_design_also_leaves_the_limit_sooner_with_anti_windup(axis):
     # The default's angle weight is 4 times larger, so 1 deg asks 4 times the force and both stay clipped
-    # longer: measured 734 / 908 samples on X (2026-12-18).
+    # longer: measured with W2 = diag(400, 360) 557 / 591 samples on X, 851 / 1249 on Y (2026-12-18).
     with_observer = samples_still_clipped_after_release(axis, True)
     without = samples_still_clipped_after_release(axis, False)
     assert with_observer < without, (with_observer, without)
