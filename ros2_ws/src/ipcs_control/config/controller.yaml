@@ -28,7 +28,8 @@
     # offset: docs/control.md section 4b.)
     # dither: {frequency_hz: 50.0, amplitude_n: {x: 0.0, y: 0.0}, max_angle_deg: 1.5}
     # The paper's design as printed: nominal_cart.damping table_iv_dob_only, hinf.w2_position 30.0,
-    # hinf.anti_windup none, dither.amplitude_n 0.0 on both axes (ipcs_control.design.PAPER_DESIGN).
+    # hinf.w2_angle 90.0, hinf.anti_windup none, hinf.angle_trim_s 0.0, dither.amplitude_n 0.0 on both axes
+    # (ipcs_control.design.PAPER_DESIGN).
     # switching: {hinf_enter_deg: 3.0, hinf_exit_deg: 3.5, fl_max_deg: 12.0, fault_deg: 12.5,
     #             hinf_start: cost_to_go, start_cost: {position: 1.0e6, angle: 8100.0, force: 1.0}}
     # swing_up: {voltage_v: 6.0, reference_angle_deg: 18.0, push_duration_s: 0.5, timeout_s: 3.0,
