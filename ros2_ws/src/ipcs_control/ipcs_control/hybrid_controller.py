@@ -323,7 +323,7 @@ class HybridController:
                 done[i] = True
                 continue
             if law is Law.HINF:
-                errors[i] = (self._reference_for(i, s[i], setpoint[i], dt) - s[i], self.angle_trim[i] - s[2 + i])
+                errors[i] = self._hinf_error(i, s, setpoint[i], dt)
                 if use_dob:
                     dob_applied[i] = dob_out[i]
             elif law is Law.SWING_UP:
@@ -337,7 +337,7 @@ class HybridController:
             if self._tustin is not None and law is not Law.SWING_UP:
                 tustin[i] = self._tustin[i](s[4 + i])
         if not (done[0] and done[1]):
-            self._finish(t, s, laws, forces, law_force, hinf_force, errors, tustin, dob_applied, dither, done)
+            self._finish(s, laws, forces, law_force, hinf_force, errors, tustin, dob_applied, dither, done)
         if self._sent:
             self._sent.popleft()
             self._sent.append((forces[0], forces[1]))
@@ -348,10 +348,9 @@ class HybridController:
     def _balance(self, i: int, t: float, s: list[float], setpoint: float, dt: float,
                  dob_out: float) -> tuple[float, float, float, float, float]:
         """One axis balancing under H-inf, start to end; (force, Tustin, DOB, H-inf, dither) in N."""
-        position_error = self._reference_for(i, s[i], setpoint, dt) - s[i]
-        error = (position_error, self.angle_trim[i] - s[2 + i])
+        error = self._hinf_error(i, s, setpoint, dt)
         if self._trim_gain[i]:
-            trim = self.angle_trim[i] + self._trim_gain[i] * position_error * dt
+            trim = self.angle_trim[i] + self._trim_gain[i] * error[0] * dt
             self.angle_trim[i] = max(-self._trim_limit, min(self._trim_limit, trim))
         controller = self.hinf[i]
         hinf = controller.output(error)
@@ -366,7 +365,7 @@ class HybridController:
         self._update_dob(i, s, total - tustin)
         return total, tustin, dob, hinf, dither
 
-    def _finish(self, t: float, s: list[float], laws: list[Law], forces: list[float], law_force: list[float],
+    def _finish(self, s: list[float], laws: list[Law], forces: list[float], law_force: list[float],
                 hinf_force: list[float], errors: list[tuple[float, float] | None], tustin: list[float],
                 dob_applied: list[float], dither: list[float], done: list[bool]) -> None:
         """The axes not balancing: the catch's handover, FL with the other axis's net force, the updates."""
@@ -408,6 +407,10 @@ class HybridController:
             if laws[i] is Law.HINF:
                 self.hinf[i].advance(errors[i], total - tustin[i] - dob_applied[i] - dither[i])
             self._update_dob(i, s, total - tustin[i])
+
+    def _hinf_error(self, i: int, s: list[float], setpoint: float, dt: float) -> tuple[float, float]:
+        """The H-inf law's inputs [x_e, Theta_e]: the rate-limited reference less x, the upright trim less Theta."""
+        return (self._reference_for(i, s[i], setpoint, dt) - s[i], self.angle_trim[i] - s[2 + i])
 
     def _clip(self, i: int, force: float) -> float:
         """The force within the DAC's range of axis i."""
