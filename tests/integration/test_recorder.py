@@ -258,3 +258,47 @@ def test_a_stream_that_ended_while_the_recorder_was_stopped_is_recorded_whole(pr
     counters = [m.sample_counter for m in messages["/ipcs/state"]]
     assert counters == list(range(1500)), (f"{len(counters)} of 1500 recorded; first missing: "
                                            f"{sorted(set(range(1500)) - set(counters))[:5]}")
+
+
+def test_a_stream_that_stalled_long_before_the_stop_is_waited_for_after_the_stop(ros_env, tmp_path):
+    """A lost sample holds back every later one of a reliable stream until its repair; under load the repair can
+    take more than one heartbeat. A head_50g bag (2026-12-18) got the rig's truth only to 2.6 s of a 6.2 s run: it
+    went quiet more than REPAIR_QUIET_S before the stop, and the drain did not wait for it. It now waits until
+    REPAIR_AFTER_STOP_S after the stop for it (time as an input: the stream's takes are given), not for a stream
+    whose writer is gone, and reports one that is still behind."""
+    import rclpy
+
+    from ipcs_common import qos
+    from ipcs_msgs.msg import PendulumState
+    from ipcs_tools.recorder import REPAIR_AFTER_STOP_S, REPAIR_QUIET_S, BagWriter, Recorder
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    bag = BagWriter(tmp_path / "bag")
+    try:
+        node = rclpy.create_node("stalled_stream", context=context)
+        publisher = node.create_publisher(PendulumState, "/ipcs/state", qos.STREAM)
+        recorder = Recorder(node, bag, ["/ipcs/state"])
+        deadline = time.monotonic() + 10.0
+        while not recorder.takes and time.monotonic() < deadline:
+            recorder.discover()
+            time.sleep(0.05)
+        assert recorder.takes, "the recorder did not find its own node's publisher"
+        subscription, _, flow = recorder.takes[0]
+        flow.took(1, 100.0)
+        flow.took(999, 102.0)                   # 500 Hz for 2 s, then quiet
+        stopped = 102.0 + REPAIR_QUIET_S + 1.5  # quiet for more than REPAIR_QUIET_S at the stop
+        assert recorder.owed_repair(stopped, stopped) == ["/ipcs/state"]
+        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01, stopped) == ["/ipcs/state"]
+        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S, stopped) == []
+        assert recorder.behind_at_stop(stopped) == [
+            f"/ipcs/state: its last message came {REPAIR_QUIET_S + 1.5:.1f} s before the stop while its writer is "
+            "still there (if it was still publishing, what it sent after that is missing)"]
+        node.destroy_publisher(publisher)
+        deadline = time.monotonic() + 10.0
+        while subscription.get_publisher_count() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
+    finally:
+        bag.close()
+        rclpy.try_shutdown(context=context)

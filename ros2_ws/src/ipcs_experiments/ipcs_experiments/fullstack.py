@@ -55,6 +55,10 @@ _SAMPLE_IN_MESSAGE = re.compile(r"during sample (\d+)")
 CONDUCTOR_PRIORITY = 10
 
 
+# How many samples apart the two streams' last counters may be at the recorder's stop (both pass it).
+STREAM_END_SPREAD_SAMPLES = 50
+
+
 class FullStackError(RuntimeError):
     """A run that could not be made; the message names the process or the cause."""
 
@@ -554,6 +558,7 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     first_armed = min(seen) if seen else min(measured)
     dt = experiment.params.sample_time_s
     end = first_armed + int(round(experiment.duration_s / dt))
+    _check_both_streams_reach_the_end(bag, truth, measured, end, first_armed, dt)
     lo = max(min(truth), min(measured))
     hi = min(max(truth), max(measured), end)
     counters = np.arange(lo, hi + 1)
@@ -583,6 +588,21 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
                   backend=f"full stack ({experiment.mode})",
                   meta={"bag": str(bag), "first_counter": int(lo), "first_armed_counter": int(first_armed)})
     return trace, diagnostics, counts
+
+
+def _check_both_streams_reach_the_end(bag: Path, truth: dict, measured: dict, end: int, first_armed: int,
+                                      dt: float) -> None:
+    """Both streams run until the recorder stops, after the run's end: one that stops short of the end while the
+    other goes on was lost on the way to the recorder, and the trace would silently end there."""
+    from ipcs_common import names
+
+    last = {names.RIG_TRUTH: max(truth), names.STATE: max(measured)}
+    short, other = sorted(last, key=last.get)
+    if last[short] < end and last[other] - last[short] > STREAM_END_SPREAD_SAMPLES:
+        raise FullStackError(f"the bag {bag} holds {short} only to t = {(last[short] - first_armed) * dt:.2f} s and "
+                             f"{other} to t = {(last[other] - first_armed) * dt:.2f} s of the "
+                             f"{(end - first_armed) * dt:g} s run: the recorder did not get the rest of {short} "
+                             "(its log says why)")
 
 
 def _setpoint_start(entry: dict) -> int:

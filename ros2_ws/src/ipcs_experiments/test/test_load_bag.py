@@ -48,3 +48,18 @@ def test_streams_that_never_overlap_are_a_full_stack_error_naming_both_ranges(tm
     bag = write_bag(tmp_path / "bag", range(0, 10), range(20, 30))
     with pytest.raises(FullStackError, match=r"no sample counter with both .*\(0\.\.9\).*\(20\.\.29\)"):
         load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 20})
+
+
+def test_a_truth_stream_that_stops_short_of_the_run_while_the_state_goes_on_is_a_full_stack_error(tmp_path):
+    # A head_50g bag (2026-12-18) held the truth to 2.64 s and the state to the end of a 6 s run.
+    bag = write_bag(tmp_path / "bag", range(0, 300), range(0, 700))
+    with pytest.raises(FullStackError, match=r"holds /ipcs/rig/true_state only to t = 0\.60 s and /ipcs/state to "
+                                             r"t = 1\.40 s of the 1 s run"):
+        load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 0})
+
+
+def test_both_streams_stopping_together_before_the_end_is_a_short_trace_not_an_error(tmp_path):
+    # The recorder stopped early (a run that ended early): both streams end within a few samples of each other.
+    bag = write_bag(tmp_path / "bag", range(0, 300), range(0, 303))
+    trace, _diagnostics, _counts = load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 0})
+    assert trace.t[-1] == pytest.approx(299 * 0.002)

@@ -17,8 +17,8 @@ Each topic is subscribed once a publisher for it exists, with a QoS its publishe
 faster than the recorder only makes it lag, the samples wait in the subscription. The subscriptions
 are taken in turn, a bounded batch each, so a busy topic does not starve the others. SIGINT or
 SIGTERM stops the recording, takes what had arrived before the signal (the backlog of a lagging
-recorder too, and a reliable stream's samples that its writer still owes: REPAIR_QUIET_S), and closes
-the bag.
+recorder too, and a reliable stream's samples that its writer still owes: REPAIR_QUIET_S,
+REPAIR_AFTER_STOP_S), and closes the bag.
 """
 
 from __future__ import annotations
@@ -59,8 +59,14 @@ DRAIN_MAX_S = 60.0
 # the writer's next heartbeat, every 3 s with Fast DDS's defaults. The drain waits REPAIR_QUIET_S for such a
 # stream's next message, not DRAIN_QUIET_S: an identification bag's last 368 commands came after a 0.2 s quiet
 # (2026-12-18, lockstep on two workers), and were lost.
+# A stream can also stall long before the signal: a lost sample holds back every later one (reliable delivery is in
+# order) until its repair, and under load one repair can miss too. A head_50g bag (2026-12-18, lockstep beside a
+# second worker) got /ipcs/rig/true_state only to 2.6 s of a 6.2 s run, the state to the end: the stream went
+# quiet more than REPAIR_QUIET_S before the stop, so the drain did not wait for it. Such a stream is now waited for
+# until REPAIR_AFTER_STOP_S after the stop too (two heartbeats); one that is still behind then is reported.
 STREAM_MIN_HZ = 10.0
 REPAIR_QUIET_S = 3.5
+REPAIR_AFTER_STOP_S = 6.5
 # Executor events (graph, /clock) handled before each round of takes: spin_once handles one, and with
 # --use-sim-time the clock must be current when a message is stamped.
 EVENTS_PER_ROUND = 10
@@ -363,26 +369,37 @@ class Recorder:
         return written, more
 
 
-    def owed_repair(self, now: float) -> bool:
-        """Whether a reliable stream not yet past the stop went quiet less than REPAIR_QUIET_S ago while its
-        writer is still matched: a lost sample of it may still come at the writer's next heartbeat.
+    def owed_repair(self, now: float, stopped: float) -> list[str]:
+        """The reliable streams (STREAM_MIN_HZ or more) not yet past the stop whose writer is still matched and that
+        may still get samples it owes: within REPAIR_QUIET_S of their last message, or REPAIR_AFTER_STOP_S of the stop.
 
         Parameters
         ----------
-        now : float
-            time.monotonic().
+        now, stopped : float
+            time.monotonic() now and at the stop signal.
 
         Returns
         -------
-        bool
-            True while the drain should wait for such a stream.
+        list of str
+            Their topics; the drain waits while it is not empty.
         """
+        owed = []
         for index, (subscription, _, flow) in enumerate(self.takes):
             if index in self.past_stop or not flow.is_reliable_stream():
                 continue
-            if now - flow.last_s < REPAIR_QUIET_S and subscription.get_publisher_count() > 0:
-                return True
-        return False
+            if now < max(flow.last_s + REPAIR_QUIET_S, stopped + REPAIR_AFTER_STOP_S) \
+                    and subscription.get_publisher_count() > 0:
+                owed.append(subscription.topic_name)
+        return owed
+
+    def behind_at_stop(self, stopped: float) -> list[str]:
+        """What the drain could not complete: each reliable stream that stopped before the signal while its writer is
+        still matched, with how long before the signal its last message came."""
+        return [f"{subscription.topic_name}: its last message came {stopped - flow.last_s:.1f} s before the stop while "
+                "its writer is still there (if it was still publishing, what it sent after that is missing)"
+                for index, (subscription, _, flow) in enumerate(self.takes)
+                if index not in self.past_stop and flow.is_reliable_stream() and flow.last_s < stopped - STOP_GRACE_S
+                and subscription.get_publisher_count() > 0]
 
 
 class _Flow:
@@ -517,8 +534,9 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
             _, busy = recorder.take_round()
         # Take what was published by the stop (and in flight, STOP_GRACE_S), then close the bag.
         stopped_ns = time.time_ns() + int(STOP_GRACE_S * 1e9)
-        drain_end = quiet_since = time.monotonic()
+        drain_end = quiet_since = stopped = time.monotonic()
         drain_end += DRAIN_MAX_S
+        announced = False
         while time.monotonic() < drain_end:
             for _ in range(EVENTS_PER_ROUND):
                 executor.spin_once(timeout_sec=0)
@@ -527,11 +545,18 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                 quiet_since = time.monotonic()
             if len(recorder.past_stop) == len(recorder.takes):
                 break
-            if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S \
-                    and not recorder.owed_repair(time.monotonic()):
-                break
+            if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S:
+                owed = recorder.owed_repair(time.monotonic(), stopped)
+                if not owed:
+                    break
+                if not announced:
+                    announced = True
+                    print(f"{PROGRAM}: waiting up to {REPAIR_AFTER_STOP_S:g} s after the stop for what "
+                          f"{', '.join(owed)} may still owe", file=sys.stderr, flush=True)
             if not more:
                 time.sleep(0.001)
+        for warning in recorder.behind_at_stop(stopped):
+            print(f"{PROGRAM}: warning: {warning}", file=sys.stderr, flush=True)
     except (RecordError, WriterError, OSError) as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
         code = 1
