@@ -8,7 +8,7 @@ backend: "full stack" (rig, driver and controller as separate processes over DDS
 to a rosbag2 and read back) or "in process" (ipcs_sim.simulate: the same plant, estimator and
 controller library without ROS, for the sweeps). The report says which produced each number.
 Progress goes to stderr; the exit code is 0 when every check passed, 1 when a check failed, 2 on
-bad arguments, 3 when a run could not be made.
+bad arguments, 3 when a run could not be made or its trace does not cover what an experiment measures.
 """
 
 from __future__ import annotations
@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     say = Stopwatch()
     results = []
     from .fullstack import FullStackError
+    from .metrics import TraceCoverageError
     from .report import write_report
     for name in args.names or registry.EXPERIMENT_NAMES:
         experiment = registry.get(name)
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         say(f"{name}: start")
         try:
             result = experiment(args.out, say=say, **options)
-        except FullStackError as exc:
+        except (FullStackError, TraceCoverageError) as exc:
             print(f"{PROGRAM}: error: {name}: {exc}", file=sys.stderr)
             return 3
         results.append(result)

@@ -19,6 +19,10 @@ LAW_HINF = 3          # ipcs_msgs/ControllerStatus LAW_HINF (ipcs_control.hybrid
 LAW_FAULT = 4
 
 
+class TraceCoverageError(ValueError):
+    """The run's trace does not cover what a metric measures (a window without samples, a step it does not hold)."""
+
+
 @dataclass(frozen=True)
 class AppliedEvent:
     """A disturbance as it was applied: time (s, the run's clock), kind, axis and magnitude."""
@@ -95,7 +99,7 @@ def _check_axis(axis: str) -> None:
 def _window(trace: Trace, start: float, end: float, what: str) -> np.ndarray:
     mask = trace.mask(start, end)
     if not mask.any():
-        raise ValueError(f"{what}: no samples in [{start:g}, {end:g}) s (the run covers "
+        raise TraceCoverageError(f"{what}: no samples in [{start:g}, {end:g}) s (the run covers "
                          f"{trace.t[0] if len(trace.t) else 0:g}..{trace.duration_s:g} s)")
     return mask
 
@@ -331,7 +335,7 @@ def undershoot(trace: Trace, step_time: float, axis: str, window_s: float = 1.0,
     target = trace.setpoint[post][-1, i]
     step = target - start
     if abs(step) < 1e-9:
-        raise ValueError(f"undershoot: no setpoint step on {axis} at {step_time:g} s")
+        raise TraceCoverageError(f"undershoot: no setpoint step on {axis} at {step_time:g} s")
     direction = math.copysign(1.0, step)
     against = -direction * (x[post] - start)
     k = int(np.nanargmax(against))

@@ -73,3 +73,27 @@ def test_an_earlier_report_is_not_overwritten(tmp_path, capsys):
     assert cli.main(["moa", "--out", str(tmp_path)]) == 2
     assert "holds an earlier report" in capsys.readouterr().err
     assert (tmp_path / "report.md").read_text() == "an earlier run"
+
+
+def test_a_run_whose_trace_misses_a_metrics_window_is_a_one_line_error_and_exit_3(tmp_path, capsys, monkeypatch):
+    """The metrics' own error for a trace that ends before the window they measure (as a bag that lost a stream's
+    end did, 2026-12-18) reaches the user as one line, not a traceback."""
+    import numpy as np
+
+    from ipcs_experiments import metrics as m
+
+    def run(out_dir, backend=FULL_STACK, say=None):
+        n = 500     # 1 s of samples, a recovery window from 3 s on
+        t = np.arange(n) * 0.002
+        zeros = np.zeros((n, 2))
+        trace = m.Trace(t, np.zeros((n, 8)), np.zeros((n, 8)), zeros, zeros, zeros, zeros, [], "synthetic")
+        m.recovery(trace, 3.0, "x", end=6.0)
+
+    short = types.ModuleType("ipcs_experiments.paper.short_trace")
+    short.DESCRIPTION, short.run = "a run whose trace ends at 1 s", run
+    monkeypatch.setitem(sys.modules, short.__name__, short)
+    monkeypatch.setattr(registry, "get", lambda name: registry._load(name, "short_trace"))
+    assert cli.main(["head_50g", "--out", str(tmp_path)]) == 3
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == ("experiments: error: head_50g: recovery (before the event): no samples in [2, 3) s "
+                   "(the run covers 0..0.998 s)")
