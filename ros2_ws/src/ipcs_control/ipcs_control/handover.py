@@ -126,7 +126,19 @@ def cost_to_go_start(params: RigParams, axis: str, controller: StateSpace, delay
     q = np.zeros((size, size))
     q[:n, :n] = m.C.T @ np.diag([weights["position"], weights["angle"]]) @ m.C
     q += weights["force"] * force_row.T @ force_row
-    p = linalg.solve_discrete_lyapunov(acl.T, q)
+    p = _discrete_lyapunov(acl.T, q)
     weighting = np.linalg.inv(p[n + nd:, n + nd:])
     return CostToGoStart(-weighting @ p[n + nd:, :n + nd], weighting, np.array(ck[0], dtype=float),
                          np.array(dk[0], dtype=float))
+
+
+def _discrete_lyapunov(a: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """X with a X a^T - X + q = 0, solved on a balanced a (a = T b T^-1, X = T Y T^T).
+
+    The loop's states are scaled far apart (X up to 1e9): on a as it is, scipy's direct solve warned of an
+    ill-conditioned matrix (rcond 1e-18) at every controller start, although its X was accurate to 1e-12.
+    """
+    b, t = linalg.matrix_balance(a, permute=False)
+    t_inv = np.linalg.inv(t)
+    y = linalg.solve_discrete_lyapunov(b, t_inv @ q @ t_inv.T)
+    return t @ y @ t.T

@@ -1,6 +1,8 @@
 """The H-inf handover state (ipcs_control.handover): it continues the FL force, and among the states
 that do, it is the one with the least cost to come (checked by running the sampled loop forward)."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -60,3 +62,14 @@ def test_an_unstable_sampled_loop_is_refused():
     design = design_hinf(P, "x")
     with pytest.raises(ValueError, match="not stable"):
         cost_to_go_start(P, "x", design.discrete, 30, WEIGHTS)   # 60 ms: the loop tolerates 40
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_the_start_is_designed_without_a_numerical_warning(axis):
+    """The loop's Lyapunov equation is solved on the balanced matrix: on the raw one scipy warned of an
+    ill-conditioned matrix (rcond 1e-18) at every controller start, a warning a user cannot act on."""
+    design = design_hinf(P, axis)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        start = cost_to_go_start(P, axis, design.discrete, 1, WEIGHTS)
+    assert np.all(np.isfinite(start.weighting))
