@@ -260,12 +260,13 @@ def test_a_stream_that_ended_while_the_recorder_was_stopped_is_recorded_whole(pr
                                            f"{sorted(set(range(1500)) - set(counters))[:5]}")
 
 
-def test_a_stream_that_stalled_long_before_the_stop_is_waited_for_after_the_stop(ros_env, tmp_path):
+def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_stop(ros_env, tmp_path):
     """A lost sample holds back every later one of a reliable stream until its repair; under load the repair can
-    take more than one heartbeat. A head_50g bag (2026-12-18) got the rig's truth only to 2.6 s of a 6.2 s run: it
-    went quiet more than REPAIR_QUIET_S before the stop, and the drain did not wait for it. It now waits until
-    REPAIR_AFTER_STOP_S after the stop for it (time as an input: the stream's takes are given), not for a stream
-    whose writer is gone, and reports one that is still behind."""
+    take more than one heartbeat. A head_50g bag (2026-12-18) got the rig's truth only to 2.6 s of a 6.2 s run,
+    the state to the end: the truth went quiet more than REPAIR_QUIET_S before the stop, and the drain did not
+    wait for it. Now a stream that stalled while another went on is waited for until REPAIR_AFTER_STOP_S after the
+    stop, and reported if still behind; streams that ended together are not, nor one whose writer is gone. Time is
+    an input: the streams' takes are given."""
     import rclpy
 
     from ipcs_common import qos
@@ -275,26 +276,34 @@ def test_a_stream_that_stalled_long_before_the_stop_is_waited_for_after_the_stop
     context = rclpy.Context()
     rclpy.init(context=context)
     bag = BagWriter(tmp_path / "bag")
+    topics = ["/ipcs/state", "/ipcs/rig/true_state"]
     try:
         node = rclpy.create_node("stalled_stream", context=context)
-        publisher = node.create_publisher(PendulumState, "/ipcs/state", qos.STREAM)
-        recorder = Recorder(node, bag, ["/ipcs/state"])
+        publishers = [node.create_publisher(PendulumState, topic, qos.STREAM) for topic in topics]
+        recorder = Recorder(node, bag, topics)
         deadline = time.monotonic() + 10.0
-        while not recorder.takes and time.monotonic() < deadline:
+        while len(recorder.takes) < 2 and time.monotonic() < deadline:
             recorder.discover()
             time.sleep(0.05)
-        assert recorder.takes, "the recorder did not find its own node's publisher"
-        subscription, _, flow = recorder.takes[0]
-        flow.took(1, 100.0)
-        flow.took(999, 102.0)                   # 500 Hz for 2 s, then quiet
-        stopped = 102.0 + REPAIR_QUIET_S + 1.5  # quiet for more than REPAIR_QUIET_S at the stop
-        assert recorder.owed_repair(stopped, stopped) == ["/ipcs/state"]
-        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01, stopped) == ["/ipcs/state"]
+        assert len(recorder.takes) == 2, "the recorder did not find its own node's publishers"
+        flows = {subscription.topic_name: (subscription, flow) for subscription, _, flow in recorder.takes}
+        index = {subscription.topic_name: i for i, (subscription, _, _) in enumerate(recorder.takes)}
+        truth, state = flows["/ipcs/rig/true_state"][1], flows["/ipcs/state"][1]
+        for flow in (truth, state):
+            flow.took(1, 100.0)
+            flow.took(999, 102.0)                   # both at 500 Hz for 2 s, then quiet: they ended together
+        stopped = 102.0 + REPAIR_QUIET_S + 1.5      # quiet for more than REPAIR_QUIET_S at the stop
+        assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
+        state.took(2250, 106.5)                     # the state went on to the stop, the truth stalled at 102 s
+        recorder.past_stop.add(index["/ipcs/state"])  # and showed a message published after it
+        assert recorder.owed_repair(stopped, stopped) == ["/ipcs/rig/true_state"]
+        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01, stopped) == ["/ipcs/rig/true_state"]
         assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S, stopped) == []
         assert recorder.behind_at_stop(stopped) == [
-            f"/ipcs/state: its last message came {REPAIR_QUIET_S + 1.5:.1f} s before the stop while its writer is "
-            "still there (if it was still publishing, what it sent after that is missing)"]
-        node.destroy_publisher(publisher)
+            f"/ipcs/rig/true_state: its last message came {REPAIR_QUIET_S + 1.5:.1f} s before the stop while other "
+            "topics went on and its writer is still there: what it sent after that is missing"]
+        node.destroy_publisher(publishers[1])
+        subscription = flows["/ipcs/rig/true_state"][0]
         deadline = time.monotonic() + 10.0
         while subscription.get_publisher_count() and time.monotonic() < deadline:
             time.sleep(0.05)

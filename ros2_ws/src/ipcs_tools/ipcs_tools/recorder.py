@@ -62,11 +62,14 @@ DRAIN_MAX_S = 60.0
 # A stream can also stall long before the signal: a lost sample holds back every later one (reliable delivery is in
 # order) until its repair, and under load one repair can miss too. A head_50g bag (2026-12-18, lockstep beside a
 # second worker) got /ipcs/rig/true_state only to 2.6 s of a 6.2 s run, the state to the end: the stream went
-# quiet more than REPAIR_QUIET_S before the stop, so the drain did not wait for it. Such a stream is now waited for
-# until REPAIR_AFTER_STOP_S after the stop too (two heartbeats); one that is still behind then is reported.
+# quiet more than REPAIR_QUIET_S before the stop, so the drain did not wait for it. A stream that went quiet while
+# another recorded one went on (by more than STALLED_S) is now waited for until REPAIR_AFTER_STOP_S after the stop
+# too (two heartbeats), and reported if still behind then. Streams that ended together (a publisher done, a session
+# over) cost no more than REPAIR_QUIET_S.
 STREAM_MIN_HZ = 10.0
 REPAIR_QUIET_S = 3.5
 REPAIR_AFTER_STOP_S = 6.5
+STALLED_S = 0.5
 # Executor events (graph, /clock) handled before each round of takes: spin_once handles one, and with
 # --use-sim-time the clock must be current when a message is stamped.
 EVENTS_PER_ROUND = 10
@@ -370,8 +373,9 @@ class Recorder:
 
 
     def owed_repair(self, now: float, stopped: float) -> list[str]:
-        """The reliable streams (STREAM_MIN_HZ or more) not yet past the stop whose writer is still matched and that
-        may still get samples it owes: within REPAIR_QUIET_S of their last message, or REPAIR_AFTER_STOP_S of the stop.
+        """The reliable streams (STREAM_MIN_HZ or more) not yet past the stop, their writer still matched, that may
+        still get samples their writer owes: within REPAIR_QUIET_S of their last message, or, for one that stalled
+        while another recorded stream went on, within REPAIR_AFTER_STOP_S of the stop.
 
         Parameters
         ----------
@@ -384,22 +388,28 @@ class Recorder:
             Their topics; the drain waits while it is not empty.
         """
         owed = []
-        for index, (subscription, _, flow) in enumerate(self.takes):
-            if index in self.past_stop or not flow.is_reliable_stream():
-                continue
-            if now < max(flow.last_s + REPAIR_QUIET_S, stopped + REPAIR_AFTER_STOP_S) \
-                    and subscription.get_publisher_count() > 0:
+        for subscription, flow in self._open_streams():
+            deadline = flow.last_s + REPAIR_QUIET_S
+            if self._stalled(flow):
+                deadline = max(deadline, stopped + REPAIR_AFTER_STOP_S)
+            if now < deadline:
                 owed.append(subscription.topic_name)
         return owed
 
     def behind_at_stop(self, stopped: float) -> list[str]:
-        """What the drain could not complete: each reliable stream that stopped before the signal while its writer is
-        still matched, with how long before the signal its last message came."""
+        """What the drain could not complete: each open stream that stalled while another went on."""
         return [f"{subscription.topic_name}: its last message came {stopped - flow.last_s:.1f} s before the stop while "
-                "its writer is still there (if it was still publishing, what it sent after that is missing)"
-                for index, (subscription, _, flow) in enumerate(self.takes)
-                if index not in self.past_stop and flow.is_reliable_stream() and flow.last_s < stopped - STOP_GRACE_S
-                and subscription.get_publisher_count() > 0]
+                "other topics went on and its writer is still there: what it sent after that is missing"
+                for subscription, flow in self._open_streams() if self._stalled(flow)]
+
+    def _open_streams(self):
+        """(subscription, flow) of each reliable stream not yet past the stop whose writer is still matched."""
+        for index, (subscription, _, flow) in enumerate(self.takes):
+            if index not in self.past_stop and flow.is_reliable_stream() and subscription.get_publisher_count() > 0:
+                yield subscription, flow
+
+    def _stalled(self, flow: _Flow) -> bool:
+        return any(other.last_s > flow.last_s + STALLED_S for _, _, other in self.takes)
 
 
 class _Flow:
