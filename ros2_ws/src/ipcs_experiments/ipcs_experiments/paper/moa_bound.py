@@ -23,15 +23,19 @@ RATES_DEG_S = (0.0, -10.0, -20.0)      # inward: against the angle's sign
 STRATEGIES = ("hybrid", "hinf_only")
 # Simulated MOA columns: key -> (strategy, controller configuration); the MPC catch is issue 12's
 # constraint-aware catch (catch.law: mpc, docs/control.md section 5b).
+# `hybrid_hinf_below_9`: the H-inf region widened from the paper's 3 deg to 9 deg (exit 9.5), FL between 9 and
+# 12 deg: the switching split as a configuration choice, measured against the paper's.
 VARIANTS = {"hybrid": ("hybrid", None), "hinf_only": ("hinf_only", None),
-            "hybrid_mpc_catch": ("hybrid", {"catch": {"law": "mpc"}})}
+            "hybrid_mpc_catch": ("hybrid", {"catch": {"law": "mpc"}}),
+            "hybrid_hinf_below_9": ("hybrid", {"switching": {"hinf_enter_deg": 9.0, "hinf_exit_deg": 9.5}})}
 DURATION_S = 5.0
 
 
 def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, duration_s: float = DURATION_S,
              config: dict | None = None) -> bool:
     """Let go at `angle_deg` with `rate_deg_s` on one axis, cart at rest at the centre: no fault, the carts
-    never on the end stops, both angles inside the H-inf region over the last 1.5 s.
+    never on the end stops, both angles inside the default H-inf region (3 deg) over the last 1.5 s, whatever
+    region `config` gives the controller.
 
     Parameters
     ----------
@@ -50,6 +54,7 @@ def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, dura
         Recovered or not.
     """
     from ipcs_card.protocol import COMMAND_DELAY_SAMPLES
+    from ipcs_control.design import controller_config
     from ipcs_control.hybrid_controller import HybridController, Law
     from ipcs_model.params import load_rig_params
     from ipcs_sim.scenario import Scenario
@@ -65,7 +70,7 @@ def recovers(strategy: str, axis: str, angle_deg: float, rate_deg_s: float, dura
     laws = np.stack([r.info["law_x"], r.info["law_y"]], axis=1)
     on_table = np.max(np.abs(r.true_state[:, :2])) < 0.5 * params.hardware.table_travel_m - 0.004
     late = r.t >= duration_s - 1.5
-    enter = math.radians(controller.config["switching"]["hinf_enter_deg"])
+    enter = math.radians(controller_config()["switching"]["hinf_enter_deg"])
     upright = np.all(np.abs(r.true_state[late][:, 2:4]) < enter)
     return bool(on_table and upright and not np.any(laws == Law.FAULT))
 
@@ -130,7 +135,8 @@ def run(out_dir: Path, backend: str = IN_PROCESS, say=quiet, rates_deg_s=RATES_D
     result.data = data
     for entry in rows:
         sim = (f", hybrid {entry['moa_hybrid_deg']:.2f}, H-inf alone {entry['moa_hinf_only_deg']:.2f}, "
-               f"hybrid with the MPC catch {entry['moa_hybrid_mpc_catch_deg']:.2f}" if simulate_moa else "")
+               f"hybrid with the MPC catch {entry['moa_hybrid_mpc_catch_deg']:.2f}, hybrid with H-inf below 9 deg "
+               f"{entry['moa_hybrid_hinf_below_9_deg']:.2f}" if simulate_moa else "")
         result.rows.append(Row(f"MOA bound {entry['axis'].upper()}, inward {0.0 - entry['rate_deg_s']:g} deg/s",
                                f"{entry['bound_deg']:.2f} deg{sim}", "14 / 13 deg (MOA)"))
     out_dir.mkdir(parents=True, exist_ok=True)
