@@ -277,8 +277,8 @@ def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_sto
     rclpy.init(context=context)
     bag = BagWriter(tmp_path / "bag")
     topics = ["/ipcs/state", "/ipcs/rig/true_state"]
+    node = rclpy.create_node("stalled_stream", context=context)
     try:
-        node = rclpy.create_node("stalled_stream", context=context)
         publishers = [node.create_publisher(PendulumState, topic, qos.STREAM) for topic in topics]
         recorder = Recorder(node, bag, topics)
         deadline = time.monotonic() + 10.0
@@ -310,4 +310,8 @@ def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_sto
         assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
     finally:
         bag.close()
+        # The node first: a context shut down leaves its subscriptions matched in this domain, which the next
+        # test in this process leases again (test_recorder_time_and_drops' publisher took one for the recorder
+        # and started before the recorder had subscribed: 27 states lost, 2026-12-18).
+        node.destroy_node()
         rclpy.try_shutdown(context=context)

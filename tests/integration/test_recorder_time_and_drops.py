@@ -34,7 +34,10 @@ node = rclpy.create_node("numbered_state_publisher")
 reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 clock_pub = node.create_publisher(Clock, "/clock", reliable)
 state_pub = node.create_publisher(PendulumState, "/ipcs/state", reliable)
-while state_pub.get_subscription_count() == 0:   # (a --use-sim-time recorder subscribes to /clock at start)
+# The recorder's own subscription, matched (a --use-sim-time recorder subscribes to /clock at start): a reader
+# left in this domain by an earlier test is not the recorder.
+while state_pub.get_subscription_count() == 0 or not any(
+        info.node_name == "ipcs_recorder_take" for info in node.get_subscriptions_info_by_topic("/ipcs/state")):
     time.sleep(0.01)
 time.sleep(0.5)
 print(f"start {time.time_ns()}", flush=True)

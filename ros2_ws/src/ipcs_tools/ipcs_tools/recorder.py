@@ -561,8 +561,8 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                     break
                 if not announced:
                     announced = True
-                    print(f"{PROGRAM}: waiting up to {REPAIR_AFTER_STOP_S:g} s after the stop for what "
-                          f"{', '.join(owed)} may still owe", file=sys.stderr, flush=True)
+                    print(f"{PROGRAM}: waiting for what {', '.join(owed)} may still owe (at most "
+                          f"{REPAIR_AFTER_STOP_S:g} s after the stop)", file=sys.stderr, flush=True)
             if not more:
                 time.sleep(0.001)
         for warning in recorder.behind_at_stop(stopped):
