@@ -22,13 +22,21 @@ DOMAIN_LOCK_DIR = Path("/tmp/ipcs-ros-domains")
 DOMAIN_RANGE = range(10, 101)   # 0..101 are valid for Fast DDS's default ports
 
 
+# The domain this process leased last: the next lease looks from the one after it. A domain just released can
+# still hold a participant of the run that had it (a killed process's until its DDS lease expires, a node not
+# destroyed): the next test in this process took the same domain, and its publisher counted a reader that an
+# in-process test had left matched (2026-12-18).
+_last_leased: int | None = None
+
+
 class DomainLease:
-    """An exclusive ROS_DOMAIN_ID for this process, held until release()."""
+    """An exclusive ROS_DOMAIN_ID for this process, held until release(); successive leases take different ids."""
 
     def __init__(self) -> None:
+        global _last_leased
         DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        start = os.getpid() % len(DOMAIN_RANGE)
         ids = list(DOMAIN_RANGE)
+        start = os.getpid() % len(ids) if _last_leased is None else (ids.index(_last_leased) + 1) % len(ids)
         for domain in ids[start:] + ids[:start]:
             handle = open(DOMAIN_LOCK_DIR / f"{domain}.lock", "w")
             try:
@@ -38,6 +46,7 @@ class DomainLease:
                 continue
             self.domain_id = domain
             self._handle = handle
+            _last_leased = domain
             return
         raise RuntimeError("no free ROS domain id (all of 10..100 are leased)")
 
