@@ -409,7 +409,9 @@ class Recorder:
                 yield subscription, flow
 
     def _stalled(self, flow: _Flow) -> bool:
-        return any(other.last_s > flow.last_s + STALLED_S for _, _, other in self.takes)
+        """Another reliable stream went on after this one's last message (a 1 Hz topic such as /diagnostics does
+        not count: it runs on after a lockstep session has ended every stream)."""
+        return any(other.is_reliable_stream() and other.last_s > flow.last_s + STALLED_S for _, _, other in self.takes)
 
 
 class _Flow:
