@@ -293,8 +293,14 @@ def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_sto
             flow.took(1, 100.0)
             flow.took(999, 102.0)                   # both at 500 Hz for 2 s, then quiet: they ended together
         stopped = 102.0 + REPAIR_QUIET_S + 1.5      # quiet for more than REPAIR_QUIET_S at the stop
+        recorder.note_stop()
         assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
+        truth.took(10, stopped + 1.0)               # a repair during the drain does not make the other one stalled:
+        assert recorder.owed_repair(stopped + 1.0 + REPAIR_QUIET_S, stopped) == []   # not waited to the 6.5 s
+        assert recorder.behind_at_stop(stopped) == []
+        truth.last_s = 102.0
         state.took(2250, 106.5)                     # the state went on to the stop, the truth stalled at 102 s
+        recorder.note_stop()
         recorder.past_stop.add(index["/ipcs/state"])  # and showed a message published after it
         assert recorder.owed_repair(stopped, stopped) == ["/ipcs/rig/true_state"]
         assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01, stopped) == ["/ipcs/rig/true_state"]

@@ -269,6 +269,7 @@ class Recorder:
         self.taker = taker if taker is not None else node
         self.takes = []
         self.past_stop: set[int] = set()      # subscriptions done after the stop (take_round)
+        self.stalled: set[int] = set()        # open streams that had stalled at the stop (note_stop)
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -372,10 +373,15 @@ class Recorder:
         return written, more
 
 
+    def note_stop(self) -> None:
+        """At the stop signal: which open streams had stalled while another reliable stream went on. Judged then,
+        not during the drain, where one stream's repaired samples come after another's last."""
+        self.stalled = {index for index, _, flow in self._open_streams() if self._stalled(flow)}
+
     def owed_repair(self, now: float, stopped: float) -> list[str]:
         """The reliable streams (STREAM_MIN_HZ or more) not yet past the stop, their writer still matched, that may
-        still get samples their writer owes: within REPAIR_QUIET_S of their last message, or, for one that stalled
-        while another recorded stream went on, within REPAIR_AFTER_STOP_S of the stop.
+        still get samples their writer owes: within REPAIR_QUIET_S of their last message, or, for one that had
+        stalled at the stop (note_stop), within REPAIR_AFTER_STOP_S of the stop.
 
         Parameters
         ----------
@@ -388,25 +394,25 @@ class Recorder:
             Their topics; the drain waits while it is not empty.
         """
         owed = []
-        for subscription, flow in self._open_streams():
+        for index, subscription, flow in self._open_streams():
             deadline = flow.last_s + REPAIR_QUIET_S
-            if self._stalled(flow):
+            if index in self.stalled:
                 deadline = max(deadline, stopped + REPAIR_AFTER_STOP_S)
             if now < deadline:
                 owed.append(subscription.topic_name)
         return owed
 
     def behind_at_stop(self, stopped: float) -> list[str]:
-        """What the drain could not complete: each open stream that stalled while another went on."""
+        """What the drain could not complete: each stream that had stalled at the stop and is still open."""
         return [f"{subscription.topic_name}: its last message came {stopped - flow.last_s:.1f} s before the stop while "
                 "other topics went on and its writer is still there: what it sent after that is missing"
-                for subscription, flow in self._open_streams() if self._stalled(flow)]
+                for index, subscription, flow in self._open_streams() if index in self.stalled]
 
     def _open_streams(self):
-        """(subscription, flow) of each reliable stream not yet past the stop whose writer is still matched."""
+        """(index, subscription, flow) of each reliable stream not yet past the stop whose writer is still matched."""
         for index, (subscription, _, flow) in enumerate(self.takes):
             if index not in self.past_stop and flow.is_reliable_stream() and subscription.get_publisher_count() > 0:
-                yield subscription, flow
+                yield index, subscription, flow
 
     def _stalled(self, flow: _Flow) -> bool:
         """Another reliable stream went on after this one's last message (a 1 Hz topic such as /diagnostics does
@@ -548,6 +554,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
         stopped_ns = time.time_ns() + int(STOP_GRACE_S * 1e9)
         drain_end = quiet_since = stopped = time.monotonic()
         drain_end += DRAIN_MAX_S
+        recorder.note_stop()
         announced = False
         while time.monotonic() < drain_end:
             for _ in range(EVENTS_PER_ROUND):
