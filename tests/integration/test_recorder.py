@@ -293,19 +293,19 @@ def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_sto
             flow.took(1, 100.0)
             flow.took(999, 102.0)                   # both at 500 Hz for 2 s, then quiet: they ended together
         stopped = 102.0 + REPAIR_QUIET_S + 1.5      # quiet for more than REPAIR_QUIET_S at the stop
-        recorder.note_stop()
-        assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
+        recorder.note_stop(stopped)
+        assert recorder.owed_repair(stopped) == [] and recorder.behind_at_stop() == []
         truth.took(10, stopped + 1.0)               # a repair during the drain does not make the other one stalled:
-        assert recorder.owed_repair(stopped + 1.0 + REPAIR_QUIET_S, stopped) == []   # not waited to the 6.5 s
-        assert recorder.behind_at_stop(stopped) == []
+        assert recorder.owed_repair(stopped + 1.0 + REPAIR_QUIET_S) == []   # not waited to the 6.5 s
+        assert recorder.behind_at_stop() == []
         truth.last_s = 102.0
         state.took(2250, 106.5)                     # the state went on to the stop, the truth stalled at 102 s
-        recorder.note_stop()
+        recorder.note_stop(stopped)
         recorder.past_stop.add(index["/ipcs/state"])  # and showed a message published after it
-        assert recorder.owed_repair(stopped, stopped) == ["/ipcs/rig/true_state"]
-        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01, stopped) == ["/ipcs/rig/true_state"]
-        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S, stopped) == []
-        assert recorder.behind_at_stop(stopped) == [
+        assert recorder.owed_repair(stopped) == ["/ipcs/rig/true_state"]
+        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S - 0.01) == ["/ipcs/rig/true_state"]
+        assert recorder.owed_repair(stopped + REPAIR_AFTER_STOP_S) == []
+        assert recorder.behind_at_stop() == [
             f"/ipcs/rig/true_state: its last message came {REPAIR_QUIET_S + 1.5:.1f} s before the stop while other "
             "topics went on and its writer is still there: what it sent after that is missing"]
         node.destroy_publisher(publishers[1])
@@ -313,7 +313,7 @@ def test_a_stream_that_stalled_while_another_went_on_is_waited_for_after_the_sto
         deadline = time.monotonic() + 10.0
         while subscription.get_publisher_count() and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert recorder.owed_repair(stopped, stopped) == [] and recorder.behind_at_stop(stopped) == []
+        assert recorder.owed_repair(stopped) == [] and recorder.behind_at_stop() == []
     finally:
         bag.close()
         # The node first: a context shut down leaves its subscriptions matched in this domain, which the next

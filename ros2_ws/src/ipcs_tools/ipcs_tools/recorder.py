@@ -63,9 +63,9 @@ DRAIN_MAX_S = 60.0
 # order) until its repair, and under load one repair can miss too. A head_50g bag (2026-12-18, lockstep beside a
 # second worker) got /ipcs/rig/true_state only to 2.6 s of a 6.2 s run, the state to the end: the stream went
 # quiet more than REPAIR_QUIET_S before the stop, so the drain did not wait for it. A stream that went quiet while
-# another recorded one went on (by more than STALLED_S) is now waited for until REPAIR_AFTER_STOP_S after the stop
-# too (two heartbeats), and reported if still behind then. Streams that ended together (a publisher done, a session
-# over) cost no more than REPAIR_QUIET_S.
+# another reliable stream went on (by more than STALLED_S, judged at the stop) is now waited for until
+# REPAIR_AFTER_STOP_S after the stop too (two heartbeats), and reported if still behind then. Streams that ended
+# together (a publisher done, a session over) cost no more than REPAIR_QUIET_S.
 STREAM_MIN_HZ = 10.0
 REPAIR_QUIET_S = 3.5
 REPAIR_AFTER_STOP_S = 6.5
@@ -270,6 +270,7 @@ class Recorder:
         self.takes = []
         self.past_stop: set[int] = set()      # subscriptions done after the stop (take_round)
         self.stalled: set[int] = set()        # open streams that had stalled at the stop (note_stop)
+        self.stopped_s = 0.0                  # time.monotonic() at the stop (note_stop)
         self.use_sim_time = use_sim_time
         self.gaps: dict[str, GapCounter] = {}
         self.bag = bag
@@ -373,20 +374,22 @@ class Recorder:
         return written, more
 
 
-    def note_stop(self) -> None:
-        """At the stop signal: which open streams had stalled while another reliable stream went on. Judged then,
-        not during the drain, where one stream's repaired samples come after another's last."""
+    def note_stop(self, now: float) -> None:
+        """At the stop signal (`now`, time.monotonic()): which open streams had stalled while another reliable
+        stream went on. Judged then, not during the drain, where one stream's repaired samples come after another's
+        last."""
+        self.stopped_s = now
         self.stalled = {index for index, _, flow in self._open_streams() if self._stalled(flow)}
 
-    def owed_repair(self, now: float, stopped: float) -> list[str]:
+    def owed_repair(self, now: float) -> list[str]:
         """The reliable streams (STREAM_MIN_HZ or more) not yet past the stop, their writer still matched, that may
         still get samples their writer owes: within REPAIR_QUIET_S of their last message, or, for one that had
         stalled at the stop (note_stop), within REPAIR_AFTER_STOP_S of the stop.
 
         Parameters
         ----------
-        now, stopped : float
-            time.monotonic() now and at the stop signal.
+        now : float
+            time.monotonic().
 
         Returns
         -------
@@ -397,15 +400,15 @@ class Recorder:
         for index, subscription, flow in self._open_streams():
             deadline = flow.last_s + REPAIR_QUIET_S
             if index in self.stalled:
-                deadline = max(deadline, stopped + REPAIR_AFTER_STOP_S)
+                deadline = max(deadline, self.stopped_s + REPAIR_AFTER_STOP_S)
             if now < deadline:
                 owed.append(subscription.topic_name)
         return owed
 
-    def behind_at_stop(self, stopped: float) -> list[str]:
+    def behind_at_stop(self) -> list[str]:
         """What the drain could not complete: each stream that had stalled at the stop and is still open."""
-        return [f"{subscription.topic_name}: its last message came {stopped - flow.last_s:.1f} s before the stop while "
-                "other topics went on and its writer is still there: what it sent after that is missing"
+        return [f"{subscription.topic_name}: its last message came {self.stopped_s - flow.last_s:.1f} s before the "
+                "stop while other topics went on and its writer is still there: what it sent after that is missing"
                 for index, subscription, flow in self._open_streams() if index in self.stalled]
 
     def _open_streams(self):
@@ -554,7 +557,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
         stopped_ns = time.time_ns() + int(STOP_GRACE_S * 1e9)
         drain_end = quiet_since = stopped = time.monotonic()
         drain_end += DRAIN_MAX_S
-        recorder.note_stop()
+        recorder.note_stop(stopped)
         announced = False
         while time.monotonic() < drain_end:
             for _ in range(EVENTS_PER_ROUND):
@@ -565,7 +568,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
             if len(recorder.past_stop) == len(recorder.takes):
                 break
             if not more and time.time_ns() > stopped_ns and time.monotonic() - quiet_since > DRAIN_QUIET_S:
-                owed = recorder.owed_repair(time.monotonic(), stopped)
+                owed = recorder.owed_repair(time.monotonic())
                 if not owed:
                     break
                 if not announced:
@@ -574,7 +577,7 @@ def record(output: Path, storage: str, topics: list[str], ros_args: list[str], d
                           f"{REPAIR_AFTER_STOP_S:g} s after the stop)", file=sys.stderr, flush=True)
             if not more:
                 time.sleep(0.001)
-        for warning in recorder.behind_at_stop(stopped):
+        for warning in recorder.behind_at_stop():
             print(f"{PROGRAM}: warning: {warning}", file=sys.stderr, flush=True)
     except (RecordError, WriterError, OSError) as exc:
         print(f"{PROGRAM}: error: {exc}", file=sys.stderr)
