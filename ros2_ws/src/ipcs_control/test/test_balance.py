@@ -137,10 +137,10 @@ def test_the_default_balances_within_table_vi_on_the_suite_simulator(seed):
     assert_within_table_vi({seed: late_extremes(run_suite_simulator(seed))})
 
 
-# Measured 2026-12-18 (seeds 0-2): 0.26 / 0.53, 0.31 / 0.45, 0.21 / 0.51 mm and at most 0.010 deg. Before the
-# angle weight went to 360 with the upright trim, this plant missed (2.11 / 3.20 mm at seed 0): its encoders
-# floor, half a count of angle offset that the law turned into 2 mm of cart, and the joint's smooth Coulomb term
-# drove a 0.5 Hz cycle on Y (docs/control.md section 0).
+# Measured 2026-12-18 (seeds 0-2, the default W2 = diag(400, 360)): 0.17 / 0.35, 0.18 / 0.32, 0.17 / 0.32 mm and at
+# most 0.011 deg. Before the angle weight went to 360 with the upright trim, this plant missed (2.11 / 3.20 mm at
+# seed 0): its encoders floor, half a count of angle offset that the law turned into 2 mm of cart, and the joint's
+# smooth Coulomb term drove a 0.5 Hz cycle on Y (docs/control.md section 0).
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_default_balances_within_table_vi_on_a_smooth_friction_rk4_plant(seed):
     assert_within_table_vi({seed: late_extremes(run_smooth_plant(seed))})
