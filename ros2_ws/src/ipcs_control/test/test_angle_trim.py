@@ -36,7 +36,7 @@ def test_the_dc_ratio_is_the_cart_offset_per_angle_offset_of_each_axis():
         ratio = position_per_angle_at_dc(design_hinf(P, axis, config).discrete)
         # measured 2026-12-18: 66.5 / 65.9 mm per degree with W2 = diag(150, 90), 66.1 / 65.9 mm with the
         # default diag(400, 360); both DC gains are negative, so the ratio is positive
-        assert 0.03 < ratio * math.radians(1.0) < 0.3
+        assert 0.03 < ratio * math.radians(1.0) < 0.2
 
 
 def test_a_tilted_table_offsets_the_cart_by_the_dc_ratio_and_the_trim_brings_it_back():
