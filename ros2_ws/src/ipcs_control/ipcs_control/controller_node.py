@@ -246,6 +246,12 @@ class ControllerNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Design the H-infinity laws for the rig and the configuration parameters."""
         config = nested({spec.name: self.values[spec.name] for spec in CONFIG_SPECS})
+        error = realtime_config_error(config, self.get_parameter("use_sim_time").value)
+        if error is not None:
+            self._startup_error = error
+            if not self.values["autostart"]:
+                self.get_logger().error(error)
+            return TransitionCallbackReturn.FAILURE
         started = time.perf_counter()
         try:
             self.controller = HybridController(self.rig, config, self.strategy)
@@ -495,6 +501,31 @@ def params_file_error(argv: list[str]) -> str | None:
             where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
             return f"parameter file '{path}': not valid YAML: {problem}{where}"
+    return None
+
+
+def realtime_config_error(config: Mapping[str, Any], use_sim_time: bool) -> str | None:
+    """Why this configuration cannot run against the wall clock, or None.
+
+    The MPC catch (`catch.law: mpc`) re-plans by a linear programme that takes about 100 ms (150 forces)
+    against the 2 ms step, so the states would queue and the driver's watchdog would trip; in a lockstep run
+    (use_sim_time) the rig waits for each command, so there it runs (docs/control.md, section 5b).
+
+    Parameters
+    ----------
+    config : Mapping of str to Any
+        The nested controller configuration from the parameters.
+    use_sim_time : bool
+        Whether the node runs on the rig's /clock (lockstep).
+
+    Returns
+    -------
+    str or None
+        A one-line error naming the parameter, or None when the configuration can run.
+    """
+    if config.get("catch", {}).get("law") == "mpc" and not use_sim_time:
+        return ("parameter 'catch.law': mpc runs only in lockstep (use_sim_time): its LP takes about 100 ms per "
+                "re-plan against the 2 ms step (docs/control.md, section 5b)")
     return None
 
 
