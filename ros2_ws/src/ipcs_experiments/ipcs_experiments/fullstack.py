@@ -223,6 +223,7 @@ class Conductor:
         self.setpoints: list[dict] = []
         self.errors: list[str] = []
         self._pending = []
+        self._held: list[_Scheduled] = []       # real time: disturbances waiting for their sample's state
         self._setpoint_type = Setpoint
         self._request_type = ApplyDisturbance.Request
         self.setpoint_pub = self.node.create_publisher(Setpoint, names.SETPOINT, qos.RELIABLE)
@@ -262,6 +263,16 @@ class Conductor:
             else:
                 self.fault_since = None
             due, self.schedule_sent = ([] if self.schedule_sent else self.schedule), True
+            if due and self.experiment.mode == "realtime":
+                # The rig counts samples from its own start, the driver from its first frame (the wire carries
+                # the low byte only): in real time a disturbance cannot be sent for a sample counter, so it
+                # goes out when its sample's state arrives and lands a few samples late (measured, and used).
+                self._held = [item for item in due if item.kind != "setpoint"]
+                due = [item for item in due if item.kind == "setpoint"]
+            held, self._held = [i for i in self._held if i.time_s <= t + 1e-9], [i for i in self._held
+                                                                                 if i.time_s > t + 1e-9]
+        for item in held:
+            self._apply(item, msg.sample_counter, t, None)
         # The whole schedule goes out at the first ARMED sample, each item for its own sample: the rig and
         # the controller hold it until then, so it lands on its sample however late this process runs.
         for item in due:
@@ -519,6 +530,7 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     store = ipcs_typestore()
     truth, measured, driver_state, commands, laws = {}, {}, {}, {}, {}
     state_stamp: dict[int, int] = {}
+    truth_stamp: dict[int, int] = {}
     statuses: list[tuple[int, int, int]] = []
     diagnostics: dict[str, list[dict[str, str]]] = {}
     counts: dict[str, int] = {}
@@ -533,6 +545,7 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
             if topic == names.RIG_TRUTH:
                 truth[msg.sample_counter] = (msg.x, msg.y, msg.theta, msg.phi, msg.x_dot, msg.y_dot,
                                              msg.theta_dot, msg.phi_dot)
+                truth_stamp[msg.sample_counter] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             elif topic == names.STATE:
                 measured[msg.sample_counter] = (msg.x, msg.y, msg.theta, msg.phi, msg.x_dot, msg.y_dot,
                                                 msg.theta_dot, msg.phi_dot)
@@ -552,6 +565,9 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
             laws[counter] = (law_x, law_y)
     if not truth or not measured:
         raise FullStackError(f"the bag {bag} holds no {names.RIG_TRUTH if not truth else names.STATE} message")
+    offset = truth_counter_offset(truth_stamp, state_stamp)
+    if offset:
+        truth = {c - offset: v for c, v in truth.items()}
     # The earliest ARMED sample anyone saw (the conductor's and the recorder's subscriptions are best effort).
     armed = [c for c, s in driver_state.items() if s == ARMED]
     seen = [c for c in (log.get("first_armed_counter"), min(armed) if armed else None) if c is not None]
@@ -581,13 +597,55 @@ def load_bag(bag: Path, experiment: Experiment, log: dict) -> tuple[Trace, dict[
     events = []
     for record in log.get("applied", []):
         if record.get("success"):
-            events.append(AppliedEvent((record["applied_counter"] - first_armed) * dt, record["kind"], record["axis"],
+            # The rig reports the sample it applied a disturbance in by its own counter.
+            events.append(AppliedEvent((record["applied_counter"] - offset - first_armed) * dt, record["kind"],
+                                       record["axis"],
                                        record["magnitude"], record.get("duration_s", 0.0)))
     events.sort(key=lambda e: e.time_s)
     trace = Trace(t, true_state, measured_state, command[:, :2], command[:, 2:], law, setpoint, events,
                   backend=f"full stack ({experiment.mode})",
-                  meta={"bag": str(bag), "first_counter": int(lo), "first_armed_counter": int(first_armed)})
+                  meta={"bag": str(bag), "first_counter": int(lo), "first_armed_counter": int(first_armed),
+                        "truth_counter_offset": int(offset)})
     return trace, diagnostics, counts
+
+
+def truth_counter_offset(truth_stamp: dict[int, int], state_stamp: dict[int, int]) -> int:
+    """How far the rig's sample counter runs ahead of the driver's: a multiple of 256, from the stamps.
+
+    The wire carries the card's counter's low byte only, and the driver counts on from its first frame. In
+    lockstep it places that frame by the sim clock, so the two counters agree; in real time the rig has been
+    counting since it started, so its counter is ahead by a whole number of 256-sample turns. Each state is
+    paired with the true state stamped nearest it (the same wall clock; the two stamps a few ms apart), and
+    the median difference is rounded to the turn.
+
+    Parameters
+    ----------
+    truth_stamp : dict of int to int
+        The rig's sample counter -> its header stamp (ns).
+    state_stamp : dict of int to int
+        The driver state's header stamp (ns) -> its sample counter.
+
+    Returns
+    -------
+    int
+        Rig counter less driver counter for the same sample (0 when the stamps do not overlap).
+    """
+    if not truth_stamp or not state_stamp:
+        return 0
+    truth_counters = np.array(sorted(truth_stamp), dtype=np.int64)
+    truth_stamps = np.array([truth_stamp[c] for c in truth_counters], dtype=np.int64)
+    order = np.argsort(truth_stamps)
+    truth_counters, truth_stamps = truth_counters[order], truth_stamps[order]
+    stamps = np.array(sorted(state_stamp), dtype=np.int64)
+    inside = (stamps >= truth_stamps[0]) & (stamps <= truth_stamps[-1])
+    if not inside.any():
+        return 0
+    stamps = stamps[inside]
+    nearest = np.clip(np.searchsorted(truth_stamps, stamps), 1, len(truth_stamps) - 1)
+    left_closer = (stamps - truth_stamps[nearest - 1]) < (truth_stamps[nearest] - stamps)
+    nearest = nearest - left_closer
+    differences = truth_counters[nearest] - np.array([state_stamp[int(s)] for s in stamps], dtype=np.int64)
+    return 256 * int(round(float(np.median(differences)) / 256.0))
 
 
 def _check_both_streams_reach_the_end(bag: Path, truth: dict, measured: dict, end: int, first_armed: int,

@@ -13,9 +13,10 @@ from ipcs_tools.recorder import ipcs_typestore
 STATE_TYPE = "ipcs_msgs/msg/PendulumState"
 
 
-def write_bag(path, truth_counters, state_counters, armed_from=0, angle_rad=0.01):
+def write_bag(path, truth_counters, state_counters, armed_from=0, angle_rad=0.01, rig_ahead=0, truth_late_ns=0):
     """A bag with the rig's truth and the driver's state at the given sample counters, ARMED from
-    `armed_from` on (DISARMED before)."""
+    `armed_from` on (DISARMED before). The rig's own counter runs `rig_ahead` samples ahead of the driver's
+    (real time), and its stamps `truth_late_ns` after the driver's for the same sample."""
     store = ipcs_typestore()
     state_t = store.types[STATE_TYPE]
     header_t, time_t = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
@@ -24,9 +25,11 @@ def write_bag(path, truth_counters, state_counters, armed_from=0, angle_rad=0.01
                        for topic in (names.RIG_TRUTH, names.STATE)}
         for topic, counters in ((names.RIG_TRUTH, truth_counters), (names.STATE, state_counters)):
             for k in counters:
-                ns = 10 ** 9 + 2_000_000 * k
+                truth = topic == names.RIG_TRUTH
+                ns = 10 ** 9 + 2_000_000 * k + (truth_late_ns if truth else 0)
                 msg = state_t(header=header_t(stamp=time_t(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9), frame_id=""),
-                              sample_counter=k, x=0.001 * k, y=0.0, theta=angle_rad, phi=0.0, x_dot=0.0, y_dot=0.0,
+                              sample_counter=k + (rig_ahead if truth else 0), x=0.001 * k, y=0.0, theta=angle_rad,
+                              phi=0.0, x_dot=0.0, y_dot=0.0,
                               theta_dot=0.0, phi_dot=0.0, x_counts=0, y_counts=0, theta_counts=0, phi_counts=0,
                               driver_state=ARMED if k >= armed_from else ARMED - 1)
                 writer.write(connections[topic], ns, store.serialize_cdr(msg, STATE_TYPE))
@@ -63,3 +66,22 @@ def test_both_streams_stopping_together_before_the_end_is_a_short_trace_not_an_e
     bag = write_bag(tmp_path / "bag", range(0, 300), range(0, 303))
     trace, _diagnostics, _counts = load_bag(bag, Experiment("bag", "bag", 1.0), {"first_armed_counter": 0})
     assert trace.t[-1] == pytest.approx(299 * 0.002)
+
+
+@pytest.mark.parametrize("truth_late_ns", [-900_000, 0, 900_000])
+def test_in_real_time_the_rigs_counter_ahead_by_whole_turns_is_aligned_with_the_drivers_by_the_stamps(
+        tmp_path, truth_late_ns):
+    # Real time, 2026-12-18: the rig had counted 3328 samples (13 turns of the wire's byte) when the driver's
+    # first frame came, so truth and state of one sample carried counters 3328 apart.
+    bag = write_bag(tmp_path / "bag", range(0, 400), range(0, 400), rig_ahead=13 * 256, truth_late_ns=truth_late_ns)
+    trace, _diagnostics, _counts = load_bag(bag, Experiment("bag", "bag", 0.5), {"first_armed_counter": 0})
+    assert trace.meta["truth_counter_offset"] == 13 * 256
+    assert len(trace.t) == 251
+    assert np.allclose(trace.true_state[:, 0], trace.measured_state[:, 0])
+
+
+def test_in_lockstep_the_counters_agree_and_nothing_is_shifted(tmp_path):
+    bag = write_bag(tmp_path / "bag", range(0, 100), range(0, 100))
+    trace, _diagnostics, _counts = load_bag(bag, Experiment("bag", "bag", 0.1), {"first_armed_counter": 0})
+    assert trace.meta["truth_counter_offset"] == 0
+    assert np.allclose(trace.true_state[:, 0], trace.measured_state[:, 0])
