@@ -30,6 +30,7 @@ LOCKSTEP_SAFE = (
     "tests/integration/test_experiments.py::",        # composed lockstep (timeouts 2 s) or in process
     "tests/integration/test_identification.py::",     # lockstep; the sequencer's answer is waited for
     "tests/integration/test_composed.py::",           # two lockstep runs compared sample by sample, timeouts 2 s
+    "tests/integration/test_catch_on_stack.py::",     # composed lockstep, as the experiments
     "tests/integration/test_rig_driver.py::test_lockstep_runs_are_reproducible_for_a_seed",
     "tests/integration/test_rig_driver.py::test_driver_reports_the_rig_state_exactly",
     "tests/integration/test_rig_driver.py::test_stiction_holds_the_cart_still_on_the_stop",

@@ -141,11 +141,11 @@ def _time_the_mpc_catch(params, angle_deg: float, repeat: int, line) -> None:
         for _ in range(repeat):
             controller.reset()
             for t, s in zip(run.t, states):
-                solves = controller.catches[0].solves
+                solves = controller.catches[0].planner.solves
                 t0 = clock()
                 controller.step(float(t), s)
                 elapsed = clock() - t0
-                if controller.catches[0].solves > solves:
+                if controller.catches[0].planner.solves > solves:
                     solving.append(elapsed)
                 elif controller.last.law[0] == Law.FEEDBACK_LINEARIZATION:
                     between.append(elapsed)

@@ -13,6 +13,8 @@ Benchmarks, not tests: nothing here fails on a missed target; the summary says w
   model_check     60 s of data, and 10 min with --full (bench/model_check_speed.py)   <= 20 s for 60 s
   realtime_experiment  `experiments realtime`: the recorded full stack in real time (separate processes,
                   CAN hub), its checks and every sample recorded (was a test; real time is a figure here)
+  catch_realtime  the MPC catch (catch.law mpc) against the wall clock, a battery x2.2 on X, 3 runs
+                  (bench/catch_realtime.py; in lockstep tests/integration/test_catch_on_stack.py)
   safety_latency  e-stop, killed controller, killed CAN hub -> 0 V at the card, 3 runs each
                   (bench/safety_latency.py; the tests check the reactions in samples)  2 T + 5 ms; watchdog + 2 T + 5 ms
 --soak adds the 10-minute real-time run of the default watchdog (false trips; about 11 minutes,
@@ -259,6 +261,15 @@ def summary_markdown(results: dict, started: float) -> str:
         row(f"`experiments realtime`, {rte['seconds']:g} s: samples recorded; its checks",
             f"{rte['recorded_percent']} %; " + ("all passed" if not failed else "failed: " + "; ".join(failed)),
             "100 %, all pass", rte["recorded_percent"] == 100.0 and not failed)
+    catch = results.get("catch_realtime", {})
+    if catch.get("mpc_runs"):
+        worst = max((r["worst_callback_p99_us"] or 0.0) for r in catch["runs"] if r["catch_law"] == "mpc")
+        travel = ", ".join(str(r.get("travel_before_fault_mm")) for r in catch["runs"] if r["catch_law"] == "mpc")
+        row(f"MPC catch against the wall clock (catch.law mpc, {catch['block_samples']}-sample blocks, plans on a "
+            "worker thread), battery x2.2 on X: recovered; plans late at a block's start / solved; cart travel "
+            "before any fault; worst 1 s callback p99",
+            f"{catch['recovered']}/{catch['mpc_runs']}; {catch['late_plans']} / {catch['plans']}; {travel} mm; "
+            f"{worst:.0f} us", "recovered (as in lockstep)", catch["recovered"] == catch["mpc_runs"])
     labels = {"estop": "e-stop called", "controller_killed": "controller killed (the driver's watchdog)",
               "bus_lost": "CAN hub killed (the card's own watchdog)"}
     for reaction, entry in results.get("safety_latency", {}).get("reactions", {}).items():
@@ -294,7 +305,7 @@ def summary_markdown(results: dict, started: float) -> str:
 
 STEPS = ("control_step", "rig_alone", "executors", "loop_latency", "loop_latency_composed", "lockstep_speed",
          "lockstep_speed_composed", "model_check",
-         "realtime_experiment", "safety_latency")
+         "realtime_experiment", "catch_realtime", "safety_latency")
 
 
 def main(argv=None) -> int:
@@ -338,6 +349,8 @@ def main(argv=None) -> int:
     step("lockstep_speed_composed", lockstep_speed.run, 10.0 if args.quick else 20.0, None, composed=True)
     step("model_check", model_check, args.full)
     step("realtime_experiment", realtime_experiment, 15.0 if args.quick else 60.0)
+    import catch_realtime
+    step("catch_realtime", catch_realtime.run, 1 if args.quick else 3)
     import safety_latency
     step("safety_latency", safety_latency.run, 1 if args.quick else 3, None)
     if args.soak:

@@ -287,8 +287,6 @@ BAD_PARAMS = {
     "unknown strategy": ("/**:\n  ros__parameters:\n    strategy: fastest\n", "parameter 'strategy'"),
     "missing rig file": ("/**:\n  ros__parameters:\n    rig_params_file: /nonexistent/rig.yaml\n",
                          "parameter 'rig_params_file'"),
-    "MPC catch in real time": ("/**:\n  ros__parameters:\n    catch:\n      law: mpc\n",
-                               "parameter 'catch.law': mpc runs only in lockstep"),
     "zero decimation": ("/**:\n  ros__parameters:\n    status_decimation: 0\n", "parameter 'status_decimation'"),
 }
 

@@ -19,6 +19,8 @@
   <test_depend>python3-pytest</test_depend>
 
   <export>
+    <!-- no rosdep key: installed with pip (docs/packaging.md); only the opt-in MPC catch imports it -->
+    <pip_depend>highspy</pip_depend>
     <build_type>ament_python</build_type>
   </export>
 </package>

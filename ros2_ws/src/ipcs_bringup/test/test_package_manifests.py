@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[4]
 SRC = ROOT / "ros2_ws" / "src"
 ROSDEP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "can": "python3-can", "psutil": "python3-psutil"}
-PIP_ONLY = {"rosbags": "rosbags", "can_remote": "python-can-remote", "mcap": "mcap",
+PIP_ONLY = {"rosbags": "rosbags", "highspy": "highspy", "can_remote": "python-can-remote", "mcap": "mcap",
             "mcap_ros2": "mcap-ros2-support", "control": "control"}
 BUILD_ONLY = {"setuptools"}
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml"))

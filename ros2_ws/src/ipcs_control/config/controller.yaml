@@ -36,5 +36,5 @@
     #            first_push: away_from_head, travel_margin_m: 0.01}
     # catch: {law: feedback_linearization, horizon_s: 1.5, block_samples: 5, travel_limit_m: 0.15,
     #         force_fraction: 0.95, handover_rate_deg_s: 5.0, handover_speed_m_s: 0.05}
-    # (law: mpc is the constraint-aware catch; its LP takes about 100 ms per re-plan, too slow for the 2 ms
-    #  loop, so the node accepts it only with use_sim_time (lockstep): docs/control.md, section 5b)
+    # (law: mpc is the constraint-aware catch: a linear programme per 10 ms block, solved a block ahead, on a
+    #  worker thread against the wall clock; it needs the Python package highspy: docs/control.md, section 5b)

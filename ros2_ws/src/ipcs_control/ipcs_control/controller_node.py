@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
@@ -57,6 +58,7 @@ from ipcs_model.params import RigParamsError, load_rig_params
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
 from ipcs_msgs.srv import SetStrategy
 
+from .catch_lp import SOLVE_TIMES_KEPT, CatchPlannerError
 from .design import DEFAULT_CONFIG
 from .hybrid_controller import HybridController
 from .strategies import STRATEGIES
@@ -246,15 +248,17 @@ class ControllerNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Design the H-infinity laws for the rig and the configuration parameters."""
         config = nested({spec.name: self.values[spec.name] for spec in CONFIG_SPECS})
-        error = realtime_config_error(config, self.get_parameter("use_sim_time").value)
-        if error is not None:
-            self._startup_error = error
-            if not self.values["autostart"]:
-                self.get_logger().error(error)
-            return TransitionCallbackReturn.FAILURE
         started = time.perf_counter()
         try:
-            self.controller = HybridController(self.rig, config, self.strategy)
+            # Against the wall clock the MPC catch's plans are solved on a worker thread (a solve takes ms,
+            # the step 2 ms); in lockstep the rig waits for each command, so they are solved in the step.
+            self.controller = HybridController(self.rig, config, self.strategy,
+                                               background_catch=not self.get_parameter("use_sim_time").value)
+        except CatchPlannerError as exc:
+            self._startup_error = f"parameter 'catch.law': {exc}"
+            if not self.values["autostart"]:
+                self.get_logger().error(self._startup_error)
+            return TransitionCallbackReturn.FAILURE
         except ValueError as exc:   # ControllerConfigError, or a design that cannot be solved
             self._startup_error = str(exc).replace("controller config key '", "parameter '")
             if not self.values["autostart"]:
@@ -280,6 +284,8 @@ class ControllerNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.controller is not None:
+            self.controller.close()
         self.controller = None
         return TransitionCallbackReturn.SUCCESS
 
@@ -464,6 +470,16 @@ class ControllerNode(LifecycleNode):
             "setpoint_x_m": self.setpoint[0], "setpoint_y_m": self.setpoint[1],
             "design_time_ms": round(self.design_time_s * 1e3, 1), **self.counts,
         }
+        catches = getattr(self.controller, "catches", None)
+        if catches is not None:     # the MPC catch: plans solved, and plans not back within their block
+            for axis, c in zip("xy", catches):
+                values[f"catch_plans_{axis}"] = c.planner.solves
+                values[f"catch_late_plans_{axis}"] = c.late_plans
+                taken, c.planner.solve_times_s = c.planner.solve_times_s, deque(maxlen=SOLVE_TIMES_KEPT)
+                solves = sorted(taken)     # the worker may still append one to the old deque: a plan uncounted
+                if solves:
+                    values[f"catch_solve_p50_ms_{axis}"] = round(quantile(solves, 0.5) * 1e3, 2)
+                    values[f"catch_solve_max_ms_{axis}"] = round(solves[-1] * 1e3, 2)
         self._cycles_at_diag, self._diag_wall = self.cycles, now
         for label, samples in (("compute_time", compute), ("callback_time", callback)):
             if samples:
@@ -501,31 +517,6 @@ def params_file_error(argv: list[str]) -> str | None:
             where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
             return f"parameter file '{path}': not valid YAML: {problem}{where}"
-    return None
-
-
-def realtime_config_error(config: Mapping[str, Any], use_sim_time: bool) -> str | None:
-    """Why this configuration cannot run against the wall clock, or None.
-
-    The MPC catch (`catch.law: mpc`) re-plans by a linear programme that takes about 100 ms (150 forces)
-    against the 2 ms step, so the states would queue and the driver's watchdog would trip; in a lockstep run
-    (use_sim_time) the rig waits for each command, so there it runs (docs/control.md, section 5b).
-
-    Parameters
-    ----------
-    config : Mapping of str to Any
-        The nested controller configuration from the parameters.
-    use_sim_time : bool
-        Whether the node runs on the rig's /clock (lockstep).
-
-    Returns
-    -------
-    str or None
-        A one-line error naming the parameter, or None when the configuration can run.
-    """
-    if config.get("catch", {}).get("law") == "mpc" and not use_sim_time:
-        return ("parameter 'catch.law': mpc runs only in lockstep (use_sim_time): its LP takes about 100 ms per "
-                "re-plan against the 2 ms step (docs/control.md, section 5b)")
     return None
 
 

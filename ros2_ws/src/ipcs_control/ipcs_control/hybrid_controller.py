@@ -32,7 +32,8 @@ import numpy as np
 
 from ipcs_model.params import AXES, RigParams
 
-from .catch_mpc import CatchMPC, CatchPlanner, CatchSettings
+from .catch_lp import CatchPlanner, CatchSettings
+from .catch_mpc import BackgroundSolver, CatchMPC, InlineSolver
 from .design import controller_config, design_hinf, nominal_damping, validate_against_rig
 from .dob import DisturbanceObserver
 from .feedback_linearization import FeedbackLinearization
@@ -111,6 +112,9 @@ class HybridController:
     auto_arm : bool
         The first step arms the controller (convenient for simulation). A node that owns arming passes
         False and calls arm(t); until then every step outputs zero (law OFF).
+    background_catch : bool
+        With `catch.law: mpc`, solve the catch's plans on a worker thread (a node against the wall clock)
+        instead of at once (simulation, lockstep: the same result every run). See `ipcs_control.catch_mpc`.
 
     Raises
     ------
@@ -121,7 +125,7 @@ class HybridController:
     """
 
     def __init__(self, params: RigParams, config: Mapping[str, Any] | None = None, strategy: str = "hybrid",
-                 auto_arm: bool = True) -> None:
+                 auto_arm: bool = True, background_catch: bool = False) -> None:
         self.params = params
         self.config = cfg = controller_config(config)
         validate_against_rig(cfg, params)
@@ -174,9 +178,11 @@ class HybridController:
         self.catches: tuple[CatchMPC, ...] | None = None
         if catch["law"] == "mpc":
             settings = CatchSettings.from_config(catch)
-            self.catches = tuple(CatchMPC(CatchPlanner(params, a, settings, cfg["timing"]["command_delay_samples"],
-                                                       limit), params.sample_time_s)
-                                 for a, limit in zip(AXES, self.force_limit))
+            planners = tuple(CatchPlanner(params, a, settings, cfg["timing"]["command_delay_samples"], limit,
+                                          warm_up=background_catch)
+                             for a, limit in zip(AXES, self.force_limit))
+            solver = BackgroundSolver if background_catch else InlineSolver
+            self.catches = tuple(CatchMPC(p, params.sample_time_s, solver(p)) for p in planners)
         self.set_strategy(strategy)
         self.reset()
 
@@ -240,6 +246,13 @@ class HybridController:
         self.reset()
         self.armed = True
         self.t_arm = float(t)
+
+    def close(self) -> None:
+        """Let the MPC catch's worker threads end (a controller against the wall clock has them)."""
+        for c in self.catches or ():
+            close = getattr(c.solver, "close", None)
+            if close is not None:
+                close()
 
     def disarm(self) -> None:
         """Stop: every step outputs zero (law OFF) until `arm`."""
@@ -330,9 +343,9 @@ class HybridController:
                 law_force[i] = self.swing_up.force(i, s[2 + i], t - self.t_arm, s[i], s[4 + i])
             elif law is Law.FEEDBACK_LINEARIZATION and catches is not None and catches[i].active:
                 planned = catches[i].force(self._axis_state(s, i), [sent[i] for sent in self._sent])
-                if planned is None:
+                if catches[i].gave_up:
                     catches[i].stop()   # no plan fits: FL takes the catch
-                else:
+                elif planned is not None:
                     law_force[i] = planned
             if self._tustin is not None and law is not Law.SWING_UP:
                 tustin[i] = self._tustin[i](s[4 + i])
@@ -373,7 +386,8 @@ class HybridController:
         if self.catches is None:
             mpc = (False, False)
         else:
-            mpc = (self.catches[0].active or self._handing_over[0], self.catches[1].active or self._handing_over[1])
+            # A catch with no plan for this block (its first) holds FL's force of the block's first sample.
+            mpc = tuple(self._handing_over[i] or (c.active and c.has_force) for i, c in enumerate(self.catches))
             for i in (0, 1):
                 if entering[i] and mpc[i]:
                     # Bumpless from the catch: the H-inf output continues the catch's planned force.
@@ -400,6 +414,8 @@ class HybridController:
                     law_force[i] -= dob_applied[i]
                     self._start_hinf(i, s, errors[i], law_force[i])  # type: ignore[arg-type]  # entering: H-inf set it
                     hinf_force[i] = law_force[i]
+                elif self.catches is not None and self.catches[i].active:
+                    self.catches[i].hold(law_force[i], self._axis_state(s, i), [sent[i] for sent in self._sent])
         for i in (0, 1):
             if done[i]:
                 continue

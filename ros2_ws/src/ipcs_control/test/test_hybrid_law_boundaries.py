@@ -219,13 +219,13 @@ def catching():
 def test_a_release_in_the_fl_band_starts_the_catch_on_that_axis_only(catching, axis):
     # The controller is the module's: count this step's solves, not those of the tests before it (in another
     # order, as mutmut's fastest-first runs them, the count included two earlier solves).
-    solves_before = [catch.solves for catch in catching.catches]
+    solves_before = [catch.planner.solves for catch in catching.catches]
     catching.arm(0.0)
     catching.step(0.0, state(6.0, axis))
     assert catching.last.law[axis] == F and catching.last.law[1 - axis] == H
     assert catching.catches[axis].active and not catching.catches[1 - axis].active
-    assert catching.catches[axis].solves == solves_before[axis] + 1
-    assert catching.catches[1 - axis].solves == solves_before[1 - axis], "no plan on the other axis"
+    assert catching.catches[axis].planner.solves == solves_before[axis] + 1
+    assert catching.catches[1 - axis].planner.solves == solves_before[1 - axis], "no plan on the other axis"
 
 
 @pytest.mark.parametrize("axis", [0, 1])

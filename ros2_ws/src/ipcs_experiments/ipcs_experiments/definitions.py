@@ -171,6 +171,21 @@ def shift(first_s: float = PAPER.shift_undershoot_times_s[0], back_s: float = PA
                       phases=((0.0, "balance"), (first_s, f"shift -{1e3 * shift_m:g} mm"), (back_s, "shift back")))
 
 
+def strong_impact(catch_law: str = "mpc", impulse_factor: float = 2.2, mode: str = "lockstep",
+                  duration_s: float = 6.0) -> Experiment:
+    """Balance, then one battery impact `impulse_factor` times the paper's on X at 1 s, with `catch.law`.
+
+    At 2.2 times the rod leaves the H-inf region: in process (ipcs_sim.simulate, measured 2026-12-18) the
+    default FL catch loses it (the cart reaches 160.9 mm, the end stop) and the MPC catch recovers it (peak
+    6.5 deg, the cart within 144.7 mm); docs/control.md, section 5b.
+    """
+    return Experiment(f"strong_impact_{catch_law}",
+                      f"battery x{impulse_factor:g} on the head at 1 s (X), catch.law {catch_law}", duration_s,
+                      events=(battery(1.0, "x", impulse_ns=impulse_factor * BATTERY_IMPULSE_NS),),
+                      controller_config={"catch": {"law": catch_law}}, mode=mode,
+                      phases=((0.0, "balance"), (1.0, "impact (X)")))
+
+
 def head_50g(duration_s: float = 8.0, impact_s: float = 3.0) -> Experiment:
     """Experiment 4: a 50 g head 8 cm above the joint, the controller designed for the 250 g head at
     32 cm, and the battery on the head."""
