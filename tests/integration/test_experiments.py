@@ -47,7 +47,7 @@ NOT_REPRODUCED = {
     "moa": "measured (the defaults of 2026-12-18, experiments moa: 1 deg steps, then 0.25 deg): hybrid 9.25 / 8.75 "
            "deg against 10.50 / 10.75 deg for H-inf alone; from rest the FL catch at the DAC limit spends table, "
            "and the larger angle weight made H-inf the better catch; the constraint-aware catch (catch.law: mpc) is "
-           "opt-in, its LP too slow for the 2 ms step",
+           "opt-in: against the wall clock on this machine its plans come back late (docs/control.md 5b)",
 }
 
 
