@@ -97,10 +97,6 @@ class CatchPlanner:
 
     Parameters
     ----------
-    params : RigParams
-        The rig.
-    axis : str
-        "x" or "y".
     settings : CatchSettings
         The configuration.
     delay_samples : int
