@@ -140,6 +140,8 @@ def test_a_killed_controller_leaves_0_v_at_the_card_from_the_first_tick_past_the
     # A hang guard: the driver waits 0.2 s of wall time for each of the first five unanswered samples.
     p.wait_for(zeroed, 60, "0 V at the card after the kill")      # (the stack's check would see the kill)
     wait_samples(p, 50, None, "samples after the zero")
+    # The sample whose answer was the last command the driver took, by its watchdog clock (lockstep: index x T).
+    taken = round(float(p.fresh_diag(DRIVER_STATUS)["last_command_t_s"]) / DT)
     with p.lock:
         changes = sorted(p.rig_dac, key=lambda m: m.state_sample_counter)
         last_command = max(c for c, _fx, _fy in p.commands)
@@ -148,15 +150,18 @@ def test_a_killed_controller_leaves_0_v_at_the_card_from_the_first_tick_past_the
     zero, last_live = changes[zero_at], changes[zero_at - 1]
     silent_from = last_live.state_sample_counter
     print(f"killed after sample {killed_after}; the controller's last command answers sample {last_command}, "
-          f"the card's last live change at tick {silent_from}; 0 V from tick "
-          f"{zero.state_sample_counter} (watchdog {WATCHDOG_SAMPLES} samples)")
+          f"the card's last live change at tick {silent_from}; the driver's last command answers {taken}; "
+          f"0 V from tick {zero.state_sample_counter} (watchdog {WATCHDOG_SAMPLES} samples)")
     # The last output at the card comes from the controller's last command, or from the one before when the
     # SIGKILL cut the last one off on its way to the driver (with one core busy the test's subscription got a
     # command, answering sample 2296, that the driver never took: its last live change was at tick 2296).
-    assert codes_of(last_live) != (0, 0) and silent_from in (last_command, last_command + 1), \
-        "the controller's last command (or the one before it) is the last output at the card"
-    assert zero.state_sample_counter == silent_from + WATCHDOG_SAMPLES, \
-        "0 V from the first tick past the watchdog after the last output, not a tick later or earlier"
+    # Its output acts from tick taken + 1. The card's last change can be earlier: a command whose codes repeat
+    # the one before changes nothing (busy run 37, 2026-12-18: the last change at tick 2438, the zero at 2464).
+    assert taken in (last_command - 1, last_command, last_command + 1), (taken, last_command)
+    assert codes_of(last_live) != (0, 0) and silent_from <= taken + 1, \
+        "the last output at the card comes from the driver's last command, or from one whose codes it repeats"
+    assert zero.state_sample_counter == taken + 1 + WATCHDOG_SAMPLES, \
+        "0 V from the first tick past the watchdog after the last command taken, not a tick later or earlier"
     assert all(codes_of(m) == (0, 0) for m in changes[zero_at:]), "and the output stays at 0 V"
     diag = p.fresh_diag(DRIVER_STATUS)
     assert diag["state"] == "fault" and "no command" in diag["reason"] and diag["watchdog_trips"] == "1", diag

@@ -14,6 +14,7 @@ the core and bus.send. See docs/driver.md.
 
 from __future__ import annotations
 
+import math
 import random
 import threading
 import time
@@ -584,6 +585,8 @@ class DriverNode(LifecycleNode):
                 "frames_written": core.counters["frames_written"], "commands": core.counters["commands"],
                 "refused_commands": core.counters["refused_commands"],
                 "controller_misses": core.counters["controller_misses"],
+                # Supervisor time (lockstep: sample index x T) the watchdog counts from: the last command, or arming.
+                "last_command_t_s": (round(sup.last_command_t, 6) if math.isfinite(sup.last_command_t) else "-"),
                 "card_fault_frames": core.counters["card_fault_frames"],
                 "bus_errors": core.counters["receive_errors"] + core.counters["send_errors"],
                 "bus_lost": self._bus_lost or "-", "auto_arm": core.auto_arm,

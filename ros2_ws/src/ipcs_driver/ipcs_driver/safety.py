@@ -207,6 +207,11 @@ class SafetySupervisor:
             # The next sample would be past the watchdog: the card's output must be zero from then on.
             self._trip(f"no command for {c.watchdog_s * 1e3:.0f} ms", "watchdog_trips")
 
+    @property
+    def last_command_t(self) -> float:
+        """Supervisor time the watchdog counts from: the last command taken, or the arming (-inf before both)."""
+        return self._last_command_t
+
     def on_command(self, t: float, forces_or_volts: Sequence[float], seq: int | None = None) -> bool:
         """Take a controller command (units: config.command_units); False if rejected."""
         if not self._tick(t):
