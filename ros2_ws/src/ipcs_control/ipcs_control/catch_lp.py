@@ -129,13 +129,15 @@ class CatchPlanner:
         self.viscous = params.nominal_viscous(axis)
         self.coulomb = max(friction.positive.coulomb_n, friction.negative.coulomb_n)
         self.solves = 0
-        # Each plan's wall time (the latest SOLVE_TIMES_KEPT); a reader swaps in a fresh deque and sorts the old.
+        # Each plan's wall time, the latest SOLVE_TIMES_KEPT (take_solve_times).
         self.solve_times_s: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
         self._inf = highspy.kHighsInf
         self._optimal = highspy.HighsModelStatus.kOptimal
-        self._models = {1: self._build(highspy)}
+        lp = self._programme(highspy)
+        self._all_rows = np.arange(self._rows, dtype=np.int32)
+        self._all_columns = np.arange(self._columns, dtype=np.int32)
+        self._models = {sign: self._solver(highspy, lp) for sign in ((1, -1) if warm_up else (1,))}
         if warm_up:
-            self._models[-1] = self._build(highspy)
             for sign in (1, -1):
                 self.plan([0.0, 0.0, sign * math.radians(WARM_UP_DEG), 0.0], [], self.max_blocks)
             self.solves = 0
@@ -144,7 +146,8 @@ class CatchPlanner:
     # Columns: the block-start states z_0 .. z_N (STATES each), the scaled forces u_0 .. u_{N-1}, then t = max |x|.
     # Rows: dynamics z_{k+1} = A z_k + B u_k (STATES per block), |x(z_{k+1})| <= t (2 per block), and the DAC's
     # |u_k + Td v / scale| at the block's start and end (2 per block).
-    def _build(self, highspy: Any) -> Any:
+    def _programme(self, highspy: Any) -> Any:
+        """The catch's LP (a highspy HighsLp); bounds all zero, each plan sets them."""
         n = self.max_blocks
         self._u0 = STATES * (n + 1)
         self._t = self._u0 + n
@@ -187,12 +190,20 @@ class CatchPlanner:
         lp.a_matrix_.start_ = matrix.indptr
         lp.a_matrix_.index_ = matrix.indices
         lp.a_matrix_.value_ = matrix.data
+        return lp
+
+    @staticmethod
+    def _solver(highspy: Any, lp: Any) -> Any:
+        """A HiGHS instance of its own holding `lp` (it keeps its own basis between plans)."""
         highs = highspy.Highs()
         highs.setOptionValue("output_flag", False)
         highs.passModel(lp)
-        self._all_rows = np.arange(self._rows, dtype=np.int32)
-        self._all_columns = np.arange(self._columns, dtype=np.int32)
         return highs
+
+    def take_solve_times(self) -> list[float]:
+        """The plans' wall times (s) since the last call, sorted; the worker may still add one to the old list."""
+        taken, self.solve_times_s = self.solve_times_s, deque(maxlen=SOLVE_TIMES_KEPT)
+        return sorted(taken)
 
     def predict_start(self, state: Sequence[float], pending: Sequence[float]) -> np.ndarray:
         """The state when the next command reaches the cart (the pending commands applied)."""

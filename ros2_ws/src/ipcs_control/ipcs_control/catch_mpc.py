@@ -151,7 +151,7 @@ class CatchMPC:
         block_samples = self.planner.settings.block_samples
         if self._sample % block_samples == 0:
             block = self._sample // block_samples
-            self._take_plan(block)
+            self._take_plan()
             if self.gave_up:
                 self.has_force = False
                 return None
@@ -179,7 +179,7 @@ class CatchMPC:
         if (self._sample - 1) % block_samples == 0:
             self._ask((self._sample - 1) // block_samples, state, pending)
 
-    def _take_plan(self, block: int) -> None:
+    def _take_plan(self) -> None:
         if self._asked_for is None:
             return
         if not self.solver.ready():

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
@@ -58,7 +57,7 @@ from ipcs_model.params import RigParamsError, load_rig_params
 from ipcs_msgs.msg import ActuatorCommand, ControllerStatus, PendulumState, Setpoint
 from ipcs_msgs.srv import SetStrategy
 
-from .catch_lp import SOLVE_TIMES_KEPT, CatchPlannerError
+from .catch_lp import CatchPlannerError
 from .design import DEFAULT_CONFIG
 from .hybrid_controller import HybridController
 from .strategies import STRATEGIES
@@ -475,8 +474,7 @@ class ControllerNode(LifecycleNode):
             for axis, c in zip("xy", catches):
                 values[f"catch_plans_{axis}"] = c.planner.solves
                 values[f"catch_late_plans_{axis}"] = c.late_plans
-                taken, c.planner.solve_times_s = c.planner.solve_times_s, deque(maxlen=SOLVE_TIMES_KEPT)
-                solves = sorted(taken)     # the worker may still append one to the old deque: a plan uncounted
+                solves = c.planner.take_solve_times()
                 if solves:
                     values[f"catch_solve_p50_ms_{axis}"] = round(quantile(solves, 0.5) * 1e3, 2)
                     values[f"catch_solve_max_ms_{axis}"] = round(solves[-1] * 1e3, 2)

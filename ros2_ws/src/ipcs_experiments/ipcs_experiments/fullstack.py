@@ -632,10 +632,9 @@ def truth_counter_offset(truth_stamp: dict[int, int], state_stamp: dict[int, int
     """
     if not truth_stamp or not state_stamp:
         return 0
-    truth_counters = np.array(sorted(truth_stamp), dtype=np.int64)
-    truth_stamps = np.array([truth_stamp[c] for c in truth_counters], dtype=np.int64)
-    order = np.argsort(truth_stamps)
-    truth_counters, truth_stamps = truth_counters[order], truth_stamps[order]
+    by_stamp = sorted((stamp, counter) for counter, stamp in truth_stamp.items())
+    truth_stamps = np.array([stamp for stamp, _ in by_stamp], dtype=np.int64)
+    truth_counters = np.array([counter for _, counter in by_stamp], dtype=np.int64)
     stamps = np.array(sorted(state_stamp), dtype=np.int64)
     inside = (stamps >= truth_stamps[0]) & (stamps <= truth_stamps[-1])
     if not inside.any():
